@@ -1,0 +1,114 @@
+"""Speed of the core environment (issue: core environment, point 8). Writes benchmarks/results/speed_env.json.
+
+1. ParallelEnv steps/s on paper-v0 against mpe2's simple_spread_v3 (N = 3, continuous actions),
+   both with fixed actions, measured in this same run.
+2. Raw batched stepping at batch x agents = 1e5 (LinearSimulator.step on the rows, and the whole
+   BatchedFTMAS.step) against a bare numpy ``x @ Ad.T + u @ Bd.T`` of the same sizes.
+3. Cost per agent-step of BatchedFTMAS.step and of the ParallelEnv at N = 100 and N = 10,000.
+
+Run: ``python benchmarks/speed_env.py`` (needs the ``bench`` extra for mpe2).
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+import ftmas_env
+from ftmas_env.core import BatchedFTMAS
+
+
+def best_rate(fn, n: int, repeats: int = 5) -> float:
+    """Best calls per second of ``fn`` over ``repeats`` runs of n calls."""
+    best = 0.0
+    for _ in range(repeats):
+        t = time.perf_counter()
+        for _ in range(n):
+            fn()
+        best = max(best, n / (time.perf_counter() - t))
+    return best
+
+
+def parallel_env_vs_mpe() -> dict:
+    from mpe2 import simple_spread_v3
+
+    mpe = simple_spread_v3.parallel_env(N=3, continuous_actions=True, max_cycles=10**9)
+    mpe.reset(seed=0)
+    mpe_act = {a: mpe.action_space(a).sample() for a in mpe.agents}
+    env = ftmas_env.parallel_env("paper-v0")
+    env.reset(seed=0)
+    act = {a: np.zeros(env.action_space(a).shape, np.float32) for a in env.agents}
+    ours = best_rate(lambda: env.step(act), 20_000)
+    theirs = best_rate(lambda: mpe.step(mpe_act), 2_000)
+    return {"ftmas_paper_v0_steps_per_s": ours, "mpe2_simple_spread_v3_steps_per_s": theirs,
+            "ratio": ours / theirs, "target_ratio": 10.0}
+
+
+def raw_batched_stepping(slots: int = 100_000) -> dict:
+    sc = ftmas_env.get_scenario("paper-v0")
+    B = slots // sc.n_agents
+    core = BatchedFTMAS(sc, batch_size=B)
+    core.reset(np.random.default_rng(0))
+    sim = core.sim
+    Ad, Bd = sim.Ad, sim.Bd
+    z = np.random.default_rng(1).standard_normal((B, sc.n_agents, Ad.shape[0]))
+    u = np.zeros((B, sc.n_agents, sc.agent.m))
+    a = np.zeros((B, sc.n_agents, sc.action_dim))
+
+    def bare():
+        return z @ Ad.T + u @ Bd.T
+
+    bare_rate = best_rate(bare, 50)
+    sim_rate = best_rate(lambda: sim.step(core.rows, core.leader_rows), 50)
+    core_rate = best_rate(lambda: core.step(a), 20)
+    return {"slots": B * sc.n_agents, "bare_numpy_updates_per_s": bare_rate,
+            "simulator_steps_per_s": sim_rate, "simulator_fraction_of_bare": sim_rate / bare_rate,
+            "engine_steps_per_s": core_rate, "engine_fraction_of_bare": core_rate / bare_rate,
+            "target_fraction": 0.2}
+
+
+def agent_step_cost(N: int) -> dict:
+    """Microseconds per agent-step of BatchedFTMAS.step and of the ParallelEnv at N followers."""
+    sc = ftmas_env.get_scenario("paper-large-v0", n_agents=N, horizon=1000.0)
+    core = BatchedFTMAS(sc, batch_size=1)
+    core.reset(np.random.default_rng(0))
+    a = np.zeros((1, N, sc.action_dim))
+    engine = best_rate(lambda: core.step(a), max(20, 200_000 // N))
+    env = ftmas_env.parallel_env(sc)
+    env.reset(seed=0)
+    act = {ag: np.zeros(sc.action_dim, np.float32) for ag in env.agents}
+    par = best_rate(lambda: env.step(act), max(10, 50_000 // N), repeats=3)
+    return {"engine_us_per_agent_step": 1e6 / (engine * N), "parallel_env_us_per_agent_step": 1e6 / (par * N)}
+
+
+def per_agent_cost() -> dict:
+    out = {N: agent_step_cost(N) for N in (100, 10_000)}
+    for key in ("engine", "parallel_env"):
+        out[f"{key}_ratio_10000_over_100"] = (out[10_000][f"{key}_us_per_agent_step"]
+                                              / out[100][f"{key}_us_per_agent_step"])
+    out["target_ratio_at_most"] = 2.0
+    return out
+
+
+def main() -> None:
+    warnings.filterwarnings("ignore")
+    results = {
+        "machine": {"python": platform.python_version(), "numpy": np.__version__,
+                    "processor": platform.machine(), "cpus": __import__("os").cpu_count()},
+        "parallel_env_vs_mpe": parallel_env_vs_mpe(),
+        "raw_batched_stepping": raw_batched_stepping(),
+        "per_agent_cost": per_agent_cost(),
+    }
+    path = Path(__file__).parent / "results" / "speed_env.json"
+    path.parent.mkdir(exist_ok=True)
+    path.write_text(json.dumps(results, indent=2, default=str))
+    print(json.dumps(results, indent=2, default=str))
+
+
+if __name__ == "__main__":
+    main()

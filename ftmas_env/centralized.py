@@ -1,0 +1,72 @@
+"""Centralized single-agent Gymnasium view: joint observation and joint action of all N followers.
+
+Observation: the N local observations concatenated, (N * obs_dim,). Action: the N per-agent actions
+concatenated, (N * (m + k),). Reward: the sum of the agents' rewards. Termination and truncation as
+in the ParallelEnv. Registered as ``ftmas/<Name>-v0`` for every built-in scenario (e.g.
+``gymnasium.make("ftmas/Paper-v0")`` after ``import ftmas_env``).
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from ftmas_env.core import BatchedFTMAS
+from ftmas_env.env import action_box
+from ftmas_env.errors import ActionError
+from ftmas_env.registry import get_scenario
+from ftmas_env.render import Renderer
+
+
+class CentralizedFTMASEnv(gym.Env):
+    """One controller for all followers; see ``FTMASParallelEnv`` for the task itself."""
+
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 10}
+
+    def __init__(self, scenario="paper-v0", render_mode: str | None = None, **overrides):
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None")
+        self.scenario = get_scenario(scenario, **overrides)
+        self.core = BatchedFTMAS(self.scenario, batch_size=1)
+        N = self.scenario.n_agents
+        local = self.core.observer.layout.space(self.scenario.horizon)
+        self.observation_space = spaces.Box(np.tile(local.low, N), np.tile(local.high, N), dtype=np.float64)
+        self.action_space = action_box(self.core.m, self.core.k, copies=N)
+        self.render_mode = render_mode
+        self._renderer = Renderer(self.scenario, render_mode) if render_mode else None
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        self.core.reset(self.np_random, initial=options)
+        V0 = float(self.core.ftb_value()[0])
+        if self._renderer is not None:
+            self._renderer.reset()
+            self._renderer.record(0.0, np.linalg.norm(self.core.tracking_error()[0], axis=1),
+                                  V0 / self.scenario.ftb.c2)
+        return self.core.observe()[0].reshape(-1), {"ftb_value": V0, "time": 0.0}
+
+    def step(self, action):
+        a = np.asarray(action)
+        if a.shape != self.action_space.shape:
+            raise ActionError(f"joint action has shape {a.shape}, expected {self.action_space.shape} "
+                              "= N * (m + message_size)")
+        obs, reward, terminated, truncated, info = self.core.step(a.reshape(1, self.core.N, -1))
+        V, t = float(info["ftb_value"][0]), float(info["time"][0])
+        if self._renderer is not None:
+            self._renderer.record(t, np.linalg.norm(info["error"][0], axis=1), V / self.scenario.ftb.c2)
+        return (obs[0].reshape(-1), float(reward[0].sum()), bool(terminated[0]), bool(truncated[0]),
+                {"ftb_value": V, "ftb_ratio": V / self.scenario.ftb.c2, "time": t})
+
+    def render(self):
+        return None if self._renderer is None else self._renderer.render()
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+
+
+def gym_id(scenario_id: str) -> str:
+    """'paper-distributed-v0' -> 'ftmas/PaperDistributed-v0'."""
+    name, _, version = scenario_id.rpartition("-v")
+    return "ftmas/" + "".join(part.capitalize() for part in name.split("-")) + f"-v{version}"

@@ -1,0 +1,186 @@
+"""The batched task engine: B independent copies of a scenario's N followers and leader.
+
+Every face of the project (the PettingZoo ParallelEnv, the Gymnasium centralized view, the SB3
+VecEnv) is a thin layer over ``BatchedFTMAS``; arrays are (B, N, dim) throughout.
+
+One step, from time t_k = k dt to t_{k+1}:
+    actions (B, N, m + k) -> u = u_max * clip(a[..., :m], -1, 1) (the documented input saturation),
+                             messages = a[..., m:] (delivered in the observation at t_{k+1});
+    exact ZOH step of followers and leader; e_i = x_i - x_0 at t_{k+1};
+    reward (B, N) and termination (B,) per ``ftmas_env.rewards``; truncation at the horizon.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ftmas_env.errors import ActionError, ScenarioError
+from ftmas_env.observations import ObservationBuilder
+from ftmas_env.scenario import Scenario
+from ftmas_env.simulator import LinearSimulator
+
+INITIAL_CONDITION_KEYS = ("leader_state", "follower_states", "disturbance_states")
+
+
+class BatchedFTMAS:
+    """B copies of ``scenario``. Each env's state lives in one flat buffer row: the N follower rows
+    [x_i, w_i, u_i, y_i] and the leader row [x_0, v, k, 1, y_0, Gamma0^T, t] of ``LinearSimulator``,
+    then the messages (N, k) and the observation constants, so that a step is two matrix products and
+    an observation one gather.
+    """
+
+    def __init__(self, scenario: Scenario, batch_size: int = 1):
+        if int(batch_size) != batch_size or batch_size < 1:
+            raise ValueError(f"batch_size must be a positive integer, got {batch_size!r}")
+        self.scenario = sc = scenario
+        self.B, self.N = B, N = int(batch_size), scenario.n_agents
+        a = sc.agent
+        self.n, self.m, self.r, self.k = n, m, r, k = a.n, a.m, a.r, sc.info.message_size
+        self.sim = sim = LinearSimulator(a, sc.leader, sc.dt, u_scale=sc.u_max)
+        self.observer = ObservationBuilder(sc, sim)
+        self.obs_dim = self.observer.layout.dim
+        self.act_dim = sc.action_dim
+        self.penalty = sc.reward.penalty(sc.horizon)
+        self.T_steps = int(np.floor(sc.ftb.T / sc.dt + 1e-9))
+        self._R = None if np.array_equal(sc.ftb.R, np.eye(n)) else sc.ftb.R  # skip the product for R = I
+        self._check_T = self.T_steps < sc.n_steps  # FTB only constrains steps k <= T / dt
+        self._reward_scale = (-sc.dt * N / sc.ftb.c2, -sc.dt * sc.reward.effort_weight)
+        self._c2, self._n_steps, self._u_max = sc.ftb.c2, sc.n_steps, sc.u_max
+        self.buffer = np.zeros((B, self.observer.source_dim))
+        src = self.observer.source_layout
+        self.rows = self.buffer[:, src["rows"]].reshape(B, N, sim.follower_width)
+        self.leader_rows = self.buffer[:, src["leader"]]
+        self.messages = self.buffer[:, src["msg"]].reshape(B, N, k)
+        self.buffer[:, src["const"]] = self.observer.constants
+        f, ld = sim.follower_fields, sim.leader_fields
+        self.x = self.rows[..., f["x"]:f["x"] + n]
+        self.w = self.rows[..., f["w"]:f["w"] + r]
+        self.z = self.rows[..., : n + r]
+        self.u_normalized = self.rows[..., f["u"]:f["u"] + m]  # u_i / u_max, saturated to [-1, 1]
+        self.x0 = self.leader_rows[:, ld["x0"]:ld["x0"] + n]
+        self._x0_bcast = self.x0[:, None, :]
+        self.z0 = self.leader_rows[:, : n + sc.leader.s]
+        self._k = self.leader_rows[:, ld["k"]]
+        self._t = self.leader_rows[:, ld["t"]]
+        self._gamma = self.leader_rows[:, ld["gamma"]:ld["t"]]
+        src_idx = np.arange(self.observer.source_dim)
+        rows_idx = src_idx[src["rows"]].reshape(N, -1)
+        self._state_index = np.r_[src_idx[src["leader"]][: n + sc.leader.s], rows_idx[:, :n].ravel(),
+                                  rows_idx[:, n:n + r].ravel(), src_idx[src["msg"]], src["leader"].start + ld["t"]]
+        self.z0[:, n:] = sc.leader.v0
+        sim.refresh_outputs(self.rows, self.leader_rows)
+
+    # ----- views of the state -------------------------------------------------------------------
+    @property
+    def steps(self) -> np.ndarray:
+        """Steps taken since reset (B,) int."""
+        return self._k.astype(np.int64)
+
+    @property
+    def time(self) -> np.ndarray:
+        """Time (B,) in seconds: k dt (to rounding)."""
+        return self._t.copy()
+
+    def tracking_error(self) -> np.ndarray:
+        """e_i = x_i - x_0, (B, N, n)."""
+        return self.x - self.x0[:, None, :]
+
+    def ftb_value(self) -> np.ndarray:
+        """V = e^T (I_N (x) R) e, (B,)."""
+        return self.scenario.ftb.quadratic(self.tracking_error()).sum(axis=1)
+
+    def gamma(self) -> np.ndarray:
+        """Gamma0(t)^T (B, m, q)."""
+        return self._gamma.reshape(self.B, self.m, -1)
+
+    def observe(self) -> np.ndarray:
+        """Local observations (B, N, obs_dim)."""
+        return self.observer.build(self.buffer)
+
+    def state(self) -> np.ndarray:
+        """Global state (B, state_dim) = [x_0, v, x_1..x_N, w_1..w_N, messages, t]."""
+        return self.buffer[:, self._state_index]
+
+    @property
+    def state_dim(self) -> int:
+        return self._state_index.size
+
+    # ----- reset and step -----------------------------------------------------------------------
+    def reset(self, rng: np.random.Generator, env_ids=None, initial: dict | None = None) -> None:
+        """Reset envs ``env_ids`` (default all): sample the initial distribution from ``rng``, then
+        overwrite with any explicit ``initial`` conditions (keys INITIAL_CONDITION_KEYS; shapes
+        (n,), (N, n), (N, r), or with a leading batch axis over env_ids)."""
+        ids = np.arange(self.B) if env_ids is None else np.atleast_1d(np.asarray(env_ids, dtype=np.int64))
+        b, sc, init = len(ids), self.scenario, self.scenario.init
+        x0 = rng.uniform(-init.leader_halfwidth, init.leader_halfwidth, (b, self.n))
+        x = rng.uniform(-init.follower_halfwidth, init.follower_halfwidth, (b, self.N, self.n))
+        w = np.asarray(init.w0) + rng.uniform(-init.w_spread, init.w_spread, (b, self.N, self.r))
+        if initial:
+            x0 = self._initial(initial, "leader_state", (self.n,), b, x0)
+            x = self._initial(initial, "follower_states", (self.N, self.n), b, x)
+            w = self._initial(initial, "disturbance_states", (self.N, self.r), b, w)
+        self.rows[ids] = 0.0
+        self.leader_rows[ids] = 0.0
+        self.messages[ids] = 0.0
+        self.x0[ids] = x0
+        self.z0[ids, self.n:] = sc.leader.v0
+        self.x[ids] = x
+        self.w[ids] = w
+        self.sim.refresh_outputs(self.rows, self.leader_rows)
+
+    @staticmethod
+    def _initial(initial: dict, key: str, shape: tuple, b: int, default: np.ndarray) -> np.ndarray:
+        if initial.get(key) is None:
+            return default
+        value = np.asarray(initial[key], dtype=np.float64)
+        if value.shape not in (shape, (b, *shape)):
+            raise ScenarioError(f"reset option {key!r} has shape {value.shape}, expected {shape} "
+                                f"or {(b, *shape)}")
+        if not np.all(np.isfinite(value)):
+            raise ScenarioError(f"reset option {key!r} contains NaN or inf")
+        return np.broadcast_to(value, (b, *shape))
+
+    def validate_actions(self, actions) -> np.ndarray:
+        """actions (B, N, act_dim) as an array; raises ActionError on shape, dtype or NaN/inf."""
+        a = np.asarray(actions)
+        if a.dtype.kind not in "fiu":
+            raise ActionError(f"actions must be real numbers, got dtype {a.dtype}")
+        if a.shape != (self.B, self.N, self.act_dim):
+            raise ActionError(f"actions have shape {a.shape}, expected (batch, agents, m + k) = "
+                              f"{(self.B, self.N, self.act_dim)}")
+        # Fast filter: a sum is finite whenever every entry is (it can also overflow, hence the exact test).
+        if not math.isfinite(np.add.reduce(a, axis=None)) and not np.isfinite(a).all():
+            bad = np.argwhere(~np.isfinite(a))[0]
+            raise ActionError(f"action of env {bad[0]}, agent {bad[1]} has a NaN or inf entry; "
+                              "every entry must be finite")
+        return a
+
+    def step(self, actions) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
+        """Advance every env one step. Returns obs (B,N,obs_dim), reward (B,N), terminated (B,),
+        truncated (B,), info {"error" (B,N,n), "ftb_value" (B,), "u" (B,N,m), "time" (B,)}.
+
+        The actions are validated before any state changes, so a rejected step leaves the engine as it was.
+        """
+        a = self.validate_actions(actions)
+        u = self.u_normalized
+        np.maximum(a[..., : self.m], -1.0, out=u)
+        np.minimum(u, 1.0, out=u)
+        self.messages[...] = a[..., self.m:]
+        self.sim.step(self.rows, self.leader_rows)
+        e = self.x - self._x0_bcast
+        cost = np.vecdot(e, e) if self._R is None else np.vecdot(e @ self._R, e)
+        V = cost.sum(axis=1)
+        reward = cost * self._reward_scale[0]
+        reward += np.vecdot(u, u) * self._reward_scale[1]
+        k = self._k
+        terminated = V >= self._c2
+        if self._check_T:
+            terminated &= k <= self.T_steps
+        truncated = k >= self._n_steps
+        if np.count_nonzero(terminated):
+            truncated &= ~terminated
+            reward[terminated] -= self.penalty
+        info = {"error": e, "ftb_value": V, "u": u * self._u_max, "time": self._t.copy()}
+        return self.observe(), reward, terminated, truncated, info

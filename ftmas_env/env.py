@@ -1,0 +1,203 @@
+"""PettingZoo ParallelEnv over one copy (batch = 1) of the batched engine."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
+from pettingzoo import ParallelEnv
+
+from ftmas_env.core import INITIAL_CONDITION_KEYS, BatchedFTMAS
+from ftmas_env.errors import ActionError
+from ftmas_env.registry import get_scenario
+from ftmas_env.render import Renderer
+
+
+def action_box(m: int, k: int, copies: int = 1) -> spaces.Box:
+    """Per-agent action space (tiled ``copies`` times): control in [-1, 1]^m, message unbounded (k)."""
+    high = np.tile(np.r_[np.ones(m), np.full(k, np.inf)], copies).astype(np.float32)
+    return spaces.Box(-high, high, dtype=np.float32)
+
+
+class FTMASParallelEnv(ParallelEnv):
+    """Distributed finite-time tracking of a leader by N disturbed linear followers.
+
+    ## Description
+    Follower i obeys x_i' = A x_i + B u_i + F w_i, y_i = C x_i, with a disturbance w_i' = Phi w_i;
+    the leader obeys x_0' = A x_0 + B u_0 with u_0 = Gamma0(t)^T theta0, theta0 unknown to the
+    followers (Xu et al., Symmetry 2025, 17, 2061, eqs. 1-3). Followers communicate on an undirected
+    graph (weights w_ij) and only pinned followers (g_i > 0) see the leader. The plant is integrated
+    exactly (zero-order hold, matrix exponential) at the scenario's dt. Agents are ``follower_0`` ...
+    ``follower_{N-1}``.
+
+    ## Action space
+    ``Box((m + k,), float32)`` per agent: the first m entries, in [-1, 1], are the normalized control,
+    u_i = u_max * clip(a, -1, 1) (this saturation is the only clipping anywhere; actions outside
+    [-1, 1] are saturated, not rejected); the last k = ``scenario.info.message_size`` entries are a
+    message delivered unchanged to every neighbour in its next observation. NaN/inf, a wrong shape or
+    dtype, a missing or unknown agent raise ``ActionError`` and leave the env unchanged.
+
+    ## Observation space
+    A flat ``Box`` of local information only; its named slices are
+    ``env.observation_layout.slices`` (see ``ftmas_env.observations`` for the layout): own state or
+    output, measured disturbance (if the scenario measures it), g_i, the leader's state or output
+    (zeros unless pinned), Gamma0(t), t, and per neighbour slot (padded to the max degree) a mask,
+    w_ij, y_j and the message m_j of the previous step.
+
+    ## Rewards
+    With e_i = x_i - x_0 and V = sum_i e_i^T R e_i (the FTB quadratic of ``scenario.ftb``):
+    r_i = -dt * (N e_i^T R e_i / c2 + effort_weight * ||u_i / u_max||^2), and additionally
+    -violation_penalty for each agent on the step that terminates the episode.
+
+    ## Starting state
+    x_0(0) and x_i(0) uniform in boxes, w_i(0) = w0 (+ uniform spread), v(0) = v0
+    (``scenario.init``); ``reset(options={...})`` sets them explicitly with the keys
+    ``leader_state`` (n,), ``follower_states`` (N, n), ``disturbance_states`` (N, r).
+
+    ## Episode end
+    Termination (every agent): V(t) >= c2 at a time t <= T, a violation of finite-time boundedness.
+    Truncation (every agent): t reaches the horizon ``scenario.horizon`` without a violation.
+
+    ## Infos (per agent)
+    ``tracking_error`` e_i (n,), ``control`` the applied u_i (m,), ``ftb_value`` V, ``ftb_ratio`` V/c2,
+    ``ftb_margin`` 1 - V/c2 (> 0 while inside the bound), ``time`` t (s). At reset also
+    ``ftb_admissible``: V(0) <= c1 and sum_i |w_i(0)|^2 <= delta.
+
+    ## Arguments
+    ``parallel_env(scenario="paper-v0", render_mode=None, **overrides)``: a registered id, a path to a
+    .json/.yaml scenario or a Scenario; overrides as in ``ftmas_env.get_scenario``.
+
+    ## Version history
+    v0: initial release.
+    """
+
+    metadata = {"name": "ftmas_v0", "render_modes": ["human", "rgb_array"], "render_fps": 10,
+                "is_parallelizable": True}
+
+    def __init__(self, scenario="paper-v0", render_mode: str | None = None, **overrides):
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, "
+                             f"got {render_mode!r}")
+        self.scenario = get_scenario(scenario, **overrides)
+        self.render_mode = render_mode
+        self.core = BatchedFTMAS(self.scenario, batch_size=1)
+        N = self.scenario.n_agents
+        self.possible_agents = [f"follower_{i}" for i in range(N)]
+        self.agents: list[str] = []
+        self._agent_keys = frozenset(self.possible_agents)
+        self.observation_layout = self.core.observer.layout
+        self._obs_space = self.observation_layout.space(self.scenario.horizon)
+        self._act_space = action_box(self.core.m, self.core.k)
+        self.observation_spaces = dict.fromkeys(self.possible_agents, self._obs_space)
+        self.action_spaces = dict.fromkeys(self.possible_agents, self._act_space)
+        self.state_space = spaces.Box(-np.inf, np.inf, (self.core.state_dim,), dtype=np.float64)
+        self._renderer = Renderer(self.scenario, render_mode) if render_mode else None
+        self.np_random, self._np_random_seed = seeding.np_random(None)
+
+    def observation_space(self, agent: str) -> spaces.Box:
+        return self.observation_spaces[agent]
+
+    def action_space(self, agent: str) -> spaces.Box:
+        return self.action_spaces[agent]
+
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        if seed is not None:
+            self.np_random, self._np_random_seed = seeding.np_random(seed)
+        options = dict(options or {})
+        unknown = set(options) - set(INITIAL_CONDITION_KEYS)
+        if unknown:
+            warnings.warn(f"reset options {sorted(unknown)} are not used; known keys: "
+                          f"{list(INITIAL_CONDITION_KEYS)}", stacklevel=2)
+        core = self.core
+        core.reset(self.np_random, initial=options)
+        self.agents = self.possible_agents[:]
+        obs = core.observe()[0]
+        V0 = float(core.ftb_value()[0])
+        ftb = self.scenario.ftb
+        admissible = bool(V0 <= ftb.c1 and float(np.sum(core.w**2)) <= ftb.delta)
+        e = core.tracking_error()[0]
+        u0 = np.zeros(core.m)
+        infos = self._infos(e, np.broadcast_to(u0, (core.N, core.m)), V0, 0.0)
+        for info in infos.values():
+            info["ftb_admissible"] = admissible
+        if self._renderer is not None:
+            self._renderer.reset()
+            self._renderer.record(0.0, np.linalg.norm(e, axis=1), V0 / ftb.c2)
+        return dict(zip(self.agents, obs)), infos
+
+    def _infos(self, e: np.ndarray, u: np.ndarray, V: float, t: float) -> dict:
+        ratio = V / self.scenario.ftb.c2
+        margin = 1.0 - ratio
+        return {agent: {"tracking_error": ei, "control": ui, "ftb_value": V, "ftb_ratio": ratio,
+                        "ftb_margin": margin, "time": t}
+                for agent, ei, ui in zip(self.agents, e, u)}
+
+    def _stack(self, actions: dict) -> np.ndarray:
+        if not self.agents:
+            raise ActionError("the episode is over (or reset() was never called): call reset() "
+                              "before step()")
+        if not isinstance(actions, dict):
+            raise ActionError(f"actions must be a dict {{agent: array}}, got {type(actions).__name__}")
+        if actions.keys() != self._agent_keys:
+            missing = sorted(self._agent_keys - set(actions), key=self.possible_agents.index)
+            unknown = sorted(set(actions) - self._agent_keys, key=str)
+            raise ActionError(f"actions must hold exactly the live agents; missing {missing}, "
+                              f"unknown {unknown}")
+        try:
+            a = np.array([actions[agent] for agent in self.possible_agents])
+        except ValueError:
+            a = np.empty(0, dtype=object)
+        if a.ndim != 2 or a.shape[1] != self.core.act_dim or a.dtype == object:
+            for agent in self.possible_agents:
+                shape = np.shape(actions[agent])
+                if shape != (self.core.act_dim,):
+                    raise ActionError(f"action of {agent} has shape {shape}, expected "
+                                      f"({self.core.act_dim},) = m + message_size")
+        return a[None]
+
+    def step(self, actions: dict):
+        a = self._stack(actions)
+        try:
+            obs, reward, terminated, truncated, info = self.core.step(a)
+        except ActionError as exc:
+            raise ActionError(str(exc).replace("env 0, agent ", "follower_")) from None
+        V, t = info["ftb_value"].item(), info["time"].item()
+        e = info["error"][0]
+        agents = self.agents
+        infos = self._infos(e, info["u"][0], V, t)
+        term, trunc = bool(terminated[0]), bool(truncated[0])
+        out = (dict(zip(agents, obs[0])), dict(zip(agents, reward[0].tolist())),
+               dict.fromkeys(agents, term), dict.fromkeys(agents, trunc), infos)
+        if self._renderer is not None:
+            self._renderer.record(t, np.linalg.norm(e, axis=1), V / self.scenario.ftb.c2)
+        if term or trunc:
+            self.agents = []
+        return out
+
+    def state(self) -> np.ndarray:
+        return self.core.state()[0]
+
+    def render(self):
+        if self._renderer is None:
+            warnings.warn("render() called with render_mode=None; pass render_mode='rgb_array' or "
+                          "'human' to parallel_env()", stacklevel=2)
+            return None
+        return self._renderer.render()
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+
+
+def parallel_env(scenario="paper-v0", render_mode: str | None = None, **overrides) -> FTMASParallelEnv:
+    """The PettingZoo ParallelEnv of a scenario (see ``FTMASParallelEnv``)."""
+    return FTMASParallelEnv(scenario, render_mode=render_mode, **overrides)
+
+
+def env(scenario="paper-v0", render_mode: str | None = None, **overrides):
+    """The same task as a PettingZoo AEC env (agents act in turn, the step happens after the last)."""
+    from pettingzoo.utils.conversions import parallel_to_aec
+
+    return parallel_to_aec(parallel_env(scenario, render_mode=render_mode, **overrides))

@@ -1,0 +1,301 @@
+"""Communication topology: weighted undirected graph among followers plus leader pinning (Assumption 2).
+
+W = [w_ij] (N, N) symmetric, non-negative, zero diagonal; D = diag(g_i), g_i > 0 iff follower i sees the
+leader; L = diag(W 1) - W; H = L + D (symmetric, positive definite iff every connected component of
+the follower graph contains a pinned follower). Stored sparse (CSR), so N = 10,000 is practical.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+from scipy.sparse.linalg import eigsh
+
+from ftmas_env.errors import TopologyError
+
+_DENSE_EIG_LIMIT = 2000
+
+
+@dataclass(frozen=True, eq=False)
+class Topology:
+    """Follower graph ``adjacency`` (N, N) sparse, leader pinning weights ``pinning`` (N,).
+
+    ``positions`` (N, 2), optional, is a layout used only for rendering.
+    """
+
+    adjacency: sp.csr_array
+    pinning: np.ndarray
+    positions: np.ndarray | None = None
+
+    def __post_init__(self):
+        W = _as_sparse(self.adjacency)
+        N = W.shape[0]
+        if W.shape != (N, N):
+            raise TopologyError(f"adjacency must be square, got shape {W.shape}")
+        if N == 0:
+            raise TopologyError("the graph has no follower; give at least one")
+        if not np.all(np.isfinite(W.data)):
+            raise TopologyError("adjacency contains NaN or inf")
+        if np.any(W.data < 0):
+            raise TopologyError("adjacency has negative weights; Assumption 2 needs w_ij >= 0")
+        if np.any(W.diagonal() != 0):
+            raise TopologyError("adjacency has self-loops (non-zero diagonal); set w_ii = 0")
+        if W.nnz and abs(W - W.T).max() > 1e-12 * max(1.0, abs(W).max()):
+            raise TopologyError("adjacency is not symmetric: the graph must be undirected "
+                                "(Assumption 2); use (W + W.T) / 2 or add the reverse edges")
+        g = np.array(self.pinning, dtype=np.float64).reshape(-1)
+        if g.shape != (N,):
+            raise TopologyError(f"pinning has {g.size} entries for {N} followers; give one g_i per follower")
+        if not np.all(np.isfinite(g)) or np.any(g < 0):
+            raise TopologyError("pinning weights g_i must be finite and >= 0")
+        W.eliminate_zeros()
+        n_comp, labels = connected_components(W, directed=False)
+        pinned_comps = np.unique(labels[g > 0])
+        if pinned_comps.size < n_comp:
+            orphan = np.setdiff1d(np.arange(n_comp), pinned_comps)[0]
+            members = np.flatnonzero(labels == orphan)
+            raise TopologyError(
+                f"followers {members[:10].tolist()}{'...' if members.size > 10 else ''} cannot be reached "
+                "from the leader (Assumption 2): pin one of them (g_i > 0) or connect them to a pinned follower")
+        g.setflags(write=False)
+        object.__setattr__(self, "adjacency", W)
+        object.__setattr__(self, "pinning", g)
+        if self.positions is not None:
+            pos = np.array(self.positions, dtype=np.float64)
+            if pos.shape != (N, 2):
+                raise TopologyError(f"positions must have shape ({N}, 2), got {pos.shape}")
+            object.__setattr__(self, "positions", pos)
+
+    @property
+    def n_agents(self) -> int:
+        return self.adjacency.shape[0]
+
+    @cached_property
+    def degree(self) -> np.ndarray:
+        """Number of neighbours of each follower, (N,) int."""
+        return np.diff(self.adjacency.indptr)
+
+    @property
+    def max_degree(self) -> int:
+        return int(self.degree.max()) if self.n_agents else 0
+
+    @cached_property
+    def laplacian(self) -> sp.csr_array:
+        """L = diag(W 1) - W, sparse (N, N)."""
+        W = self.adjacency
+        return sp.csr_array(sp.diags_array(np.asarray(W.sum(axis=1)).ravel()) - W)
+
+    @cached_property
+    def H(self) -> sp.csr_array:
+        """H = L + D, sparse (N, N)."""
+        return sp.csr_array(self.laplacian + sp.diags_array(self.pinning))
+
+    @cached_property
+    def neighbors(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Padded neighbour lists: index (N, D) int, weight (N, D), mask (N, D) bool; D = max degree.
+
+        Padding slots point at the follower itself with weight 0 and mask False.
+        """
+        N, D = self.n_agents, self.max_degree
+        W = self.adjacency
+        slot = np.arange(W.nnz) - np.repeat(W.indptr[:-1], self.degree)
+        rows = np.repeat(np.arange(N), self.degree)
+        index = np.repeat(np.arange(N)[:, None], D, axis=1)
+        weight = np.zeros((N, D))
+        mask = np.zeros((N, D), dtype=bool)
+        index[rows, slot] = W.indices
+        weight[rows, slot] = W.data
+        mask[rows, slot] = True
+        for arr in (index, weight, mask):
+            arr.setflags(write=False)
+        return index, weight, mask
+
+    def eigenvalues_H(self) -> tuple[float, float]:
+        """(lambda_min(H), lambda_max(H)); dense for N <= 2000, Lanczos beyond."""
+        H = self.H
+        if self.n_agents <= _DENSE_EIG_LIMIT:
+            eig = np.linalg.eigvalsh(H.toarray())
+            return float(eig[0]), float(eig[-1])
+        lo = eigsh(H, k=1, sigma=0, which="LM", return_eigenvectors=False)[0]
+        hi = eigsh(H, k=1, which="LA", return_eigenvectors=False)[0]
+        return float(lo), float(hi)
+
+    def to_dict(self) -> dict:
+        W = self.adjacency.tocoo()
+        out = {"n_agents": self.n_agents,
+               "edges": [[int(i), int(j), float(w)] for i, j, w in zip(W.row, W.col, W.data) if i < j],
+               "pinning": self.pinning.tolist()}
+        if self.positions is not None:
+            out["positions"] = self.positions.tolist()
+        return out
+
+
+def _as_sparse(adjacency) -> sp.csr_array:
+    if sp.issparse(adjacency):
+        return sp.csr_array(adjacency, dtype=np.float64, copy=True)
+    try:
+        arr = np.array(adjacency, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise TopologyError(f"adjacency must be a numeric (N, N) array or sparse matrix: {exc}") from exc
+    if arr.ndim != 2:
+        raise TopologyError(f"adjacency must be 2-D (N, N), got shape {arr.shape}")
+    return sp.csr_array(arr)
+
+
+def pinning_vector(n_agents: int, pinned, weight: float = 1.0) -> np.ndarray:
+    """g (N,) from ``pinned``: "all", an iterable of follower indices, or a length-N weight array."""
+    if isinstance(pinned, str):
+        if pinned != "all":
+            raise TopologyError(f"pinned must be 'all', indices or weights, got {pinned!r}")
+        return np.full(n_agents, weight)
+    arr = np.asarray(pinned)
+    if arr.dtype.kind == "f" and arr.shape == (n_agents,):
+        return arr.astype(np.float64)
+    idx = arr.astype(int).reshape(-1)
+    if idx.size and (idx.min() < 0 or idx.max() >= n_agents):
+        raise TopologyError(f"pinned indices {idx.tolist()} out of range for {n_agents} followers")
+    g = np.zeros(n_agents)
+    g[idx] = weight
+    return g
+
+
+def edge_adjacency(n_agents: int, edges, weight: float = 1.0) -> sp.csr_array:
+    """Symmetric sparse W (N, N) from an undirected edge list [(i, j) or (i, j, w_ij)]."""
+    if n_agents < 1:
+        raise TopologyError(f"n_agents must be >= 1, got {n_agents}")
+    rows, cols, data = [], [], []
+    for e in edges:
+        i, j = int(e[0]), int(e[1])
+        w = float(e[2]) if len(e) > 2 else weight
+        rows += [i, j]
+        cols += [j, i]
+        data += [w, w]
+    if rows and (min(rows) < 0 or max(rows) >= n_agents):
+        raise TopologyError(f"edge index out of range for {n_agents} followers")
+    W = sp.coo_array((data, (rows, cols)), shape=(n_agents, n_agents)).tocsr()
+    W.sum_duplicates()
+    return W
+
+
+def from_edges(n_agents: int, edges, pinned=(0,), weight: float = 1.0, positions=None) -> Topology:
+    """Topology from an undirected edge list [(i, j) or (i, j, w_ij)]; ``pinned`` as in pinning_vector."""
+    return Topology(edge_adjacency(n_agents, edges, weight), pinning_vector(n_agents, pinned), positions)
+
+
+def _circle(n: int) -> np.ndarray:
+    ang = 2 * np.pi * np.arange(n) / max(n, 1)
+    return np.stack([np.cos(ang), np.sin(ang)], axis=1)
+
+
+def cycle(n_agents: int, pinned=(0,), weight: float = 1.0) -> Topology:
+    """Ring 0-1-...-(N-1)-0."""
+    if n_agents < 3:
+        raise TopologyError(f"a cycle needs at least 3 followers, got {n_agents}")
+    edges = [(i, (i + 1) % n_agents) for i in range(n_agents)]
+    return from_edges(n_agents, edges, pinned, weight, _circle(n_agents))
+
+
+def path(n_agents: int, pinned=(0,), weight: float = 1.0) -> Topology:
+    """Line 0-1-...-(N-1)."""
+    pos = np.stack([np.arange(n_agents, dtype=float), np.zeros(n_agents)], axis=1)
+    return from_edges(n_agents, [(i, i + 1) for i in range(n_agents - 1)], pinned, weight, pos)
+
+
+def star(n_agents: int, pinned=(0,), weight: float = 1.0) -> Topology:
+    """Hub 0 connected to every other follower."""
+    pos = np.vstack([[0.0, 0.0], _circle(n_agents - 1)]) if n_agents > 1 else np.zeros((1, 2))
+    return from_edges(n_agents, [(0, j) for j in range(1, n_agents)], pinned, weight, pos)
+
+
+def complete(n_agents: int, pinned=(0,), weight: float = 1.0) -> Topology:
+    """Every pair of followers connected."""
+    edges = [(i, j) for i in range(n_agents) for j in range(i + 1, n_agents)]
+    return from_edges(n_agents, edges, pinned, weight, _circle(n_agents))
+
+
+def grid(rows: int, cols: int, pinned=(0,), weight: float = 1.0) -> Topology:
+    """rows x cols lattice, 4-neighbourhood; follower index = r * cols + c."""
+    idx = np.arange(rows * cols).reshape(rows, cols)
+    edges = np.concatenate([np.stack([idx[:, :-1].ravel(), idx[:, 1:].ravel()], 1),
+                            np.stack([idx[:-1, :].ravel(), idx[1:, :].ravel()], 1)])
+    pos = np.stack([idx % cols, idx // cols], axis=-1).reshape(-1, 2).astype(float)
+    return _from_edge_array(rows * cols, edges, pinned, weight, pos)
+
+
+def _from_edge_array(n_agents, edges: np.ndarray, pinned, weight, positions) -> Topology:
+    """Vectorized edge-list constructor for large graphs (edges (E, 2) int, unit weight)."""
+    i, j = edges[:, 0], edges[:, 1]
+    data = np.full(2 * len(edges), float(weight))
+    W = sp.coo_array((data, (np.concatenate([i, j]), np.concatenate([j, i]))),
+                     shape=(n_agents, n_agents)).tocsr()
+    W.data[:] = weight  # duplicate edges keep weight w, not a multiple of it
+    return Topology(W, pinning_vector(n_agents, pinned), positions)
+
+
+def knn_geometric(n_agents: int, k: int = 4, seed: int = 0, pinned=(0,), weight: float = 1.0) -> Topology:
+    """Random points in the unit square, each joined to its k nearest (symmetrized), then bridged.
+
+    Components left disconnected are joined by their closest pair of points, so the graph is
+    connected for any seed.
+    """
+    from scipy.spatial import cKDTree
+
+    if not 1 <= k < n_agents:
+        raise TopologyError(f"k must be in [1, n_agents), got k={k}, n_agents={n_agents}")
+    pos = np.random.default_rng(seed).random((n_agents, 2))
+    _, nbr = cKDTree(pos).query(pos, k=k + 1)
+    edges = np.stack([np.repeat(np.arange(n_agents), k), nbr[:, 1:].ravel()], axis=1)
+    edges = _bridge_components(n_agents, edges, pos)
+    return _from_edge_array(n_agents, edges, pinned, weight, pos)
+
+
+def _bridge_components(n_agents: int, edges: np.ndarray, pos: np.ndarray) -> np.ndarray:
+    from scipy.spatial import cKDTree
+
+    while True:
+        W = sp.coo_array((np.ones(len(edges)), (edges[:, 0], edges[:, 1])), shape=(n_agents,) * 2)
+        n_comp, labels = connected_components(W, directed=False)
+        if n_comp == 1:
+            return edges
+        inside, outside = np.flatnonzero(labels == 0), np.flatnonzero(labels != 0)
+        dist, nearest = cKDTree(pos[outside]).query(pos[inside])
+        a = int(np.argmin(dist))
+        edges = np.vstack([edges, [[inside[a], outside[nearest[a]]]]])
+
+
+def erdos_renyi_connected(n_agents: int, p: float, seed: int = 0, pinned=(0,), weight: float = 1.0,
+                          max_tries: int = 1000) -> Topology:
+    """G(N, p) redrawn (same seed stream) until connected; fails clearly if p is too small."""
+    if not 0 < p <= 1:
+        raise TopologyError(f"edge probability p must be in (0, 1], got {p}")
+    rng = np.random.default_rng(seed)
+    iu = np.triu_indices(n_agents, 1)
+    for _ in range(max_tries):
+        keep = rng.random(iu[0].size) < p
+        edges = np.stack([iu[0][keep], iu[1][keep]], axis=1)
+        W = sp.coo_array((np.ones(len(edges)), (edges[:, 0], edges[:, 1])), shape=(n_agents,) * 2)
+        if connected_components(W, directed=False)[0] == 1:
+            return _from_edge_array(n_agents, edges, pinned, weight, _circle(n_agents))
+    raise TopologyError(f"no connected G({n_agents}, {p}) in {max_tries} draws: raise p above "
+                        f"about log(N)/N = {np.log(n_agents) / n_agents:.3g}")
+
+
+def from_adjacency(adjacency, pinning, positions=None) -> Topology:
+    """Topology from a dense or sparse (N, N) adjacency and pinning weights (N,) or indices."""
+    W = _as_sparse(adjacency)
+    return Topology(W, pinning_vector(W.shape[0], pinning), positions)
+
+
+def from_networkx(graph, pinned=(0,), weight: str = "weight") -> Topology:
+    """Topology from an undirected networkx graph; nodes are ordered as ``list(graph.nodes)``."""
+    import networkx as nx
+
+    if graph.is_directed():
+        raise TopologyError("the networkx graph is directed; Assumption 2 needs an undirected graph "
+                            "(use graph.to_undirected())")
+    W = nx.to_scipy_sparse_array(graph, weight=weight, format="csr")
+    return Topology(W, pinning_vector(W.shape[0], pinned))

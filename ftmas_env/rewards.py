@@ -1,0 +1,72 @@
+"""Finite-time boundedness spec (Definition 2), the per-agent reward and the FTB termination.
+
+With e_i = x_i - x_0 and the stacked quadratic V(t) = e^T (I_N (x) R) e = sum_i e_i^T R e_i:
+
+    FTB w.r.t. (c1, c2, T, R, delta):  V(0) <= c1 and sum_i w_i(0)^T w_i(0) <= delta
+                                       ==>  V(t) < c2  for all t in [0, T].
+
+Reward of follower i for a step of length dt (units: seconds of normalized cost):
+
+    r_i = -dt * ( N e_i^T R e_i / c2  +  effort_weight * ||u_i / u_max||^2 )
+
+(N e_i^T R e_i / c2 = 1 when every agent uses exactly its share of the bound). The episode terminates
+when V reaches c2 at a time t <= T; each agent then also receives ``-violation_penalty``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ftmas_env.errors import ScenarioError
+
+
+@dataclass(frozen=True, eq=False)
+class FTBSpec:
+    """FTB bounds: c1 < c2 (on e^T (I (x) R) e), horizon T (s), weight R (n, n) > 0, delta (on w^T w)."""
+
+    c1: float
+    c2: float
+    T: float
+    R: np.ndarray
+    delta: float
+
+    def __post_init__(self):
+        R = np.array(self.R, dtype=np.float64)
+        if R.ndim != 2 or R.shape[0] != R.shape[1]:
+            raise ScenarioError(f"FTB weight R must be square (n, n), got shape {R.shape}")
+        if not np.allclose(R, R.T) or np.linalg.eigvalsh((R + R.T) / 2)[0] <= 0:
+            raise ScenarioError("FTB weight R must be symmetric positive definite")
+        if not (0 < self.c1 < self.c2) or not np.isfinite(self.c2):
+            raise ScenarioError(f"FTB bounds need 0 < c1 < c2 < inf, got c1={self.c1}, c2={self.c2}")
+        if not self.T > 0 or self.delta < 0:
+            raise ScenarioError(f"FTB needs T > 0 and delta >= 0, got T={self.T}, delta={self.delta}")
+        R.setflags(write=False)
+        object.__setattr__(self, "R", R)
+        for name in ("c1", "c2", "T", "delta"):
+            object.__setattr__(self, name, float(getattr(self, name)))
+
+    def quadratic(self, e: np.ndarray) -> np.ndarray:
+        """e_i^T R e_i for e (..., n) -> (...)."""
+        return np.einsum("...i,ij,...j->...", e, self.R, e)
+
+    def to_dict(self) -> dict:
+        return {"c1": self.c1, "c2": self.c2, "T": self.T, "R": self.R.tolist(), "delta": self.delta}
+
+
+@dataclass(frozen=True)
+class RewardWeights:
+    """effort_weight rho on ||u/u_max||^2; violation_penalty paid by each agent on FTB termination.
+
+    ``violation_penalty=None`` means horizon * (1 + rho): at least the cost an agent could still
+    incur by staying at the bound until the horizon, so ending the episode early never pays.
+    """
+
+    effort_weight: float = 0.01
+    violation_penalty: float | None = None
+
+    def penalty(self, horizon: float) -> float:
+        if self.violation_penalty is not None:
+            return float(self.violation_penalty)
+        return horizon * (1.0 + self.effort_weight)

@@ -1,0 +1,202 @@
+"""``Scenario``: everything one episode needs, frozen, validated, and serializable to/from JSON/YAML."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ftmas_env import graphs
+from ftmas_env.errors import ScenarioError
+from ftmas_env.rewards import FTBSpec, RewardWeights
+from ftmas_env.systems import AgentModel, Leader
+
+
+@dataclass(frozen=True)
+class InformationModel:
+    """What a follower may observe (DESIGN.md, information model).
+
+    own: "state" (x_i, what the paper's controller needs) or "output" (y_i = C x_i).
+    leader: "state" (x_0) or "output" (y_0), seen only by pinned followers (g_i > 0).
+    measure_disturbance: whether w_i (the "known waveform") is part of the observation.
+    message_size: k, the length of the message each follower sends its neighbours (0 = none).
+    """
+
+    own: str = "state"
+    leader: str = "state"
+    measure_disturbance: bool = True
+    message_size: int = 0
+
+    def __post_init__(self):
+        for name in ("own", "leader"):
+            if getattr(self, name) not in ("state", "output"):
+                raise ScenarioError(f"information model {name!r} must be 'state' or 'output', "
+                                    f"got {getattr(self, name)!r}")
+        if int(self.message_size) != self.message_size or self.message_size < 0:
+            raise ScenarioError(f"message_size must be an integer >= 0, got {self.message_size!r}")
+
+
+@dataclass(frozen=True)
+class InitialDistribution:
+    """x_0(0) ~ U(-leader_halfwidth, +)^n, x_i(0) ~ U(-follower_halfwidth, +)^n independently,
+    w_i(0) = w0 + U(-w_spread, +)^r. Leader exosystem v(0) = Leader.v0 (a known signal)."""
+
+    leader_halfwidth: float = 1.0
+    follower_halfwidth: float = 1.0
+    w0: tuple[float, ...] = ()
+    w_spread: float = 0.0
+
+    def __post_init__(self):
+        object.__setattr__(self, "w0", tuple(float(x) for x in self.w0))
+        for name in ("leader_halfwidth", "follower_halfwidth", "w_spread"):
+            if not getattr(self, name) >= 0:
+                raise ScenarioError(f"initial distribution {name} must be >= 0")
+
+    def max_error_quadratic(self, R: np.ndarray) -> float:
+        """sup of e_i^T R e_i over the box e_i in [-(a0 + a), a0 + a]^n (vertex enumeration, n <= 12)."""
+        n = R.shape[0]
+        half = self.leader_halfwidth + self.follower_halfwidth
+        if n > 12:
+            return float(np.linalg.eigvalsh(R)[-1] * n * half**2)
+        signs = np.array(np.meshgrid(*[[-1.0, 1.0]] * n)).reshape(n, -1).T * half
+        return float(np.max(np.einsum("ki,ij,kj->k", signs, R, signs)))
+
+
+@dataclass(frozen=True, eq=False)
+class Scenario:
+    """A complete, frozen task definition.
+
+    dt: control period (s); horizon: episode length (s); u_max: input bound (each u_i entry is
+    saturated to [-u_max, u_max]); ftb: the FTB spec, whose c1 must cover the initial distribution.
+    """
+
+    id: str
+    agent: AgentModel
+    leader: Leader
+    topology: graphs.Topology
+    ftb: FTBSpec
+    dt: float
+    horizon: float
+    u_max: float
+    info: InformationModel = field(default_factory=InformationModel)
+    init: InitialDistribution = field(default_factory=InitialDistribution)
+    reward: RewardWeights = field(default_factory=RewardWeights)
+    description: str = ""
+
+    def __post_init__(self):
+        a, ldr = self.agent, self.leader
+        if ldr.m != a.m:
+            raise ScenarioError(f"leader input has m = {ldr.m} but the agents have m = {a.m}")
+        if self.ftb.R.shape != (a.n, a.n):
+            raise ScenarioError(f"FTB weight R has shape {self.ftb.R.shape}, expected ({a.n}, {a.n})")
+        for name in ("dt", "horizon", "u_max"):
+            value = float(getattr(self, name))
+            if not (np.isfinite(value) and value > 0):
+                raise ScenarioError(f"{name} must be positive and finite, got {getattr(self, name)!r}")
+            object.__setattr__(self, name, value)
+        if self.horizon < self.dt:
+            raise ScenarioError(f"horizon {self.horizon} s is shorter than one step dt = {self.dt} s")
+        if len(self.init.w0) != a.r:
+            raise ScenarioError(f"initial disturbance w0 has {len(self.init.w0)} entries, expected r = {a.r}")
+        if self.n_steps != round(self.horizon / self.dt, 6):
+            raise ScenarioError(f"horizon {self.horizon} s is not a whole number of steps of dt = {self.dt} s")
+        sup_v0 = self.n_agents * self.init.max_error_quadratic(self.ftb.R)
+        if self.ftb.c1 < sup_v0 * (1 - 1e-9):
+            raise ScenarioError(f"FTB c1 = {self.ftb.c1} does not cover the initial distribution "
+                                f"(sup e(0)^T (I (x) R) e(0) = {sup_v0:.4g}): raise c1 or shrink the box")
+        w_sup = np.sum((np.abs(self.init.w0) + self.init.w_spread) ** 2) * self.n_agents
+        if self.ftb.delta < w_sup * (1 - 1e-9):
+            raise ScenarioError(f"FTB delta = {self.ftb.delta} is below sum_i |w_i(0)|^2 <= {w_sup:.4g} "
+                                "of the initial distribution: raise delta")
+
+    @property
+    def n_agents(self) -> int:
+        return self.topology.n_agents
+
+    @property
+    def n_steps(self) -> int:
+        return int(round(self.horizon / self.dt))
+
+    @property
+    def action_dim(self) -> int:
+        return self.agent.m + self.info.message_size
+
+    def replace(self, **changes) -> Scenario:
+        """A copy with top-level fields (dt, horizon, u_max, ftb, info, ...) or their sub-fields replaced.
+
+        Sub-fields are accepted by name too: ``message_size``, ``c2``, ``effort_weight``, ...
+        """
+        sub = {"info": InformationModel, "init": InitialDistribution, "reward": RewardWeights, "ftb": FTBSpec}
+        top = {f.name for f in dataclasses.fields(self)}
+        direct = {k: v for k, v in changes.items() if k in top}
+        nested: dict[str, dict] = {}
+        for key, value in changes.items():
+            if key in top:
+                continue
+            owner = next((name for name, cls in sub.items()
+                          if key in {f.name for f in dataclasses.fields(cls)}), None)
+            if owner is None:
+                valid = sorted(top | {f.name for cls in sub.values() for f in dataclasses.fields(cls)})
+                raise ScenarioError(f"unknown scenario override {key!r}; valid names: {', '.join(valid)}")
+            nested.setdefault(owner, {})[key] = value
+        for owner, values in nested.items():
+            direct[owner] = dataclasses.replace(direct.get(owner, getattr(self, owner)), **values)
+        return dataclasses.replace(self, **direct)
+
+    def to_dict(self) -> dict:
+        """JSON-ready description; ``scenario_from_dict(s.to_dict())`` rebuilds an equal scenario."""
+        return {
+            "id": self.id, "description": self.description,
+            "agent": self.agent.to_dict(), "leader": self.leader.to_dict(),
+            "topology": self.topology.to_dict(), "ftb": self.ftb.to_dict(),
+            "dt": self.dt, "horizon": self.horizon, "u_max": self.u_max,
+            "info": dataclasses.asdict(self.info), "init": dataclasses.asdict(self.init),
+            "reward": dataclasses.asdict(self.reward),
+        }
+
+
+def scenario_from_dict(d: dict) -> Scenario:
+    """Build a Scenario from a dict with the keys of ``Scenario.to_dict`` (see README for an example).
+
+    ``topology`` is ``{"n_agents", "edges": [[i, j, w], ...], "pinning": [...]}`` or
+    ``{"adjacency": [[...]], "pinning": [...]}``; ``pinning`` holds the N weights g_i.
+    """
+    required = ("agent", "leader", "topology", "ftb", "dt", "horizon", "u_max")
+    missing = [k for k in required if k not in d]
+    if missing:
+        raise ScenarioError(f"scenario definition lacks {missing}; required keys: {list(required)}")
+    top = d["topology"]
+    if "adjacency" in top:
+        W = top["adjacency"]
+    else:
+        W = graphs.edge_adjacency(top["n_agents"], top["edges"])
+    topology = graphs.Topology(W, top["pinning"], top.get("positions"))
+    return Scenario(
+        id=d.get("id", "custom-v0"), description=d.get("description", ""),
+        agent=AgentModel(**d["agent"]), leader=Leader(**d["leader"]), topology=topology,
+        ftb=FTBSpec(**d["ftb"]), dt=d["dt"], horizon=d["horizon"], u_max=d["u_max"],
+        info=InformationModel(**d.get("info", {})), init=InitialDistribution(**d.get("init", {})),
+        reward=RewardWeights(**d.get("reward", {})),
+    )
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read a scenario from a .json or .yaml/.yml file (schema of ``scenario_from_dict``)."""
+    path = Path(path)
+    if not path.is_file():
+        raise ScenarioError(f"scenario file {path} does not exist")
+    text = path.read_text()
+    if path.suffix in (".yaml", ".yml"):
+        import yaml
+
+        data = yaml.safe_load(text)
+    elif path.suffix == ".json":
+        data = json.loads(text)
+    else:
+        raise ScenarioError(f"scenario file {path} must end in .json, .yaml or .yml")
+    if not isinstance(data, dict):
+        raise ScenarioError(f"scenario file {path} must hold a mapping at top level")
+    return scenario_from_dict(data)

@@ -1,0 +1,65 @@
+"""High-order family: chains of integrators (UAV-like position/velocity/acceleration/jerk agents).
+
+x_i = [position, velocity, acceleration(, jerk)] of order n, u_i the highest derivative:
+A = shift matrix (all eigenvalues 0, a Jordan block: open-loop unstable), B = e_n, C = e_1^T (position),
+F = 0.5 e_n (a matched gust, w_i = [sin(0.5 t + phi_i), cos(0.5 t + phi_i)]), leader input
+u_0 = theta0 . [sin t, cos t], theta0 = [0.5, 0.5]. Doing nothing lets the tracking error grow
+polynomially, so the zero policy violates the FTB bound well within T.
+
+Registered ids:
+  chain3-v0   third order, 6 followers on a path, follower 0 pinned.
+  chain4-v0   fourth order, 8 followers on a cycle, followers 0 and 4 pinned.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ftmas_env import graphs
+from ftmas_env.registry import register_scenario
+from ftmas_env.rewards import FTBSpec
+from ftmas_env.scenario import InformationModel, InitialDistribution, Scenario
+from ftmas_env.systems import AgentModel, Leader
+
+
+def chain_agent(order: int, gust: float = 0.5, gust_frequency: float = 0.5) -> AgentModel:
+    """Integrator chain of the given order (n = order, m = 1, p = 1, r = 2)."""
+    if order < 1:
+        raise ValueError(f"order must be >= 1, got {order}")
+    A = np.eye(order, k=1)
+    B = np.eye(order)[:, -1:]
+    F = np.zeros((order, 2))
+    F[-1, 0] = gust
+    Phi = [[0.0, gust_frequency], [-gust_frequency, 0.0]]
+    return AgentModel(A=A, B=B, C=np.eye(order)[:1], F=F, Phi=Phi)
+
+
+def chain_scenario(scenario_id: str, order: int, topology: graphs.Topology, *, dt: float = 0.01,
+                   horizon: float = 20.0, c2_factor: float = 20.0, halfwidth: float = 0.5,
+                   description: str = "") -> Scenario:
+    """A chain-of-integrators scenario on any topology; c2 = c2_factor * c1."""
+    agent = chain_agent(order)
+    init = InitialDistribution(leader_halfwidth=halfwidth, follower_halfwidth=halfwidth,
+                               w0=(0.0, 1.0), w_spread=0.0)
+    N = topology.n_agents
+    c1 = N * init.max_error_quadratic(np.eye(order))
+    return Scenario(
+        id=scenario_id, description=description or __doc__.splitlines()[0],
+        agent=agent, leader=Leader.sinusoid([0.5, 0.5]), topology=topology,
+        ftb=FTBSpec(c1=c1, c2=c2_factor * c1, T=horizon, R=np.eye(order), delta=float(N)),
+        dt=dt, horizon=horizon, u_max=20.0,
+        info=InformationModel(own="state", leader="state", measure_disturbance=True, message_size=order),
+        init=init,
+    )
+
+
+@register_scenario("chain3-v0")
+def chain3_v0() -> Scenario:
+    """Third-order integrator chains, 6 followers on a path, only follower 0 sees the leader."""
+    return chain_scenario("chain3-v0", 3, graphs.path(6, pinned=(0,)), description=chain3_v0.__doc__)
+
+
+@register_scenario("chain4-v0")
+def chain4_v0() -> Scenario:
+    """Fourth-order integrator chains, 8 followers on a cycle, followers 0 and 4 see the leader."""
+    return chain_scenario("chain4-v0", 4, graphs.cycle(8, pinned=(0, 4)), description=chain4_v0.__doc__)
