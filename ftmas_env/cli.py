@@ -24,6 +24,59 @@ def _show(args) -> int:
     return 0
 
 
+def _matrix(name: str, M) -> str:
+    import numpy as np
+
+    rows = np.atleast_2d(np.asarray(M, dtype=float))
+    body = "\n".join("    [" + ", ".join(f"{v: .4f}" for v in row) + "]" for row in rows)
+    return f"  {name} =\n{body}"
+
+
+def _design(args) -> int:
+    from ftmas_env import get_scenario
+    from ftmas_env.design import design_for, printed_gain_report
+    from ftmas_env.errors import DesignInfeasibleError
+
+    sc = get_scenario(args.scenario)
+    try:
+        d = design_for(sc, d1=args.d1, eta=args.eta, theta_error_bound=args.theta_error_bound)
+    except DesignInfeasibleError as exc:
+        print(f"design of {sc.id} failed: {exc}", file=sys.stderr)
+        return 1
+    if args.json:
+        print(d.to_json())
+        return 0
+    o, s = d.observer, d.sliding
+    print(f"# Design of {sc.id} (verified by eigenvalues; solver {o.solver})")
+    print(f"\nObserver, Theorem 1: LMI (12) with kappa = {o.kappa:g}: lambda_max = {o.lmi_max_eig:.3e} (< 0), "
+          f"cond(P1) = {o.condition_number:.3g}")
+    print(_matrix("P1", o.P1))
+    print(_matrix("G = 1/2 P1^-1 C^T", o.G))
+    print(f"\nSliding mode, Theorem 2 at alpha = {s.alpha:.4g} (solver {s.solver}); mu (T - T1) = {s.mu_term:.4g}")
+    for name, value in s.lmi_max_eig.items():
+        print(f"  {name:22s} {value: .3e}")
+    print(f"  mu1 = {s.mu1:.4g}, mu2 = {s.mu2:.4g}")
+    print(_matrix("P2", s.P2))
+    print(_matrix("K = -B^T P2", s.K))
+    print(_matrix("L = B^T P2^-1", s.L))
+    print(f"\nFTB (c1 = {sc.ftb.c1:g}, delta = {sc.ftb.delta:g}, T = {sc.ftb.T:g} s, T1 = {d.T1_certificate:.3g} s):"
+          f" smallest certified c2 = {s.c2:.4g}; the scenario's c2 = {d.c2_spec:g} is "
+          f"{'certified' if d.c2_certified else 'NOT certified'} ((41) lambda_max = {d.c2_check_max_eig:.3g})")
+    print(f"\nBounds (d1 = {d.d1:g}, eta = {d.eta:g}, ||theta~|| <= {d.theta_error_bound:g}, V1(0) <= {d.V1_0:.4g}):")
+    print(f"  d1 condition (31):   d1 > {d.d1_required:.4g} (corrected)   d1 > {d.d1_required_printed:.4g} (printed)")
+    print(f"  observer T1 (32):    {d.T1_bound:.4g} s (corrected)   {d.T1_bound_printed:.4g} s (printed)")
+    print(f"  reaching time (Th3): {d.reaching_time_bound:.4g} s (corrected)   "
+          f"{d.reaching_time_bound_printed:.4g} s (printed), for ||s_i(T1)|| <= {d.s_T1_bound:.3g}")
+    if sc.id.startswith("paper") and sc.agent.n == 4:
+        from ftmas_env.scenarios.paper import paper_data
+
+        print("\nThe paper's printed gains (Sec. 4):")
+        for name, value in printed_gain_report(sc.agent, paper_data()["paper_printed_gains"], sc.ftb.R).items():
+            print(f"  {name:48s} {value}")
+        print("  The printed P1 is not symmetric, so it is not an LMI solution; G matches it, not its symmetric part.")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="ftmas", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -31,6 +84,14 @@ def build_parser() -> argparse.ArgumentParser:
     show = sub.add_parser("show", help="print a scenario definition as JSON")
     show.add_argument("scenario")
     show.set_defaults(func=_show)
+    design = sub.add_parser("design", help="solve the LMIs of a scenario and print gains, margins and bounds")
+    design.add_argument("scenario")
+    design.add_argument("--d1", type=float, default=5.0, help="observer sign gain d1 (default 5)")
+    design.add_argument("--eta", type=float, default=0.1, help="sliding-mode reaching margin eta (default 0.1)")
+    design.add_argument("--theta-error-bound", type=float, default=2.0,
+                        help="design-time bound on ||theta_i(T1) - theta0|| (default 2)")
+    design.add_argument("--json", action="store_true", help="print the design as JSON")
+    design.set_defaults(func=_design)
     return parser
 
 

@@ -115,7 +115,11 @@ class Topology:
         return index, weight, mask
 
     def eigenvalues_H(self) -> tuple[float, float]:
-        """(lambda_min(H), lambda_max(H)); dense for N <= 2000, Lanczos beyond."""
+        """(lambda_min(H), lambda_max(H)); dense for N <= 2000, Lanczos beyond (computed once)."""
+        return self._eigenvalues_H
+
+    @cached_property
+    def _eigenvalues_H(self) -> tuple[float, float]:
         H = self.H
         if self.n_agents <= _DENSE_EIG_LIMIT:
             eig = np.linalg.eigvalsh(H.toarray())

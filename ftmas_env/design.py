@@ -1,0 +1,546 @@
+"""Control design of Xu et al. (Symmetry 2025, 17, 2061): the LMIs, the gains and the certified bounds.
+
+Pure functions of the agent model, the topology and the FTB spec (no env code). Every matrix a solver
+returns is verified afterwards by eigenvalues; what fails verification raises DesignInfeasibleError.
+
+Observer (Theorem 1):      LMI (12)  A^T P1 + P1 A - kappa C^T C + I < 0, P1 > 0;  G = 1/2 P1^{-1} C^T (20)
+                            (kappa = 1 is the paper's LMI; the adaptive gain m_i reaches kappa / lambda_min(H))
+Sliding mode (Theorem 2):  LMIs (39)-(41) in Q2 = P2^{-1}, Q3 = P3^{-1}, mu1, mu2 for fixed alpha and L;
+                            K = -B^T P2 (42); the controller uses L = B^T P2^{-1} (Theorem 3).
+Bounds:                     d1 condition (31), observer settling bound T1 (32), reaching time (Theorem 3),
+                            each in the printed form and in the corrected form of MODEL.md.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+from dataclasses import dataclass
+
+import cvxpy as cp
+import numpy as np
+
+from ftmas_env.errors import DesignInfeasibleError
+from ftmas_env.graphs import Topology
+from ftmas_env.rewards import FTBSpec
+from ftmas_env.systems import AgentModel
+
+SOLVERS = ("CLARABEL", "SCS")
+SOLVER_OPTIONS = {"SCS": {"max_iters": 2000}}  # the fallback is bounded: an unverifiable answer is rejected anyway
+LMI_MARGIN = 1e-6  # every strict LMI "X < 0" is solved as X <= -LMI_MARGIN I and verified as lambda_max(X) < 0
+
+
+# ----- results ------------------------------------------------------------------------------------
+def _jsonable(value):
+    if isinstance(value, _Result):
+        return value.to_dict()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, dict):
+        return {k: _jsonable(v) for k, v in value.items()}
+    return value
+
+
+class _Result:
+    """Frozen result with ``to_dict`` / ``to_json`` (arrays as nested lists)."""
+
+    def to_dict(self) -> dict:
+        return {f.name: _jsonable(getattr(self, f.name)) for f in dataclasses.fields(self)}
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict())
+
+
+@dataclass(frozen=True, eq=False)
+class ObserverDesign(_Result):
+    """P1 (n, n) > 0 and G = 1/2 P1^{-1} C^T (n, p) of Theorem 1; lmi_max_eig = lambda_max of LMI (12)."""
+
+    P1: np.ndarray
+    G: np.ndarray
+    kappa: float
+    lmi_max_eig: float
+    condition_number: float
+    solver: str
+
+
+@dataclass(frozen=True, eq=False)
+class SlidingModeDesign(_Result):
+    """Theorem 2 for one alpha: P2, P3, mu1, mu2, K = -B^T P2, L = B^T P2^{-1}, the smallest certified c2.
+
+    ``lmi_max_eig`` holds lambda_max of (39) (with the L the controller uses), (40) and (41) (at c2).
+    ``mu_term`` = mu (T - T1), the parameter-error term of (55) kept in (41).
+    """
+
+    P2: np.ndarray
+    P3: np.ndarray
+    mu1: float
+    mu2: float
+    K: np.ndarray
+    L: np.ndarray
+    alpha: float
+    c2: float
+    mu_term: float
+    lmi_max_eig: dict
+    solver: str
+
+
+# ----- helpers --------------------------------------------------------------------------------------
+def _sym(X: np.ndarray) -> np.ndarray:
+    return (X + X.T) / 2
+
+
+def max_eig(X: np.ndarray) -> float:
+    """lambda_max of the symmetric part of X."""
+    return float(np.linalg.eigvalsh(_sym(np.asarray(X, dtype=float)))[-1])
+
+
+def _solve(problem: cp.Problem, lmi: str, solver: str | None) -> str:
+    """Solve with the named solver, else Clarabel with SCS as the fallback when Clarabel fails to return
+    a point (a clear "infeasible" from Clarabel is final). An inaccurate optimum is returned too: every
+    caller verifies the point by eigenvalues, which is what decides. Returns the solver used."""
+    tried = []
+    for name in ([solver] if solver else SOLVERS):
+        try:
+            problem.solve(solver=name, **SOLVER_OPTIONS.get(name, {}))
+        except cp.error.SolverError as exc:
+            tried.append(f"{name}: {exc}")
+            continue
+        tried.append(f"{name}: status {problem.status}")
+        if problem.status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
+            return name
+        if problem.status == cp.INFEASIBLE:
+            break
+    raise DesignInfeasibleError(f"{lmi} has no solution ({'; '.join(tried)})")
+
+
+def _verify(lmi: str, value: float, solver: str, what: str = "lambda_max") -> None:
+    if not value < 0:
+        raise DesignInfeasibleError(f"{lmi}: the solver {solver} returned a point that fails verification "
+                                    f"({what} = {value:.3e} is not < 0)")
+
+
+# ----- observer (Theorem 1) -------------------------------------------------------------------------
+def lmi12(A: np.ndarray, C: np.ndarray, P1: np.ndarray, kappa: float = 1.0) -> np.ndarray:
+    """Left side of LMI (12): A^T P1 + P1 A - kappa C^T C + I (evaluated with the symmetric part of P1)."""
+    P = _sym(P1)
+    return A.T @ P + P @ A - kappa * C.T @ C + np.eye(A.shape[0])
+
+
+KAPPA_LADDER = (1.0, 10.0, 100.0, 1000.0)
+
+
+def design_observer(agent: AgentModel, kappa: float | None = None, solver: str | None = None,
+                    max_condition: float = 1e6) -> ObserverDesign:
+    """Best-conditioned P1 of LMI (12): the smallest kappa_P = lambda_max/lambda_min found by bisection.
+
+    A bare trace minimization drives lambda_min(P1) to zero and G = 1/2 P1^{-1} C^T to huge values;
+    bounding the condition number keeps G moderate. ``kappa`` >= 1 scales C^T C (1 = the paper); with
+    ``kappa=None`` the first feasible value of KAPPA_LADDER is used (LMI (12) with kappa = 1 is infeasible
+    for some detectable pairs, e.g. integrator chains measured by position).
+    """
+    if kappa is None:
+        errors = []
+        for k in KAPPA_LADDER:
+            try:
+                return design_observer(agent, k, solver, max_condition)
+            except DesignInfeasibleError as exc:
+                errors.append(str(exc))
+        raise DesignInfeasibleError(f"LMI (12) is infeasible for every kappa in {KAPPA_LADDER}: {errors[-1]}")
+    A, C = agent.A, agent.C
+    n = agent.n
+    if kappa < 1:
+        raise ValueError(f"kappa must be >= 1 (the adaptive gain only grows), got {kappa}")
+    P = cp.Variable((n, n), symmetric=True)
+    s = cp.Variable()
+    cond = cp.Parameter(nonneg=True)
+    cons = [A.T @ P + P @ A - kappa * C.T @ C + np.eye(n) << -LMI_MARGIN * np.eye(n),
+            P >> s * np.eye(n), P << cond * s * np.eye(n), s >= LMI_MARGIN]
+    problem = cp.Problem(cp.Minimize(cp.trace(P)), cons)
+
+    def feasible(c: float) -> bool:
+        cond.value = c
+        try:
+            _solve(problem, "LMI (12)", solver)
+        except DesignInfeasibleError:
+            return False
+        return max_eig(lmi12(A, C, P.value, kappa)) < 0 and np.linalg.eigvalsh(_sym(P.value))[0] > 0
+
+    lo, hi = 1.0, min(1e3, max_condition)
+    while not feasible(hi) and hi < max_condition:
+        lo, hi = hi, min(hi * 1e3, max_condition)
+    if not feasible(hi):
+        raise DesignInfeasibleError(
+            f"LMI (12) A^T P1 + P1 A - {kappa:g} C^T C + I < 0 is infeasible with cond(P1) <= {max_condition:g} "
+            "(solvers " + ", ".join([solver] if solver else SOLVERS) + "): (A, C) may be undetectable; "
+            "a larger kappa may help")
+    for _ in range(12):
+        mid = math.sqrt(lo * hi)
+        lo, hi = (lo, mid) if feasible(mid) else (mid, hi)
+    feasible(hi * 1.05)
+    used = _solve(problem, "LMI (12)", solver)
+    P1 = _sym(P.value)
+    eig = np.linalg.eigvalsh(P1)
+    _verify("LMI (12) (P1 > 0)", -eig[0], used, "-lambda_min(P1)")
+    margin = max_eig(lmi12(A, C, P1, kappa))
+    _verify("LMI (12)", margin, used)
+    return ObserverDesign(P1=P1, G=0.5 * np.linalg.solve(P1, C.T), kappa=float(kappa), lmi_max_eig=margin,
+                          condition_number=float(eig[-1] / eig[0]), solver=used)
+
+
+# ----- sliding mode (Theorem 2) ---------------------------------------------------------------------
+def unmatched_projector(B: np.ndarray, L: np.ndarray) -> np.ndarray:
+    """I - B (L B)^{-1} L: the part of a disturbance the sliding mode cannot reject (eq. 38)."""
+    LB = L @ B
+    if abs(np.linalg.det(LB)) < 1e-12:
+        raise DesignInfeasibleError("L B is singular: choose L with L B nonsingular (e.g. L = B^T X, X > 0)")
+    return np.eye(B.shape[0]) - B @ np.linalg.solve(LB, L)
+
+
+def lmi39(agent: AgentModel, Q2, Q3, alpha: float, L: np.ndarray):
+    """Left side of (39) in Q2 = P2^{-1}, Q3 = P3^{-1} (numpy arrays or cvxpy expressions)."""
+    A, B, F, Phi = agent.A, agent.B, agent.F, agent.Phi
+    E = unmatched_projector(B, L) @ F
+    top = Q2 @ A.T + A @ Q2 - B @ B.T - alpha * Q2
+    bottom = Q3 @ Phi.T + Phi @ Q3 - alpha * Q3
+    if isinstance(Q2, np.ndarray):
+        return np.block([[top, E @ Q3], [(E @ Q3).T, bottom]])
+    return cp.bmat([[top, E @ Q3], [(E @ Q3).T, bottom]])
+
+
+def lmi41(c1: float, c2: float, delta: float, mu1: float, mu2: float, decay: float, mu_term: float) -> np.ndarray:
+    """(41) with the mu (T - T1) term of (55): [[-decay c2/2 + mu_term, sqrt c1, sqrt delta], ...] < 0."""
+    return np.array([[-decay * c2 / 2 + mu_term, math.sqrt(c1), math.sqrt(delta)],
+                     [math.sqrt(c1), -mu1, 0.0], [math.sqrt(delta), 0.0, -mu2]])
+
+
+class _SlidingProblem:
+    """(39)-(41) for a fixed L as one parametrized cvxpy problem (compiled once, re-solved per alpha)."""
+
+    def __init__(self, agent: AgentModel, ftb: FTBSpec, L: np.ndarray):
+        n, r = agent.n, agent.r
+        Rinv = np.linalg.inv(ftb.R)
+        self.Q2 = Q2 = cp.Variable((n, n), symmetric=True)
+        self.Q3 = Q3 = cp.Variable((r, r), symmetric=True)
+        self.mu1, self.mu2, self.c2 = mu1, mu2, c2 = cp.Variable(), cp.Variable(), cp.Variable()
+        self.alpha = cp.Parameter(nonneg=True)
+        self.decay, self.mu_term = cp.Parameter(nonneg=True), cp.Parameter(nonneg=True)
+        eps = LMI_MARGIN
+        sc1, sd = math.sqrt(ftb.c1), math.sqrt(ftb.delta)
+        c41 = cp.bmat([[-self.decay * c2 / 2 + self.mu_term, sc1, sd], [sc1, -mu1, 0.0], [sd, 0.0, -mu2]])
+        cons = [
+            lmi39(agent, Q2, Q3, self.alpha, L) << -eps * np.eye(n + r),
+            mu1 * Rinv - Q2 << -eps * np.eye(n), Q2 - 2 * Rinv << -eps * np.eye(n),
+            mu2 * np.eye(r) - Q3 << -eps * np.eye(r), c41 << -eps * np.eye(3), mu1 >= eps, mu2 >= eps,
+        ]
+        self.problem = cp.Problem(cp.Minimize(c2), cons)
+
+
+def _check_sliding(agent, ftb, Q2, Q3, mu1, mu2, c2, alpha, decay, mu_term, L) -> dict:
+    Rinv = np.linalg.inv(ftb.R)
+    return {
+        "(39)": max_eig(lmi39(agent, Q2, Q3, alpha, L)),
+        "(40)": max(max_eig(mu1 * Rinv - Q2), max_eig(Q2 - 2 * Rinv), max_eig(mu2 * np.eye(agent.r) - Q3)),
+        "(41)": max_eig(lmi41(ftb.c1, c2, ftb.delta, mu1, mu2, decay, mu_term)),
+        "P2 > 0 (-lambda_min)": -float(np.linalg.eigvalsh(Q2)[0]),
+        "P3 > 0 (-lambda_min)": -float(np.linalg.eigvalsh(Q3)[0]),
+    }
+
+
+_PROBLEMS: dict[bytes, _SlidingProblem] = {}
+
+
+def _sliding_problem(agent: AgentModel, ftb: FTBSpec, L: np.ndarray) -> _SlidingProblem:
+    """The compiled problem for (agent, ftb, L), reused across alphas."""
+    key = _fingerprint(agent.A, agent.B, agent.F, agent.Phi, ftb.R, [ftb.c1, ftb.delta], L)
+    if key not in _PROBLEMS:
+        _PROBLEMS[key] = _SlidingProblem(agent, ftb, L)
+    return _PROBLEMS[key]
+
+
+def _fingerprint(*arrays) -> bytes:
+    h = hashlib.sha256()
+    for a in arrays:
+        arr = np.ascontiguousarray(a, dtype=np.float64)
+        h.update(str(arr.shape).encode())
+        h.update(arr.tobytes())
+    return h.digest()
+
+
+def design_sliding_mode(agent: AgentModel, ftb: FTBSpec, alpha: float, T1: float = 0.0, mu: float = 0.0,
+                        L: np.ndarray | None = None, solver: str | None = None) -> SlidingModeDesign:
+    """Theorem 2 at one alpha: minimize c2 subject to (39)-(41) with L fixed (default B^T), then verify.
+
+    mu bounds ||theta(T1) - 1 (x) theta0||^2 ||Gamma0||^2 (55); the term mu (T - T1) is kept in (41),
+    which the paper drops in (56), so that the certificate is sufficient. The returned L is the one the
+    controller uses, B^T P2^{-1}; (39) is re-checked with it and, if it fails, re-solved with it fixed.
+    """
+    if not alpha > 0:
+        raise ValueError(f"alpha must be > 0, got {alpha}")
+    if not 0 <= T1 < ftb.T:
+        raise ValueError(f"T1 must lie in [0, T) = [0, {ftb.T}), got {T1}")
+    L_fixed = agent.B.T.copy() if L is None else np.asarray(L, dtype=float)
+    decay, mu_term = math.exp(-alpha * (ftb.T - T1)), mu * (ftb.T - T1)
+    for _ in range(3):
+        prob = _sliding_problem(agent, ftb, L_fixed)
+        prob.alpha.value, prob.decay.value, prob.mu_term.value = alpha, decay, mu_term
+        used = _solve(prob.problem, f"LMIs (39)-(41) at alpha = {alpha:g}", solver)
+        Q2v, Q3v = _sym(prob.Q2.value), _sym(prob.Q3.value)
+        mu1, mu2, c2 = float(prob.mu1.value), float(prob.mu2.value), float(prob.c2.value)
+        L_ctrl = agent.B.T @ Q2v  # L = B^T P2^{-1}
+        checks = _check_sliding(agent, ftb, Q2v, Q3v, mu1, mu2, c2, alpha, decay, mu_term, L_ctrl)
+        if all(v < 0 for v in checks.values()) or checks["(39)"] < 0:
+            P2 = _sym(np.linalg.inv(Q2v))
+            if not all(v < 0 for v in checks.values()):
+                break  # (40)/(41) do not depend on L: another L would not help
+            return SlidingModeDesign(P2=P2, P3=_sym(np.linalg.inv(Q3v)), mu1=mu1, mu2=mu2, K=-agent.B.T @ P2,
+                                     L=L_ctrl, alpha=float(alpha), c2=c2, mu_term=mu_term, lmi_max_eig=checks,
+                                     solver=used)
+        L_fixed = L_ctrl
+    bad = {k: v for k, v in checks.items() if not v < 0}
+    raise DesignInfeasibleError(f"LMIs (39)-(41) at alpha = {alpha:g}: the solution of {used} fails verification "
+                                f"with L = B^T P2^{{-1}}: {bad}")
+
+
+def certify_c2(agent: AgentModel, ftb: FTBSpec, T1: float = 0.0, mu: float = 0.0,
+               alphas: np.ndarray | None = None, solver: str | None = None) -> SlidingModeDesign:
+    """The smallest certified c2 over alpha: a log grid (default 1e-3 .. 1) refined by golden section.
+
+    ``ftb.c2`` is not used; see ``check_c2`` for a given c2.
+    """
+    grid = np.geomspace(1e-3, 1.0, 13) if alphas is None else np.asarray(alphas, dtype=float)
+    results = {}
+    for a in grid:
+        try:
+            results[float(a)] = design_sliding_mode(agent, ftb, float(a), T1, mu, solver=solver)
+        except DesignInfeasibleError:
+            continue
+    if not results:
+        raise DesignInfeasibleError(f"LMIs (39)-(41) are infeasible for every alpha in [{grid[0]:g}, {grid[-1]:g}] "
+                                    "(solvers " + ", ".join([solver] if solver else SOLVERS) + ")")
+    best = min(results.values(), key=lambda d: d.c2)
+    keys = sorted(results)
+    i = keys.index(best.alpha)
+    lo, hi = math.log(keys[max(i - 1, 0)]), math.log(keys[min(i + 1, len(keys) - 1)])
+    golden = (math.sqrt(5) - 1) / 2
+    for _ in range(8 if hi > lo else 0):
+        a1, a2 = hi - golden * (hi - lo), lo + golden * (hi - lo)
+        trial = []
+        for la in (a1, a2):
+            try:
+                trial.append(design_sliding_mode(agent, ftb, math.exp(la), T1, mu, solver=solver))
+            except DesignInfeasibleError:
+                trial.append(None)
+        c_a1 = trial[0].c2 if trial[0] else math.inf
+        c_a2 = trial[1].c2 if trial[1] else math.inf
+        best = min([best] + [t for t in trial if t], key=lambda d: d.c2)
+        lo, hi = (lo, a2) if c_a1 <= c_a2 else (a1, hi)
+    return best
+
+
+def check_c2(design: SlidingModeDesign, ftb: FTBSpec, T1: float = 0.0) -> tuple[bool, float]:
+    """Whether ftb.c2 is certified by ``design``: (41) at c2 = ftb.c2, and its lambda_max."""
+    value = max_eig(lmi41(ftb.c1, ftb.c2, ftb.delta, design.mu1, design.mu2,
+                          math.exp(-design.alpha * (ftb.T - T1)), design.mu_term))
+    return value < 0, value
+
+
+# ----- bounds -----------------------------------------------------------------------------------------
+def observer_V1_bound(P1: np.ndarray, topology: Topology, halfwidth: float, n: int) -> float:
+    """sup V1(0) = e^(0)^T (H (x) P1) e^(0) when x^_i(0) - x_0(0) lies in [-halfwidth, halfwidth]^n."""
+    _, h_max = topology.eigenvalues_H()
+    return h_max * float(np.linalg.eigvalsh(_sym(P1))[-1]) * topology.n_agents * n * halfwidth**2
+
+
+def _eigs(P1: np.ndarray, topology: Topology) -> tuple[float, float, float, float]:
+    h_min, h_max = topology.eigenvalues_H()
+    eig = np.linalg.eigvalsh(_sym(P1))
+    return h_min, h_max, float(eig[0]), float(eig[-1])
+
+
+def d1_condition(P1: np.ndarray, topology: Topology, agent: AgentModel, V1_0: float, m_tilde: float,
+                 theta_tilde: float, gamma_norm: float = 1.0, form: str = "corrected") -> float:
+    """Lower bound on d1 of (31): (m~ h1 V1(0)^{1/2} + h2) / k, with k = lambda_min(H) lambda_min(P1).
+
+    h1 = lambda_max(H^2) lambda_max(C^T C) / k, h2 = theta~ ||Gamma0 B^T|| lambda_max(H) lambda_max(P1) / lambda_min(H).
+    ``form="printed"`` uses k as printed; ``"corrected"`` uses k = sqrt(lambda_min(H) lambda_min(P1)), the radical
+    that (25)-(26) need (MODEL.md section 2).
+    """
+    h_min, h_max, p_min, p_max = _eigs(P1, topology)
+    k = h_min * p_min if form == "printed" else math.sqrt(h_min * p_min)
+    if form not in ("printed", "corrected"):
+        raise ValueError(f"form must be 'printed' or 'corrected', got {form!r}")
+    h1 = h_max**2 * float(np.linalg.eigvalsh(agent.C.T @ agent.C)[-1]) / k
+    h2 = theta_tilde * gamma_norm * float(np.linalg.norm(agent.B, 2)) * h_max * p_max / h_min
+    return (m_tilde * h1 * math.sqrt(V1_0) + h2) / k
+
+
+def observer_settling_bound(P1: np.ndarray, topology: Topology, d1: float, V1_0: float,
+                            form: str = "corrected") -> float:
+    """T1 of (32) from Lemma 5 with lambda1 = 1/lambda_max(P1), a = 1/2:
+
+    T1 = 2 lambda_max(P1) ln((V1(0)^{1/2} / lambda_max(P1) + lambda2) / lambda2), lambda2 = d1 lambda_min(H)
+    lambda_min(P1) as printed, or 2 d1 sqrt(lambda_min(H) lambda_min(P1)) in the corrected form.
+    """
+    if form not in ("printed", "corrected"):
+        raise ValueError(f"form must be 'printed' or 'corrected', got {form!r}")
+    if not d1 > 0:
+        raise ValueError(f"d1 must be > 0, got {d1}")
+    h_min, _, p_min, p_max = _eigs(P1, topology)
+    lam2 = d1 * h_min * p_min if form == "printed" else 2 * d1 * math.sqrt(h_min * p_min)
+    return 2 * p_max * math.log((math.sqrt(V1_0) / p_max + lam2) / lam2)
+
+
+def reaching_time_bound(s_T1: np.ndarray, B: np.ndarray, P2: np.ndarray, eta: float,
+                        form: str = "corrected") -> float:
+    """Theorem 3 reaching time from s(T1) (N, m).
+
+    corrected: max_i ||s_i(T1)|| lambda_max((B^T P2^{-1} B)^{-1}) / eta (from V' <= -eta ||s||_1);
+    printed:   2 ||s(T1)|| / (lambda_max((B^T P2^{-1} B)^{-1}) eta) (the literal reading of the text).
+    """
+    if not eta > 0:
+        raise ValueError(f"eta must be > 0, got {eta}")
+    lam = float(np.linalg.eigvalsh(np.linalg.inv(B.T @ np.linalg.solve(P2, B)))[-1])
+    s = np.atleast_2d(np.asarray(s_T1, dtype=float))
+    if form == "corrected":
+        return float(np.linalg.norm(s, axis=-1).max()) * lam / eta
+    if form == "printed":
+        return 2 * float(np.linalg.norm(s)) / (lam * eta)
+    raise ValueError(f"form must be 'printed' or 'corrected', got {form!r}")
+
+
+# ----- the whole design of a scenario ------------------------------------------------------------------
+@dataclass(frozen=True, eq=False)
+class ScenarioDesign(_Result):
+    """Gains and certified bounds of one scenario for the observer + sliding-mode controller.
+
+    Assumptions (design-time constants, never seen by an agent): ||theta_i(T1) - theta0|| <= theta_error_bound,
+    m~ = m_tilde in (31); x^_i(0) in the followers' initial box; d1 and eta as given.
+    """
+
+    scenario_id: str
+    observer: ObserverDesign
+    sliding: SlidingModeDesign
+    d1: float
+    eta: float
+    theta_error_bound: float
+    gamma_norm: float
+    mu: float
+    V1_0: float
+    T1_bound: float
+    T1_bound_printed: float
+    T1_certificate: float
+    d1_required: float
+    d1_required_printed: float
+    c2_spec: float
+    c2_certified: bool
+    c2_check_max_eig: float
+    s_T1_bound: float
+    reaching_time_bound: float
+    reaching_time_bound_printed: float
+
+
+def gamma_sup_norm(leader, T: float, samples: int = 4001) -> float:
+    """sup over t in [0, T] of ||Gamma0(t)^T||_2, sampled exactly along the exosystem."""
+    from scipy.linalg import expm
+
+    ts = np.linspace(0.0, T, samples)
+    step = expm(leader.S * (ts[1] - ts[0]))
+    v, best = leader.v0.copy(), 0.0
+    for _ in ts:
+        best = max(best, float(np.linalg.norm(leader.gamma(v), 2)))
+        v = step @ v
+    return best
+
+
+_DESIGNS: dict[bytes, ScenarioDesign] = {}
+
+
+def design_for(scenario, d1: float = 5.0, eta: float = 0.1, theta_error_bound: float = 2.0, m_tilde: float = 1.0,
+               solver: str | None = None) -> ScenarioDesign:
+    """The full design of a Scenario, cached: building an env or a policy twice solves no LMI twice.
+
+    T1 in Theorem 2 (``T1_certificate``) is the corrected Theorem 1 bound, capped at T/2;
+    mu = N theta_error_bound^2 sup||Gamma0||^2.
+    """
+    a, topo, ftb, ldr = scenario.agent, scenario.topology, scenario.ftb, scenario.leader
+    key = _fingerprint(a.A, a.B, a.C, a.F, a.Phi, ldr.S, ldr.v0, ldr.gamma_map, ftb.R, topo.adjacency.toarray()
+                       if topo.n_agents <= 2000 else topo.adjacency.data, topo.pinning,
+                       [ftb.c1, ftb.c2, ftb.T, ftb.delta, d1, eta, theta_error_bound, m_tilde,
+                        scenario.init.leader_halfwidth, scenario.init.follower_halfwidth])
+    if key in _DESIGNS:
+        return _DESIGNS[key]
+    obs = design_observer(a, solver=solver)
+    half = scenario.init.leader_halfwidth + scenario.init.follower_halfwidth
+    V1_0 = observer_V1_bound(obs.P1, topo, half, a.n)
+    T1 = observer_settling_bound(obs.P1, topo, d1, V1_0)
+    T1_printed = observer_settling_bound(obs.P1, topo, d1, V1_0, form="printed")
+    gamma = gamma_sup_norm(ldr, ftb.T)
+    mu = topo.n_agents * theta_error_bound**2 * gamma**2
+    T1_cert = min(T1, 0.5 * ftb.T)
+    sliding = certify_c2(a, ftb, T1=T1_cert, mu=mu, solver=solver)
+    ok, eig41 = check_c2(sliding, ftb, T1=T1_cert)
+    s_bound = float(np.linalg.norm(sliding.L, 2)) * math.sqrt(ftb.c1 / float(np.linalg.eigvalsh(ftb.R)[0]))
+    s_vec = np.full((1, a.m), s_bound / math.sqrt(a.m))
+    result = ScenarioDesign(
+        scenario_id=scenario.id, observer=obs, sliding=sliding, d1=d1, eta=eta, theta_error_bound=theta_error_bound,
+        gamma_norm=gamma, mu=mu, V1_0=V1_0, T1_bound=T1, T1_bound_printed=T1_printed, T1_certificate=T1_cert,
+        d1_required=d1_condition(obs.P1, topo, a, V1_0, m_tilde, theta_error_bound, gamma),
+        d1_required_printed=d1_condition(obs.P1, topo, a, V1_0, m_tilde, theta_error_bound, gamma, form="printed"),
+        c2_spec=ftb.c2, c2_certified=ok, c2_check_max_eig=eig41, s_T1_bound=s_bound,
+        reaching_time_bound=reaching_time_bound(s_vec, a.B, sliding.P2, eta),
+        reaching_time_bound_printed=reaching_time_bound(s_vec, a.B, sliding.P2, eta, form="printed"),
+    )
+    _DESIGNS[key] = result
+    return result
+
+
+def lmi39_best_with_P2(agent: AgentModel, P2: np.ndarray, alphas=None,
+                       solver: str | None = None) -> tuple[float, float]:
+    """min over alpha (grid) and Q3 > 0 of lambda_max of (39) with Q2 = P2^{-1} and L = B^T P2^{-1} fixed.
+
+    Returns (best lambda_max, its alpha): negative means the given P2 satisfies (39).
+    """
+    Q2 = np.linalg.inv(_sym(P2))
+    L = agent.B.T @ Q2
+    r = agent.r
+    Q3 = cp.Variable((r, r), symmetric=True)
+    t = cp.Variable()
+    alpha = cp.Parameter(nonneg=True)
+    problem = cp.Problem(cp.Minimize(t), [lmi39(agent, cp.Constant(Q2), Q3, alpha, L) << t * np.eye(agent.n + r),
+                                          Q3 >> 1e-3 * np.eye(r), Q3 << 1e3 * np.eye(r)])
+    best = (math.inf, float("nan"))
+    for a in (np.geomspace(1e-3, 1.0, 7) if alphas is None else alphas):
+        alpha.value = float(a)
+        try:
+            _solve(problem, "LMI (39) with a given P2", solver)
+        except DesignInfeasibleError:
+            continue
+        value = max_eig(lmi39(agent, Q2, _sym(Q3.value), float(a), L))
+        best = min(best, (value, float(a)))
+    return best
+
+
+def printed_gain_report(agent: AgentModel, printed: dict, R: np.ndarray) -> dict:
+    """Checks of the paper's printed P1, G, P2, K (Sec. 4) against their own equations and LMIs."""
+    P1 = np.array(printed["P1"], dtype=float)
+    G = np.array(printed["G"], dtype=float)
+    P2 = np.array(printed["P2"], dtype=float)
+    K = np.array(printed["K"], dtype=float)
+    P1s = _sym(P1)
+    best39, alpha39 = lmi39_best_with_P2(agent, P2)
+    return {
+        "P1 asymmetry max|P1 - P1^T|": float(np.abs(P1 - P1.T).max()),
+        "P1 symmetric part > 0": bool(np.linalg.eigvalsh(P1s)[0] > 0),
+        "LMI (12) lambda_max with sym(P1)": max_eig(lmi12(agent.A, agent.C, P1s)),
+        "G residual vs 1/2 P1^-1 C^T (printed P1)": float(np.abs(G - 0.5 * np.linalg.solve(P1, agent.C.T)).max()),
+        "G residual vs 1/2 sym(P1)^-1 C^T": float(np.abs(G - 0.5 * np.linalg.solve(P1s, agent.C.T)).max()),
+        "P2 symmetric": bool(np.allclose(P2, P2.T)),
+        "(40) R/2 < P2: lambda_min(R^-1/2 P2 R^-1/2) - 1/2": float(
+            np.linalg.eigvalsh(np.linalg.inv(np.linalg.cholesky(R)) @ P2 @ np.linalg.inv(np.linalg.cholesky(R)).T)[0]
+            - 0.5),
+        "K residual vs -B^T P2": float(np.abs(K + agent.B.T @ P2).max()),
+        "(39) best lambda_max with printed P2": best39,
+        "(39) at alpha": alpha39,
+    }
