@@ -77,6 +77,12 @@ def _design(args) -> int:
     return 0
 
 
+# Commands implemented in the layers above the core: ``ftmas NAME ARGS`` runs ``module.main(ARGS)``.
+DELEGATED = {
+    "reproduce": ("baselines.reproduce", "reproduce the paper's Section 4 with the observer + SMC baseline"),
+}
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="ftmas", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -92,10 +98,17 @@ def build_parser() -> argparse.ArgumentParser:
                         help="design-time bound on ||theta_i(T1) - theta0|| (default 2)")
     design.add_argument("--json", action="store_true", help="print the design as JSON")
     design.set_defaults(func=_design)
+    for name, (_, text) in DELEGATED.items():
+        sub.add_parser(name, help=f"{text} (ftmas {name} --help)", add_help=False)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv and argv[0] in DELEGATED:
+        import importlib
+
+        return importlib.import_module(DELEGATED[argv[0]][0]).main(argv[1:])
     args = build_parser().parse_args(argv)
     return args.func(args)
 

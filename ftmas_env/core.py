@@ -24,6 +24,18 @@ from ftmas_env.simulator import LinearSimulator
 INITIAL_CONDITION_KEYS = ("leader_state", "follower_states", "disturbance_states")
 
 
+def state_slices(scenario: Scenario) -> dict[str, slice]:
+    """Slices of the global state vector [x_0 (n), v (s), x (N n), w (N r), messages (N k), t (1)]."""
+    a, N = scenario.agent, scenario.n_agents
+    sizes = (("x0", a.n), ("v", scenario.leader.s), ("x", N * a.n), ("w", N * a.r),
+             ("messages", N * scenario.info.message_size), ("t", 1))
+    out, start = {}, 0
+    for name, size in sizes:
+        out[name] = slice(start, start + size)
+        start += size
+    return out
+
+
 class BatchedFTMAS:
     """B copies of ``scenario``. Each env's state lives in one flat buffer row: the N follower rows
     [x_i, w_i, u_i, y_i] and the leader row [x_0, v, k, 1, y_0, Gamma0^T, t] of ``LinearSimulator``,

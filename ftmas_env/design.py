@@ -17,6 +17,7 @@ import dataclasses
 import hashlib
 import json
 import math
+import warnings
 from dataclasses import dataclass
 
 import cvxpy as cp
@@ -103,7 +104,9 @@ def _solve(problem: cp.Problem, lmi: str, solver: str | None) -> str:
     tried = []
     for name in ([solver] if solver else SOLVERS):
         try:
-            problem.solve(solver=name, **SOLVER_OPTIONS.get(name, {}))
+            with warnings.catch_warnings():  # "solution may be inaccurate": the verification decides
+                warnings.simplefilter("ignore", UserWarning)
+                problem.solve(solver=name, **SOLVER_OPTIONS.get(name, {}))
         except cp.error.SolverError as exc:
             tried.append(f"{name}: {exc}")
             continue
@@ -385,8 +388,10 @@ def observer_settling_bound(P1: np.ndarray, topology: Topology, d1: float, V1_0:
     """
     if form not in ("printed", "corrected"):
         raise ValueError(f"form must be 'printed' or 'corrected', got {form!r}")
-    if not d1 > 0:
-        raise ValueError(f"d1 must be > 0, got {d1}")
+    if not d1 >= 0:
+        raise ValueError(f"d1 must be >= 0, got {d1}")
+    if d1 == 0:
+        return math.inf  # without the sign term Lemma 5 gives no finite settling time
     h_min, _, p_min, p_max = _eigs(P1, topology)
     lam2 = d1 * h_min * p_min if form == "printed" else 2 * d1 * math.sqrt(h_min * p_min)
     return 2 * p_max * math.log((math.sqrt(V1_0) / p_max + lam2) / lam2)

@@ -35,7 +35,7 @@ def chain_agent(order: int, gust: float = 0.5, gust_frequency: float = 0.5) -> A
 
 
 def chain_scenario(scenario_id: str, order: int, topology: graphs.Topology, *, dt: float = 0.01,
-                   horizon: float = 20.0, c2_factor: float = 20.0, halfwidth: float = 0.5,
+                   horizon: float = 20.0, c2_factor: float = 100.0, halfwidth: float = 0.5,
                    description: str = "") -> Scenario:
     """A chain-of-integrators scenario on any topology; c2 = c2_factor * c1."""
     agent = chain_agent(order)

@@ -1,0 +1,296 @@
+"""The paper's controller: adaptive distributed observer (Sec. 3.1) + integral sliding-mode control (Sec. 3.3).
+
+Per follower i, from its own observation only (MODEL.md sections 2-5):
+
+  eps_i   = sum_j w_ij (x^_i - x^_j) + g_i (x^_i - x_0)                                     (13)
+  x^_i'   = A x^_i + B Gamma0^T theta_i - m_i G C eps_i - d1 sign(P1 eps_i)                  (11)
+  m_i'    = (xi / 2) ||C eps_i||^2                                                          (16)
+  theta_i'= - tau Gamma0 B^T P1 eps_i                                                       (17)
+  e_i     = x_i - x^_i  (x_0 is unknown to unpinned followers; MODEL.md section 3)
+  s_i     = L e_i - int_{T1,i}^t L (A + B K) e_i                                            (35)
+  u_i     = Gamma0^T theta_i(T1,i) + K e_i - d2_i sign(s_i)  for t >= T1,i                  (57)
+  d2_i    = eta + ||(B^T P2^-1 B)^-1 B^T P2^-1 F w_i|| + theta_error_bound sup_t ||Gamma0(t)||  (58)
+
+x^_i is sent to the neighbours as the message. The observer's linear part is integrated exactly
+over each step (zero-order hold); its other terms are held over the step. Before the switch time
+T1,i, u_i = 0 (or, with ``before_switch="feedforward"``, Gamma0^T theta_i + K e_i). Each follower
+switches on its own: when ||eps_i|| has stayed below ``switch_tol`` for ``dwell`` seconds
+(``switch="dwell"``), or at the Theorem 1 bound (``switch="bound"``), or at a given time (a float).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ftmas_env import get_scenario
+from ftmas_env.design import design_for
+from ftmas_env.observations import ObservationLayout
+from ftmas_env.simulator import discretize
+
+
+class ObserverSMCPolicy:
+    """Observer + sliding-mode baseline; every agent and env in one vectorized call.
+
+    Parameters (defaults in brackets): d1 [5] observer sign gain; eta [0.1] reaching margin; xi [3],
+    tau [1] adaptation rates; m_init [1] m_i(0); theta_init [0] theta_i(0); xhat_init ["uniform": U(-a, a)^n
+    with a the followers' initial half-width, or "zeros"]; gains ["design": the LMI design of the
+    scenario, "paper": the printed Sec. 4 gains, "paper-symmetrized": (P1 + P1^T)/2 with G recomputed];
+    switch ["dwell", "bound", or a time in s]; switch_tol [0.1]; dwell [0.05 s]; before_switch ["zero" or
+    "feedforward"]; boundary_layer [0: sign; phi > 0: sat(s / phi)]; theta_error_bound [2] the bound used in
+    d2 for ||theta_i(T1) - theta0||; disturbance_bound [None: use the measured w_i; a number: bound on
+    ||(L B)^-1 L F w_i|| when w_i is not measured]; known_input [False: True is Corollary 1, the observer
+    uses u_0 = Gamma0^T theta0 (theta0 read from the scenario) instead of estimating theta]; observer_dt
+    [1e-3 s] the largest step of the observer's integration (it substeps a coarser control period).
+    """
+
+    def __init__(self, scenario, *, d1: float = 5.0, eta: float = 0.1, xi: float = 3.0, tau: float = 1.0,
+                 m_init: float = 1.0, theta_init: float = 0.0, xhat_init: str = "uniform", gains: str = "design",
+                 switch="dwell", switch_tol: float = 0.1, dwell: float = 0.05, before_switch: str = "zero",
+                 boundary_layer: float = 0.0, theta_error_bound: float = 2.0,
+                 disturbance_bound: float | None = None, known_input: bool = False, observer_dt: float = 1e-3):
+        sc = self.scenario = get_scenario(scenario)
+        a, info = sc.agent, sc.info
+        for name, value in (("d1", d1), ("eta", eta), ("xi", xi), ("tau", tau), ("m_init", m_init),
+                            ("switch_tol", switch_tol), ("dwell", dwell), ("boundary_layer", boundary_layer),
+                            ("theta_error_bound", theta_error_bound), ("observer_dt", observer_dt)):
+            if not (np.isfinite(value) and value >= 0):
+                raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+        if eta <= 0 or observer_dt <= 0:
+            raise ValueError(f"eta (the reaching margin of (58)) and observer_dt must be > 0, "
+                             f"got eta={eta}, observer_dt={observer_dt}")
+        if xhat_init not in ("uniform", "zeros"):
+            raise ValueError(f"xhat_init must be 'uniform' or 'zeros', got {xhat_init!r}")
+        if before_switch not in ("zero", "feedforward"):
+            raise ValueError(f"before_switch must be 'zero' or 'feedforward', got {before_switch!r}")
+        if not (switch in ("dwell", "bound") or (isinstance(switch, (int, float)) and switch >= 0)):
+            raise ValueError(f"switch must be 'dwell', 'bound' or a time >= 0 in seconds (inf: never), "
+                             f"got {switch!r}")
+        if info.own != "state" or info.leader != "state":
+            raise ValueError(f"{sc.id}: the observer + SMC needs the own state and the leader state "
+                             "(info.own = info.leader = 'state')")
+        if info.message_size < a.n:
+            raise ValueError(f"{sc.id}: the observer sends x^_i (n = {a.n}) to its neighbours, but messages have "
+                             f"size {info.message_size}; use a scenario with message_size >= {a.n}")
+        if not info.measure_disturbance and disturbance_bound is None:
+            raise ValueError(f"{sc.id} does not measure w_i: give disturbance_bound, a bound on "
+                             "||(L B)^-1 L F w_i||, for d2 in (58)")
+        self.params = dict(d1=d1, eta=eta, xi=xi, tau=tau, m_init=m_init, theta_init=theta_init,
+                           xhat_init=xhat_init, gains=gains, switch=switch, switch_tol=switch_tol, dwell=dwell,
+                           before_switch=before_switch, boundary_layer=boundary_layer,
+                           theta_error_bound=theta_error_bound, disturbance_bound=disturbance_bound,
+                           known_input=known_input)
+        P1, G, P2 = self._gains(gains, d1, eta, theta_error_bound)
+        A, B, C, F = a.A, a.B, a.C, a.F
+        K = -B.T @ P2
+        L = B.T @ np.linalg.inv(P2)
+        self.K, self.L, self.P1, self.G, self.P2 = K, L, P1, G, P2
+        n, m = a.n, a.m
+        self.n, self.m, self.q = n, m, sc.leader.q
+        self.dt = sc.dt
+        # Observer ZOH over one step, all in one product:
+        # x^(t+dt) = [x^, Gamma0^T theta, m G C eps, sign(P1 eps)] @ [Ad^T; B^T Bd^T; -Bd^T; -d1 Bd^T]
+        # The observer runs at a step of at most observer_dt (it is part of the agent's computer): with
+        # a coarse control period the adaptive gain m_i would otherwise destabilize the discrete loop.
+        self.substeps = max(1, int(np.ceil(sc.dt / observer_dt - 1e-9)))
+        h = sc.dt / self.substeps
+        Ad, Bd = discretize(A, np.eye(n), h)
+        self._est_map = np.vstack([Ad.T, B.T @ Bd.T, -Bd.T, -d1 * Bd.T])
+        # One product of eps gives [P1 eps, G C eps, sqrt(xi dt / 2) C eps, tau dt B^T P1 eps].
+        self._eps_map = np.hstack([P1.T, (G @ C).T, np.sqrt(xi * h / 2) * C.T, tau * h * (B.T @ P1).T])
+        # e = x - x^ enters through [K e, L e, dt L (A + B K) e].
+        self._e_map = np.hstack([K.T, L.T, sc.dt * (L @ (A + B @ K)).T])
+        LB = L @ B
+        self._dist_map = (np.linalg.solve(LB, L @ F)).T  # w -> (L B)^-1 L F w, (r, m)
+        self._k = info.message_size
+        self._inv_u_max = 1.0 / sc.u_max
+        self.layout = ObservationLayout(sc)
+        self.theta0 = sc.leader.theta0 if known_input else None
+        dsg = design_for(sc, d1=d1, eta=eta, theta_error_bound=theta_error_bound)
+        self.T1_bound = dsg.T1_bound
+        # (58): eta + theta_error_bound sup_t ||Gamma0(t)|| bounds eta + ||Gamma0^T theta~_i||.
+        self._d2_const = eta + theta_error_bound * dsg.gamma_norm
+        # column cuts of the product in act(): eps | P1 eps | G C eps | C eps | B^T P1 eps | K e | L e | L(A+BK)e | w
+        self._cuts = np.cumsum([n, n, n, C.shape[0], m, m, m, m])
+        self.switch_time_fixed = self.T1_bound if switch == "bound" else (None if switch == "dwell" else float(switch))
+        self._rng = np.random.default_rng()
+        self._batch = None
+        self.estimate: np.ndarray | None = None  # x^ (B, N, n), the leader-state estimate of every agent
+
+    def _gains(self, gains: str, d1: float, eta: float, theta_error_bound: float):
+        sc = self.scenario
+        if gains == "design":
+            d = design_for(sc, d1=d1, eta=eta, theta_error_bound=theta_error_bound)
+            return d.observer.P1, d.observer.G, d.sliding.P2
+        if gains in ("paper", "paper-symmetrized"):
+            from ftmas_env.scenarios.paper import paper_data
+
+            if sc.agent.n != 4 or sc.agent.m != 1 or not sc.id.startswith("paper"):
+                raise ValueError(f"gains={gains!r} are the printed Sec. 4 gains: only for the paper scenarios")
+            pg = paper_data()["paper_printed_gains"]
+            P1, P2 = np.array(pg["P1"]), np.array(pg["P2"])
+            if gains == "paper":
+                return P1, np.array(pg["G"]), P2
+            P1s = (P1 + P1.T) / 2
+            return P1s, 0.5 * np.linalg.solve(P1s, sc.agent.C.T), P2
+        raise ValueError(f"gains must be 'design', 'paper' or 'paper-symmetrized', got {gains!r}")
+
+    # ----- protocol -------------------------------------------------------------------------------
+    def reset(self, seed: int | None = None) -> None:
+        self._rng = np.random.default_rng(seed)
+        self._batch = None
+
+    def _allocate(self, B: int, N: int, obs: np.ndarray) -> None:
+        """State arrays for B envs x N agents, and each agent's linear map of [its observation, x^_i].
+
+        Agent i reads its g_i and w_ij from its own observation (they are constant) and builds M_i with
+        [obs_i, x^_i] @ M_i = [eps_i, P1 eps_i, G C eps_i, sqrt(xi dt/2) C eps_i, tau dt B^T P1 eps_i,
+                               K e_i, L e_i, dt L (A + B K) e_i, (L B)^-1 L F w_i],  e_i = x_i - x^_i.
+        """
+        n, m = self.n, self.m
+        sl, lay = self.layout.slices, self.layout
+        own = lay.unpack(obs[0])
+        rows = lay.dim + n
+        idx = np.arange(n)
+        g = own["pinning_weight"][:, 0]
+        E = np.zeros((N, rows, n))  # [obs, x^] -> eps (13)
+        E[:, sl["leader"].start + idx, idx] = -g[:, None]
+        deg = g.copy()
+        if "neighbor_weight" in sl:
+            w = own["neighbor_weight"]
+            for d in range(w.shape[1]):
+                E[:, sl["neighbor_message"].start + d * self._k + idx, idx] = -w[:, d:d + 1]
+            deg += w.sum(axis=1)
+        E[:, lay.dim + idx, idx] = deg[:, None]
+        X = np.zeros((rows, n))  # [obs, x^] -> e = x - x^
+        X[sl["own"], :] = np.eye(n)
+        X[lay.dim + idx, idx] = -1.0
+        Wd = np.zeros((rows, m))  # [obs, x^] -> (L B)^-1 L F w
+        if "disturbance" in sl:
+            Wd[sl["disturbance"]] = self._dist_map
+        self._lin_map = np.concatenate([E, E @ self._eps_map, np.broadcast_to(X @ self._e_map, (N, rows, 3 * m)),
+                                        np.broadcast_to(Wd, (N, rows, m))], axis=-1)
+        self._g, self._deg = g[:, None], deg[:, None]
+        self._vec = np.zeros((B, N, 1, rows))
+        self.estimate = np.zeros((B, N, n))
+        self.m_gain = np.zeros((B, N, 1))
+        self.theta = np.zeros((B, N, self.q))
+        self.theta_frozen = np.zeros((B, N, self.q))
+        self.integral = np.zeros((B, N, m))
+        self.switched = np.zeros((B, N, 1), dtype=bool)
+        self.switch_times = np.full((B, N), np.inf)
+        self.calm_since = np.full((B, N), np.inf)
+        self.s_at_switch = np.full((B, N, m), np.nan)
+        self.reach_times = np.full((B, N), np.inf)
+        self._all_switched = False
+        self._all_reached = False
+        self._batch = (B, N)
+    def _start(self, envs: np.ndarray) -> None:
+        """Initial internal state of the envs ``envs`` (an episode starts: t = 0 in their observation)."""
+        p = self.params
+        half = self.scenario.init.follower_halfwidth
+        shape = (len(envs),) + self.estimate.shape[1:]
+        self.estimate[envs] = self._rng.uniform(-half, half, shape) if p["xhat_init"] == "uniform" else 0.0
+        self.m_gain[envs] = float(p["m_init"])
+        self.theta[envs] = float(p["theta_init"])
+        self.theta_frozen[envs] = 0.0
+        self.integral[envs] = 0.0
+        self.switched[envs] = False
+        self.switch_times[envs] = np.inf
+        self.calm_since[envs] = np.inf
+        self.s_at_switch[envs] = np.nan
+        self.reach_times[envs] = np.inf
+        self._all_switched = False
+        self._all_reached = False
+
+    def act(self, obs: np.ndarray, state: np.ndarray | None = None) -> np.ndarray:
+        """Actions (B, N, m + k) = [u_i / u_max, x^_i(t + dt), 0 ...] from observations (B, N, obs_dim)."""
+        B, N = obs.shape[:2]
+        if self._batch != (B, N):
+            self._allocate(B, N, obs)
+        p, sl = self.params, self.layout.slices
+        n, m = self.n, self.m
+        t = obs[:, :1, sl["time"]]  # (B, 1, 1): each env's time; t = 0 starts an episode
+        started = np.count_nonzero(t == 0)
+        if started:
+            self._start(np.flatnonzero(t[:, 0, 0] == 0))
+        xhat = self.estimate
+        vec = self._vec
+        vec[:, :, 0, : self.layout.dim] = obs
+        vec[:, :, 0, self.layout.dim:] = xhat
+        lin = (vec @ self._lin_map)[:, :, 0]  # see _allocate
+        c = self._cuts
+        if started:  # no message has arrived yet: only the leader term of (13) counts
+            eps0 = self._g * (xhat - obs[..., sl["leader"]])
+            lin = lin.copy()
+            lin[..., : c[4]] = np.where(t == 0, np.concatenate([eps0, eps0 @ self._eps_map], axis=-1),
+                                        lin[..., : c[4]])
+        gamma = obs[..., sl["gamma"]].reshape(B, N, m, self.q)
+        theta = self.theta if self.theta0 is None else np.broadcast_to(self.theta0, self.theta.shape)
+        u_hat = np.vecdot(gamma, theta[..., None, :])  # Gamma0^T theta_i, (B, N, m)
+        # (11), (16), (17)
+        prod = lin[..., c[0]:c[4]]
+        for sub in range(self.substeps):  # neighbours' messages are held over the control period
+            if sub:
+                u_hat = np.vecdot(gamma, theta[..., None, :])
+                prod = (lin[..., : c[0]] + self._deg * (self.estimate - xhat)) @ self._eps_map
+            z = np.concatenate([self.estimate, u_hat, self.m_gain * prod[..., n:2 * n], np.sign(prod[..., :n])],
+                               axis=-1)
+            self.estimate = z @ self._est_map
+            Ce = prod[..., 2 * n:c[3] - c[0]]
+            self.m_gain += np.vecdot(Ce, Ce)[..., None]
+            if self.theta0 is None:
+                self.theta -= np.vecdot(gamma, prod[..., c[3] - c[0]:, None], axis=-2)  # Gamma0 tau h B^T P1 eps
+        if not self._all_switched:
+            self._switch(t[:, :, 0], lin[..., : c[0]], theta)
+        # (35), (57), (58) with e = x - x^
+        s = lin[..., c[5]:c[6]] - self.integral
+        if not self._all_reached:
+            self._track_reaching(t[:, :, 0], s)
+        LAe = lin[..., c[6]:c[7]]
+        self.integral += LAe if self._all_switched else LAe * self.switched
+        if p["disturbance_bound"] is None:
+            d = lin[..., c[7]:]
+            d2 = self._d2_const + np.sqrt(np.vecdot(d, d))[..., None]
+        else:
+            d2 = self._d2_const + p["disturbance_bound"]
+        phi = p["boundary_layer"]
+        sgn = np.clip(s / phi, -1.0, 1.0) if phi > 0 else np.sign(s)
+        Ke = lin[..., c[4]:c[5]]
+        u = np.vecdot(gamma, self.theta_frozen[..., None, :]) + Ke - d2 * sgn
+        if not self._all_switched:
+            u_pre = u_hat + Ke if p["before_switch"] == "feedforward" else 0.0
+            u = np.where(self.switched, u, u_pre)
+        parts = [u * self._inv_u_max, self.estimate]
+        if self._k > n:
+            parts.append(np.zeros((B, N, self._k - n)))
+        return np.concatenate(parts, axis=-1)
+
+    def _track_reaching(self, t: np.ndarray, s: np.ndarray) -> None:
+        """Record s_i(T1) at the switch and the first time after it that s_i reaches 0 (changes sign)."""
+        just = self.switched[..., 0] & np.isnan(self.s_at_switch[..., 0])
+        if np.count_nonzero(just):
+            self.s_at_switch[just] = s[just]
+        crossed = (self.switched[..., 0] & np.isinf(self.reach_times)
+                   & np.any(np.sign(s) != np.sign(self.s_at_switch), axis=-1))
+        if np.count_nonzero(crossed):
+            self.reach_times[crossed] = np.broadcast_to(t, crossed.shape)[crossed]
+            self._all_reached = bool(np.isfinite(self.reach_times).all())
+
+    def _switch(self, t: np.ndarray, eps: np.ndarray, theta: np.ndarray) -> None:
+        """Decide, per agent, the switch to the sliding-mode law; freeze theta_i and reset the integral.
+
+        t (B, 1): each env's time."""
+        fixed = self.switch_time_fixed
+        if fixed is not None:
+            now = np.broadcast_to(t >= fixed, self.switch_times.shape)
+        else:
+            calm = np.sqrt(np.vecdot(eps, eps)) < self.params["switch_tol"]
+            self.calm_since = np.where(calm, np.minimum(self.calm_since, t), np.inf)
+            now = calm & (t - self.calm_since >= self.params["dwell"] - 1e-12)
+        new = now & ~self.switched[..., 0]
+        if np.count_nonzero(new):
+            self.switched[..., 0] |= new
+            self.switch_times[new] = np.broadcast_to(t, new.shape)[new]
+            self.theta_frozen[new] = theta[new]
+            self.integral[new] = 0.0
+            self._all_switched = bool(self.switched.all())

@@ -1,0 +1,76 @@
+"""Episode metrics of tracking control, computed from full-resolution traces (one value per env).
+
+With e_i = x_i - x_0, V = e^T (I (x) R) e and the step times t_k = k dt (k = 1 .. K):
+
+  return                 sum over steps and agents of the reward
+  ftb_satisfied          V(t) < c2 for every t <= T (and the episode was not terminated)
+  ftb_margin             max over t <= T of V(t) / c2  (< 1 means inside the bound)
+  settling_time          first t after which max_ij |e_ij| < eps for good (inf: "never")
+  observer_settling_time the same for max_ij |x^_ij - x_0j|, where the policy reports an estimate x^
+  tail_rms               sqrt(mean over the last TAIL_FRACTION of the horizon of V / N)
+  control_energy         int ||u||^2 dt, summed over agents
+  chattering             total variation sum_k ||u(t_k) - u(t_{k-1})||_1, summed over agents
+  episode_length         number of steps taken
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+TAIL_FRACTION = 0.2
+SETTLING_EPS = 0.1
+
+
+def settling_time(times: np.ndarray, err: np.ndarray, eps: float = SETTLING_EPS) -> np.ndarray:
+    """First time after which err < eps for the rest of the trace; inf if it ends above eps.
+
+    times (K,), err (K, B) -> (B,). A trace that starts and stays below eps settles at times[0].
+    """
+    above = err >= eps
+    K = len(times)
+    any_above = above.any(axis=0)
+    last = K - 1 - np.argmax(above[::-1], axis=0)
+    out = np.where(any_above, times[np.minimum(last + 1, K - 1)], times[0])
+    out = np.where(any_above & (last == K - 1), np.inf, out)
+    return out
+
+
+def tail_rms(times: np.ndarray, V: np.ndarray, n_agents: int, horizon: float,
+             fraction: float = TAIL_FRACTION) -> np.ndarray:
+    """sqrt(mean of V / N over t >= (1 - fraction) horizon); NaN where the episode ended before."""
+    tail = times >= (1.0 - fraction) * horizon - 1e-12
+    Vt = V[tail]
+    count = np.sum(np.isfinite(Vt), axis=0)
+    total = np.nansum(Vt, axis=0)
+    return np.where(count > 0, np.sqrt(total / np.maximum(count, 1) / n_agents), np.nan)
+
+
+def episode_metrics(times: np.ndarray, err_inf: np.ndarray, V: np.ndarray, u: np.ndarray,
+                    reward: np.ndarray, length: np.ndarray, terminated: np.ndarray, scenario,
+                    est_err_inf: np.ndarray | None = None) -> list[dict]:
+    """Metrics per env from traces: times (K,), err_inf (K,B), V (K,B), u (K,B,N,m), reward (K,B),
+    length (B,) steps taken, terminated (B,) bool. Entries past an env's length must be NaN."""
+    sc = scenario
+    within_T = times <= sc.ftb.T + 1e-12
+    margin = np.nanmax(np.where(within_T[:, None], V, np.nan), axis=0) / sc.ftb.c2
+    du = np.abs(np.diff(np.nan_to_num(u), axis=0)).sum(axis=(2, 3))
+    valid_du = np.arange(1, len(times))[:, None] < length[None, :]
+    chatter = np.where(valid_du, du, 0.0).sum(axis=0)
+    energy = np.nansum((u**2).sum(axis=(2, 3)), axis=0) * sc.dt
+    settle = settling_time(times, np.nan_to_num(err_inf, nan=np.inf))
+    rms = tail_rms(times, V, sc.n_agents, sc.horizon)
+    obs_settle = None if est_err_inf is None else settling_time(times, np.nan_to_num(est_err_inf, nan=np.inf))
+    out = []
+    for b in range(V.shape[1]):
+        out.append({
+            "return": float(np.nansum(reward[:, b])),
+            "ftb_satisfied": bool(margin[b] < 1.0 and not terminated[b]),
+            "ftb_margin": float(margin[b]),
+            "settling_time": float(settle[b]),
+            "observer_settling_time": None if obs_settle is None else float(obs_settle[b]),
+            "tail_rms": float(rms[b]),
+            "control_energy": float(energy[b]),
+            "chattering": float(chatter[b]),
+            "episode_length": int(length[b]),
+        })
+    return out
