@@ -22,10 +22,19 @@ from ftmas_env.scenario import Scenario, load_scenario, scenario_from_dict
 
 __version__ = "0.1.0"
 
+
+def __getattr__(name: str):
+    """``make_vec_env`` and ``FTMASVecEnv`` need stable-baselines3 (the ``rl`` extra): imported on first use."""
+    if name in ("make_vec_env", "FTMASVecEnv"):
+        from ftmas_env import vector
+
+        return getattr(vector, name)
+    raise AttributeError(f"module 'ftmas_env' has no attribute {name!r}")
+
 __all__ = [
     "ActionError", "BatchedFTMAS", "DesignInfeasibleError", "FTMASError", "FTMASParallelEnv",
     "ModelError", "Scenario", "ScenarioError", "TopologyError", "env", "get_scenario",
-    "list_scenarios", "load_scenario", "parallel_env", "register_scenario", "scenario_from_dict",
+    "list_scenarios", "load_scenario", "make_vec_env", "parallel_env", "register_scenario", "scenario_from_dict",
 ]
 
 

@@ -32,7 +32,7 @@ class CentralizedFTMASEnv(gym.Env):
         N = self.scenario.n_agents
         local = self.core.observer.layout.space(self.scenario.horizon)
         self.observation_space = spaces.Box(np.tile(local.low, N), np.tile(local.high, N), dtype=np.float64)
-        self.action_space = action_box(self.core.m, self.core.k, copies=N)
+        self.action_space = action_box(self.core.m, self.core.k, self.scenario.info.action_bound, copies=N)
         self.render_mode = render_mode
         self._renderer = Renderer(self.scenario, render_mode) if render_mode else None
 

@@ -12,8 +12,6 @@ One step, from time t_k = k dt to t_{k+1}:
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from ftmas_env.errors import ActionError, ScenarioError
@@ -54,12 +52,12 @@ class BatchedFTMAS:
         self.observer = ObservationBuilder(sc, sim)
         self.obs_dim = self.observer.layout.dim
         self.act_dim = sc.action_dim
-        self.penalty = sc.reward.penalty(sc.horizon)
         self.T_steps = int(np.floor(sc.ftb.T / sc.dt + 1e-9))
         self._R = None if np.array_equal(sc.ftb.R, np.eye(n)) else sc.ftb.R  # skip the product for R = I
         self._check_T = self.T_steps < sc.n_steps  # FTB only constrains steps k <= T / dt
         self._reward_scale = (-sc.dt * N / sc.ftb.c2, -sc.dt * sc.reward.effort_weight)
         self._c2, self._n_steps, self._u_max = sc.ftb.c2, sc.n_steps, sc.u_max
+        self._action_bound = sc.info.action_bound
         self.buffer = np.zeros((B, self.observer.source_dim))
         src = self.observer.source_layout
         self.rows = self.buffer[:, src["rows"]].reshape(B, N, sim.follower_width)
@@ -162,11 +160,13 @@ class BatchedFTMAS:
         if a.shape != (self.B, self.N, self.act_dim):
             raise ActionError(f"actions have shape {a.shape}, expected (batch, agents, m + k) = "
                               f"{(self.B, self.N, self.act_dim)}")
-        # Fast filter: a sum is finite whenever every entry is (it can also overflow, hence the exact test).
-        if not math.isfinite(np.add.reduce(a, axis=None)) and not np.isfinite(a).all():
-            bad = np.argwhere(~np.isfinite(a))[0]
-            raise ActionError(f"action of env {bad[0]}, agent {bad[1]} has a NaN or inf entry; "
-                              "every entry must be finite")
+        # One test for NaN, inf and the action bound (NaN fails every comparison).
+        if not np.maximum.reduce(np.abs(a), axis=None) <= self._action_bound:
+            bad = np.argwhere(~(np.abs(a) <= self._action_bound))[0]
+            value = a[tuple(bad)]
+            what = "a NaN or inf entry" if not np.isfinite(value) else f"the entry {value:g} beyond action_bound"
+            raise ActionError(f"action of env {bad[0]}, agent {bad[1]} has {what}; every entry must be finite "
+                              f"with |a| <= {self._action_bound:g}")
         return a
 
     def step(self, actions) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
@@ -193,6 +193,7 @@ class BatchedFTMAS:
         truncated = k >= self._n_steps
         if np.count_nonzero(terminated):
             truncated &= ~terminated
-            reward[terminated] -= self.penalty
+            sc = self.scenario
+            reward[terminated] -= sc.reward.penalty(sc.horizon, self._t[terminated])[:, None]
         info = {"error": e, "ftb_value": V, "u": u * self._u_max, "time": self._t.copy()}
         return self.observe(), reward, terminated, truncated, info

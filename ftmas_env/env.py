@@ -15,9 +15,9 @@ from ftmas_env.registry import get_scenario
 from ftmas_env.render import Renderer
 
 
-def action_box(m: int, k: int, copies: int = 1) -> spaces.Box:
-    """Per-agent action space (tiled ``copies`` times): control in [-1, 1]^m, message unbounded (k)."""
-    high = np.tile(np.r_[np.ones(m), np.full(k, np.inf)], copies).astype(np.float32)
+def action_box(m: int, k: int, bound: float, copies: int = 1) -> spaces.Box:
+    """Per-agent action space (tiled ``copies`` times): control in [-1, 1]^m, message in [-bound, bound]^k."""
+    high = np.tile(np.r_[np.ones(m), np.full(k, bound)], copies).astype(np.float32)
     return spaces.Box(-high, high, dtype=np.float32)
 
 
@@ -35,9 +35,10 @@ class FTMASParallelEnv(ParallelEnv):
     ## Action space
     ``Box((m + k,), float32)`` per agent: the first m entries, in [-1, 1], are the normalized control,
     u_i = u_max * clip(a, -1, 1) (this saturation is the only clipping anywhere; actions outside
-    [-1, 1] are saturated, not rejected); the last k = ``scenario.info.message_size`` entries are a
-    message delivered unchanged to every neighbour in its next observation. NaN/inf, a wrong shape or
-    dtype, a missing or unknown agent raise ``ActionError`` and leave the env unchanged.
+    [-1, 1] are saturated, not rejected); the last k = ``scenario.info.message_size`` entries, in
+    [-action_bound, action_bound], are a message delivered unchanged to every neighbour in its next
+    observation. NaN/inf, an entry beyond ``action_bound``, a wrong shape or dtype, a missing or unknown
+    agent raise ``ActionError`` and leave the env unchanged.
 
     ## Observation space
     A flat ``Box`` of local information only; its named slices are
@@ -49,7 +50,8 @@ class FTMASParallelEnv(ParallelEnv):
     ## Rewards
     With e_i = x_i - x_0 and V = sum_i e_i^T R e_i (the FTB quadratic of ``scenario.ftb``):
     r_i = -dt * (N e_i^T R e_i / c2 + effort_weight * ||u_i / u_max||^2), and additionally
-    -violation_penalty for each agent on the step that terminates the episode.
+    -penalty(t) for each agent on the step that terminates the episode at time t, by default
+    1 + (horizon - t)(1 + effort_weight) (``ftmas_env.rewards``): surviving longer always pays.
 
     ## Starting state
     x_0(0) and x_i(0) uniform in boxes, w_i(0) = w0 (+ uniform spread), v(0) = v0
@@ -89,7 +91,7 @@ class FTMASParallelEnv(ParallelEnv):
         self._agent_keys = frozenset(self.possible_agents)
         self.observation_layout = self.core.observer.layout
         self._obs_space = self.observation_layout.space(self.scenario.horizon)
-        self._act_space = action_box(self.core.m, self.core.k)
+        self._act_space = action_box(self.core.m, self.core.k, self.scenario.info.action_bound)
         self.observation_spaces = dict.fromkeys(self.possible_agents, self._obs_space)
         self.action_spaces = dict.fromkeys(self.possible_agents, self._act_space)
         self.state_space = spaces.Box(-np.inf, np.inf, (self.core.state_dim,), dtype=np.float64)

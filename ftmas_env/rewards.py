@@ -10,7 +10,9 @@ Reward of follower i for a step of length dt (units: seconds of normalized cost)
     r_i = -dt * ( N e_i^T R e_i / c2  +  effort_weight * ||u_i / u_max||^2 )
 
 (N e_i^T R e_i / c2 = 1 when every agent uses exactly its share of the bound). The episode terminates
-when V reaches c2 at a time t <= T; each agent then also receives ``-violation_penalty``.
+when V reaches c2 at a time t <= T; each agent then also receives ``-penalty(t)``, by default
+1 + (horizon - t)(1 + effort_weight): the most the rest of the episode could have cost inside the bound,
+so that staying inside longer always pays, even for a policy that fails in the end.
 """
 
 from __future__ import annotations
@@ -57,16 +59,18 @@ class FTBSpec:
 
 @dataclass(frozen=True)
 class RewardWeights:
-    """effort_weight rho on ||u/u_max||^2; violation_penalty paid by each agent on FTB termination.
+    """effort_weight rho on ||u/u_max||^2; the penalty each agent pays on an FTB termination at time t.
 
-    ``violation_penalty=None`` means horizon * (1 + rho): at least the cost an agent could still
-    incur by staying at the bound until the horizon, so ending the episode early never pays.
+    ``violation_penalty=None`` (default): 1 + (horizon - t)(1 + rho), the cost the rest of the episode
+    could have had at the bound (the mean agent cost rate there is at most 1 + rho), plus 1; a number
+    gives a constant penalty instead.
     """
 
     effort_weight: float = 0.01
     violation_penalty: float | None = None
 
-    def penalty(self, horizon: float) -> float:
+    def penalty(self, horizon: float, t):
+        """Penalty per agent for a violation at time(s) t (s)."""
         if self.violation_penalty is not None:
-            return float(self.violation_penalty)
-        return horizon * (1.0 + self.effort_weight)
+            return np.full_like(np.asarray(t, dtype=float), float(self.violation_penalty))
+        return 1.0 + (horizon - np.asarray(t, dtype=float)) * (1.0 + self.effort_weight)

@@ -23,12 +23,15 @@ class InformationModel:
     leader: "state" (x_0) or "output" (y_0), seen only by pinned followers (g_i > 0).
     measure_disturbance: whether w_i (the "known waveform") is part of the observation.
     message_size: k, the length of the message each follower sends its neighbours (0 = none).
+    action_bound: every action entry must satisfy |a| <= action_bound (messages are sent unchanged; the
+    control part is saturated to [-1, 1] anyway). A finite bound keeps every action space a finite Box.
     """
 
     own: str = "state"
     leader: str = "state"
     measure_disturbance: bool = True
     message_size: int = 0
+    action_bound: float = 1e6
 
     def __post_init__(self):
         for name in ("own", "leader"):
@@ -37,6 +40,8 @@ class InformationModel:
                                     f"got {getattr(self, name)!r}")
         if int(self.message_size) != self.message_size or self.message_size < 0:
             raise ScenarioError(f"message_size must be an integer >= 0, got {self.message_size!r}")
+        if not (np.isfinite(self.action_bound) and self.action_bound >= 1):
+            raise ScenarioError(f"action_bound must be finite and >= 1, got {self.action_bound!r}")
 
 
 @dataclass(frozen=True)

@@ -139,7 +139,10 @@ def test_termination_on_ftb_violation_with_penalty():
     assert all(term.values()) and not any(trunc.values())
     assert infos["follower_0"]["ftb_value"] >= sc.ftb.c2
     assert steps * sc.dt <= sc.ftb.T
-    assert all(r < -sc.reward.penalty(sc.horizon) + 1e-9 for r in rew.values())
+    t = infos["follower_0"]["time"]
+    penalty = 1 + (sc.horizon - t) * (1 + sc.reward.effort_weight)  # the default, by hand
+    assert np.isclose(sc.reward.penalty(sc.horizon, t), penalty)
+    assert all(r < -penalty + 1e-9 for r in rew.values())
     with pytest.raises(ActionError, match="call reset"):
         env.step(zero_actions(env))
 

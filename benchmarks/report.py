@@ -1,0 +1,167 @@
+"""Aggregates over seeds (mean, std, 95 % bootstrap CI, FTB success rate) and the leaderboard files."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import platform
+from pathlib import Path
+
+import numpy as np
+
+METRICS = ("return", "ftb_margin", "tail_rms", "settling_time", "observer_settling_time", "control_energy",
+           "chattering", "episode_length")
+BOOTSTRAP_SAMPLES = 2000
+
+
+def bootstrap_ci(values: np.ndarray, level: float = 0.95, seed: int = 0) -> tuple[float, float]:
+    """Percentile bootstrap CI of the mean (fixed generator: the same numbers every run)."""
+    values = np.asarray(values, dtype=float)
+    if values.size == 0:
+        return math.nan, math.nan
+    if not np.all(np.isfinite(values)):
+        return (math.inf, math.inf) if np.all(np.isinf(values)) else (math.nan, math.nan)
+    means = np.random.default_rng(seed).choice(values, (BOOTSTRAP_SAMPLES, values.size)).mean(axis=1)
+    lo, hi = np.quantile(means, [(1 - level) / 2, (1 + level) / 2])
+    return float(lo), float(hi)
+
+
+def aggregate(rows: list[dict]) -> list[dict]:
+    """One aggregate per (scenario, policy) over its seeds; failed episodes are counted, not averaged."""
+    groups: dict[tuple[str, str], list[dict]] = {}
+    for r in rows:
+        groups.setdefault((r["scenario"], r["policy"]), []).append(r)
+    out = []
+    for (scenario, policy), group in sorted(groups.items()):
+        ok = [r for r in group if r["status"] == "ok"]
+        agg = {"scenario": scenario, "policy": policy, "episodes": len(group), "ok": len(ok),
+               "failed": sum(r["status"] == "failed" for r in group),
+               "not_applicable": all(r["status"] == "n/a" for r in group)}
+        agg["ftb_success_rate"] = float(np.mean([r["ftb_satisfied"] for r in ok])) if ok else math.nan
+        for key in METRICS:
+            vals = np.array([math.nan if r.get(key) is None else r[key] for r in ok], dtype=float)
+            vals = vals[~np.isnan(vals)]
+            agg[f"{key}_mean"] = float(vals.mean()) if vals.size else math.nan
+            agg[f"{key}_std"] = float(vals.std()) if vals.size > 1 and np.all(np.isfinite(vals)) else math.nan
+            agg[f"{key}_ci_low"], agg[f"{key}_ci_high"] = bootstrap_ci(vals)
+            agg[f"{key}_never"] = int(np.isinf(vals).sum())
+        out.append(agg)
+    return out
+
+
+def _num(x: float, fmt: str = ".3g") -> str:
+    if x is None or (isinstance(x, float) and math.isnan(x)):
+        return "-"
+    if math.isinf(x):
+        return "never"
+    return format(x, fmt)
+
+
+def machine_info() -> dict:
+    import importlib.metadata as md
+
+    versions = {}
+    for pkg in ("ftmas-env", "numpy", "scipy", "gymnasium", "pettingzoo", "cvxpy", "stable-baselines3", "torch",
+                "ray"):
+        try:
+            versions[pkg] = md.version(pkg)
+        except md.PackageNotFoundError:
+            continue
+    import os
+
+    return {"python": platform.python_version(), "platform": platform.platform(), "cpus": os.cpu_count(),
+            "versions": versions}
+
+
+def markdown(suite, aggregates: list[dict], info: dict, command: str) -> str:
+    lines = [f"# Leaderboard: {suite.id}", "",
+             f"Regenerate with `{command}`. Episode seeds {list(suite.seeds)} (disjoint from training seeds).",
+             f"Machine: Python {info['python']}, {info['platform']}, {info['cpus']} CPUs; "
+             + ", ".join(f"{k} {v}" for k, v in info["versions"].items()) + ".", "",
+             "Per scenario, entries sorted by FTB success rate, then tail RMS. Cells: mean +- std [95 % bootstrap CI] "
+             "over seeds. FTB margin = max V/c2 over [0, T] (< 1 inside the bound); settling time to 0.1 in the "
+             "max-norm ('never' when it never settles, counted in brackets); tail RMS over the last 20 % of the "
+             "horizon; energy = int ||u||^2 dt; chattering = total variation of u.", ""]
+    by_scenario: dict[str, list[dict]] = {}
+    for a in aggregates:
+        by_scenario.setdefault(a["scenario"], []).append(a)
+    order = [s for s, _ in suite.scenarios if s in by_scenario]
+    for scenario in order:
+        rows = [a for a in by_scenario[scenario] if not a["not_applicable"]]
+        rows.sort(key=lambda a: (-(a["ftb_success_rate"] if not math.isnan(a["ftb_success_rate"]) else -1),
+                                 a["tail_rms_mean"] if not math.isnan(a["tail_rms_mean"]) else math.inf))
+        lines += [f"## {scenario}", "",
+                  "| policy | FTB success | FTB margin | tail RMS | settling time [s] | return | energy | chattering "
+                  "| episodes (failed) |", "|---|---|---|---|---|---|---|---|---|"]
+        for a in rows:
+            tail = (f"{_num(a['tail_rms_mean'], '.4g')} +- {_num(a['tail_rms_std'], '.2g')} "
+                    f"[{_num(a['tail_rms_ci_low'], '.4g')}, {_num(a['tail_rms_ci_high'], '.4g')}]")
+            settle = _num(a["settling_time_mean"]) + (f" ({a['settling_time_never']} never)"
+                                                      if a["settling_time_never"] else "")
+            lines.append(f"| {a['policy']} | {_num(a['ftb_success_rate'], '.0%')} | {_num(a['ftb_margin_mean'])} "
+                         f"| {tail} | {settle} | {_num(a['return_mean'], '.4g')} | {_num(a['control_energy_mean'])} "
+                         f"| {_num(a['chattering_mean'])} | {a['episodes']} ({a['failed']}) |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def write_outputs(out: Path, suite, rows: list[dict], command: str) -> list[dict]:
+    """LEADERBOARD.md, episodes.csv, aggregates.csv, results.json and plots/ in ``out``."""
+    out.mkdir(parents=True, exist_ok=True)
+    aggregates = aggregate(rows)
+    info = machine_info()
+    episodes = [{k: v for k, v in r.items() if k != "trace"} for r in rows]
+    (out / "results.json").write_text(json.dumps({"suite": suite.id, "machine": info, "episodes": episodes,
+                                                  "aggregates": aggregates}, indent=1, default=str))
+    for name, data in (("episodes.csv", episodes), ("aggregates.csv", aggregates)):
+        keys = sorted({k for d in data for k in d})
+        with (out / name).open("w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=keys)
+            writer.writeheader()
+            writer.writerows(data)
+    (out / "LEADERBOARD.md").write_text(markdown(suite, aggregates, info, command))
+    plot(out / "plots", suite, rows, aggregates)
+    return aggregates
+
+
+def plot(folder: Path, suite, rows: list[dict], aggregates: list[dict]) -> None:
+    """Per scenario: tail RMS with CIs per policy, and the tracking-error curves of one seed."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    folder.mkdir(parents=True, exist_ok=True)
+    for scenario in {a["scenario"] for a in aggregates}:
+        aggs = [a for a in aggregates if a["scenario"] == scenario and a["ok"]]
+        if aggs:
+            fig, ax = plt.subplots(figsize=(7, 3.5))
+            names = [a["policy"] for a in aggs]
+            mean = np.array([a["tail_rms_mean"] for a in aggs])
+            lo = np.array([a["tail_rms_ci_low"] for a in aggs])
+            hi = np.array([a["tail_rms_ci_high"] for a in aggs])
+            finite = np.isfinite(mean)
+            ax.bar(np.flatnonzero(finite), mean[finite], yerr=[mean[finite] - lo[finite], hi[finite] - mean[finite]],
+                   capsize=4, color="tab:blue")
+            ax.set_xticks(range(len(names)), names, rotation=30, ha="right", fontsize=8)
+            ax.set_ylabel("tail RMS tracking error")
+            ax.set_yscale("log")
+            ax.set_title(f"{scenario} ({suite.id}): mean and 95 % CI")
+            fig.tight_layout()
+            fig.savefig(folder / f"{scenario}_tail_rms.png", dpi=90)
+            plt.close(fig)
+        traced = [r for r in rows if r["scenario"] == scenario and r.get("trace")]
+        if traced:
+            fig, ax = plt.subplots(figsize=(7, 3.5))
+            for r in traced:
+                ax.plot(r["trace"]["t"], r["trace"]["rms_error"], lw=1, label=r["policy"])
+            ax.set_yscale("log")
+            ax.set_xlabel("t [s]")
+            ax.set_ylabel("RMS tracking error")
+            ax.set_title(f"{scenario}, seed {traced[0]['seed']}")
+            ax.legend(fontsize=7)
+            ax.grid(alpha=0.3)
+            fig.tight_layout()
+            fig.savefig(folder / f"{scenario}_tracking_error.png", dpi=90)
+            plt.close(fig)

@@ -1,0 +1,128 @@
+"""stable-baselines3 VecEnv over the batched engine: num_envs copies x N agents = num_envs * N slots.
+
+Slot ``b * N + i`` is follower i of env copy b; one policy acts for every slot (parameter sharing).
+Each env copy resets on its own when it terminates (FTB violation) or is truncated (horizon); the
+slots of that copy then report ``done`` with ``infos[slot]["terminal_observation"]`` and
+``infos[slot]["TimeLimit.truncated"]`` (True only for a truncation that is not also a termination), so
+that PPO bootstraps at the time limit and not at an FTB violation. Observations are float32.
+Seeding: ``make_vec_env(..., seed=s)`` or ``VecEnv.seed(s)`` (what ``PPO(seed=s)`` calls) gives env copy
+b the generator ``default_rng(s + b * N)`` at the next reset.
+
+Actions are in [-1, 1]^(m + k) (stable-baselines3 needs a finite box): the control as in the env, the
+message scaled by ``message_scale`` before it is sent (a scaling, not a clipping: PPO itself clips its
+samples to the box).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from gymnasium import spaces
+from stable_baselines3.common.vec_env.base_vec_env import VecEnv
+
+from ftmas_env.core import BatchedFTMAS
+from ftmas_env.env import action_box
+from ftmas_env.registry import get_scenario
+from ftmas_env.render import Renderer
+
+
+class FTMASVecEnv(VecEnv):
+    """``num_envs`` copies of a scenario as an SB3 VecEnv of ``num_envs * N`` agent slots."""
+
+    def __init__(self, scenario="paper-rl-v0", num_envs: int = 1, seed: int | None = None,
+                 render_mode: str | None = None, message_scale: float = 1.0, **overrides):
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.scenario = get_scenario(scenario, **overrides)
+        self.core = BatchedFTMAS(self.scenario, batch_size=num_envs)
+        self.n_copies, self.n_agents = int(num_envs), self.scenario.n_agents
+        local = self.core.observer.layout.space(self.scenario.horizon)
+        obs_space = spaces.Box(local.low.astype(np.float32), local.high.astype(np.float32), dtype=np.float32)
+        self.render_mode = render_mode
+        if not 0 < message_scale <= self.scenario.info.action_bound:
+            raise ValueError(f"message_scale must be in (0, action_bound], got {message_scale}")
+        self.message_scale = float(message_scale)
+        super().__init__(self.n_copies * self.n_agents, obs_space, action_box(self.core.m, self.core.k, 1.0))
+        self._renderers = [Renderer(self.scenario, "rgb_array") for _ in range(self.n_copies)] if render_mode else []
+        self._rngs = [np.random.default_rng() for _ in range(self.n_copies)]
+        if seed is not None:
+            self.seed(seed)
+        self._actions: np.ndarray | None = None
+
+    # ----- the VecEnv contract ---------------------------------------------------------------------
+    def _copy_seed(self, b: int) -> int | None:
+        return self._seeds[b * self.n_agents]
+
+    def reset(self) -> np.ndarray:
+        for b in range(self.n_copies):
+            seed = self._copy_seed(b)
+            if seed is not None:
+                self._rngs[b] = np.random.default_rng(seed)
+            self._reset_copy(b)
+        self._reset_seeds()
+        self._reset_options()
+        return self._flat_obs(self.core.observe())
+
+    def _reset_copy(self, b: int) -> None:
+        self.core.reset(self._rngs[b], env_ids=[b], initial=self._options[b * self.n_agents] or None)
+        if self._renderers:
+            self._renderers[b].reset()
+
+    def _flat_obs(self, obs: np.ndarray) -> np.ndarray:
+        return obs.reshape(self.num_envs, -1).astype(np.float32)
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = actions
+
+    def step_wait(self):
+        if self._actions is None:
+            raise RuntimeError("step_wait() called without step_async(actions)")
+        a = np.asarray(self._actions).reshape(self.n_copies, self.n_agents, -1)
+        self._actions = None
+        if self.core.k and self.message_scale != 1.0:
+            a = a.astype(np.float64)  # a copy: the caller's array stays as it was
+            a[..., self.core.m:] *= self.message_scale
+        obs, reward, terminated, truncated, info = self.core.step(a)
+        if self._renderers:
+            errs = np.linalg.norm(info["error"], axis=-1)
+            for b, rend in enumerate(self._renderers):
+                rend.record(info["time"][b], errs[b], info["ftb_value"][b] / self.scenario.ftb.c2)
+        finished = terminated | truncated
+        dones = np.repeat(finished, self.n_agents)
+        infos = [{} for _ in range(self.num_envs)]
+        if finished.any():
+            flat = self._flat_obs(obs)
+            for b in np.flatnonzero(finished):
+                limit = bool(truncated[b] and not terminated[b])
+                for i in range(self.n_agents):
+                    slot = b * self.n_agents + i
+                    infos[slot] = {"terminal_observation": flat[slot], "TimeLimit.truncated": limit}
+                self._reset_copy(b)
+            obs = self.core.observe()
+        return self._flat_obs(obs), reward.reshape(-1).astype(np.float32), dones, infos
+
+    def close(self) -> None:
+        for rend in self._renderers:
+            rend.close()
+
+    def get_images(self) -> list[np.ndarray]:
+        if not self._renderers:
+            raise RuntimeError("make the VecEnv with render_mode='rgb_array' to render it")
+        return [rend.render() for rend in self._renderers]
+
+    def get_attr(self, attr_name: str, indices=None) -> list:
+        return [getattr(self, attr_name) for _ in self._get_indices(indices)]
+
+    def set_attr(self, attr_name: str, value, indices=None) -> None:
+        setattr(self, attr_name, value)
+
+    def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs) -> list:
+        method = getattr(self, method_name)
+        return [method(*method_args, **method_kwargs) for _ in self._get_indices(indices)]
+
+    def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
+        return [False for _ in self._get_indices(indices)]
+
+
+def make_vec_env(scenario="paper-rl-v0", num_envs: int = 1, seed: int | None = None, **kwargs) -> FTMASVecEnv:
+    """The SB3 VecEnv of ``num_envs`` copies x N agents (see ``FTMASVecEnv``)."""
+    return FTMASVecEnv(scenario, num_envs=num_envs, seed=seed, **kwargs)

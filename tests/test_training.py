@@ -1,0 +1,202 @@
+"""The native SB3 VecEnv, PPO training, and the SB3Policy adapter."""
+
+import json
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+
+from stable_baselines3 import PPO  # noqa: E402
+from stable_baselines3.common.env_checker import check_env  # noqa: E402
+from stable_baselines3.common.vec_env import VecEnvWrapper  # noqa: E402
+
+import ftmas_env  # noqa: E402
+from ftmas_env.centralized import CentralizedFTMASEnv  # noqa: E402
+from ftmas_env.policy import rollout  # noqa: E402
+from training import SB3Policy  # noqa: E402
+from training.evaluate import main as evaluate_main  # noqa: E402
+from training.ppo import DEFAULTS, evaluate_model, load_config, train  # noqa: E402
+
+
+def test_vec_env_shapes_and_contract():
+    venv = ftmas_env.make_vec_env("paper-rl-v0", num_envs=3, seed=0)
+    N = venv.n_agents
+    assert venv.num_envs == 3 * N
+    obs = venv.reset()
+    assert obs.shape == (3 * N,) + venv.observation_space.shape and obs.dtype == np.float32
+    obs, rew, dones, infos = venv.step(np.zeros((3 * N,) + venv.action_space.shape, np.float32))
+    assert rew.shape == (3 * N,) and dones.shape == (3 * N,) and len(infos) == 3 * N
+    assert venv.get_attr("scenario")[0].id == "paper-rl-v0"
+    assert venv.env_is_wrapped(object) == [False] * (3 * N)
+    venv.set_attr("message_scale", 2.0)
+    assert venv.get_attr("message_scale", indices=[0]) == [2.0]
+    assert venv.env_method("_copy_seed", 0, indices=[1, 2]) == [None, None]
+
+
+def test_vec_env_matches_the_engine_slot_by_slot():
+    venv = ftmas_env.make_vec_env("chain3-v0", num_envs=2, seed=4)
+    obs = venv.reset()
+    core = ftmas_env.BatchedFTMAS(venv.scenario, batch_size=2)
+    for b in range(2):
+        core.reset(np.random.default_rng(4 + b * venv.n_agents), env_ids=[b])
+    assert np.allclose(obs, core.observe().reshape(venv.num_envs, -1).astype(np.float32))
+
+
+def test_seeding_is_deterministic():
+    def run(seed):
+        venv = ftmas_env.make_vec_env("paper-rl-v0", num_envs=2, seed=seed)
+        out = [venv.reset()]
+        rng = np.random.default_rng(0)
+        for _ in range(50):
+            out.append(venv.step(rng.uniform(-1, 1, (venv.num_envs,) + venv.action_space.shape))[0])
+        return np.array(out)
+
+    assert np.array_equal(run(3), run(3))
+    assert not np.allclose(run(3)[0], run(4)[0])
+
+
+def test_terminal_observation_and_time_limit_flags():
+    # truncation: the horizon is reached without a violation
+    venv = ftmas_env.make_vec_env("paper-rl-v0", num_envs=2, seed=0, horizon=0.5)
+    venv.reset()
+    zero = np.zeros((venv.num_envs,) + venv.action_space.shape, np.float32)
+    for _ in range(10):
+        obs, _, dones, infos = venv.step(zero)
+    assert dones.all()
+    assert all(info["TimeLimit.truncated"] is True for info in infos)
+    term_obs = infos[0]["terminal_observation"]
+    layout = ftmas_env.parallel_env("paper-rl-v0").observation_layout
+    assert np.isclose(layout.unpack(term_obs)["time"][0], 0.5)
+    assert np.isclose(layout.unpack(obs[0])["time"][0], 0.0)  # the env copy was reset
+    # termination: the open-loop unstable chain violates FTB, which is not a time limit
+    venv = ftmas_env.make_vec_env("chain3-v0", num_envs=1, seed=0)
+    venv.reset()
+    zero = np.zeros((venv.num_envs,) + venv.action_space.shape, np.float32)
+    while True:
+        _, _, dones, infos = venv.step(zero)
+        if dones.any():
+            break
+    assert dones.all() and all(info["TimeLimit.truncated"] is False for info in infos)
+    assert all("terminal_observation" in info for info in infos)
+
+
+class _Recorder(VecEnvWrapper):
+    """Keeps the raw rewards and infos that PPO received."""
+
+    def __init__(self, venv):
+        super().__init__(venv)
+        self.rewards, self.infos = [], []
+
+    def reset(self):
+        return self.venv.reset()
+
+    def step_wait(self):
+        obs, rew, dones, infos = self.venv.step_wait()
+        self.rewards.append(rew.copy())
+        self.infos.append(infos)
+        return obs, rew, dones, infos
+
+
+def test_ppo_bootstraps_at_time_limits_and_not_at_violations():
+    """A truncated step's reward in the rollout buffer gains gamma V(terminal obs); a terminated one does not."""
+    venv = _Recorder(ftmas_env.make_vec_env("chain3-v0", num_envs=2, seed=0, horizon=0.3))
+    # learning_rate 0: the update after the rollout leaves V as it was when the rollout was collected
+    model = PPO("MlpPolicy", venv, n_steps=64, batch_size=64, seed=0, device="cpu", gamma=0.9, learning_rate=0.0)
+    model.learn(total_timesteps=1)  # one rollout of 64 steps
+    buf = model.rollout_buffer
+    truncated_seen = 0
+    for t, infos in enumerate(venv.infos[:64]):
+        for slot, info in enumerate(infos):
+            raw = venv.rewards[t][slot]
+            if info.get("TimeLimit.truncated"):
+                obs = model.policy.obs_to_tensor(info["terminal_observation"])[0]
+                value = model.policy.predict_values(obs).item()
+                assert buf.rewards[t, slot] == pytest.approx(raw + 0.9 * value, rel=1e-5, abs=1e-5)
+                truncated_seen += 1
+            else:
+                assert buf.rewards[t, slot] == pytest.approx(raw, rel=1e-6)
+    assert truncated_seen > 0
+    # and a violation is a plain terminal step: no bootstrap
+    venv2 = _Recorder(ftmas_env.make_vec_env("chain3-v0", num_envs=1, seed=0))
+    model2 = PPO("MlpPolicy", venv2, n_steps=1024, batch_size=64, seed=0, device="cpu")
+    model2.learn(total_timesteps=1)
+    ends = [(t, s) for t, infos in enumerate(venv2.infos[:1024]) for s, i in enumerate(infos) if i]
+    for t, s in ends:
+        if not venv2.infos[t][s]["TimeLimit.truncated"]:
+            assert model2.rollout_buffer.rewards[t, s] == pytest.approx(venv2.rewards[t][s], rel=1e-6)
+
+
+def test_sb3_check_env_on_the_single_agent_view():
+    check_env(CentralizedFTMASEnv("paper-rl-v0"), warn=False)
+
+
+def test_render_through_the_vec_env():
+    venv = ftmas_env.make_vec_env("paper-rl-v0", num_envs=2, seed=0, render_mode="rgb_array")
+    venv.reset()
+    venv.step(np.zeros((venv.num_envs,) + venv.action_space.shape, np.float32))
+    img = venv.render()
+    assert img.ndim == 3 and img.shape[2] == 3 and img.dtype == np.uint8
+
+
+def _quick_cfg(**changes):
+    cfg = load_config(None)
+    cfg.update(scenario="paper-rl-v0", timesteps=40_000, num_envs=8, seed=0, eval_every=10**9,
+               eval_seeds=[10_000, 10_001], progress_bar=False, checkpoint_every=20_000)
+    cfg.update(changes)
+    return cfg
+
+
+def test_short_training_improves_clearly(tmp_path):
+    cfg = _quick_cfg()
+    sc = ftmas_env.get_scenario("paper-rl-v0")
+    untrained = PPO("MlpPolicy", ftmas_env.make_vec_env(sc, 1), seed=0, device="cpu", **DEFAULTS["ppo"])
+    before = evaluate_model(untrained, sc, None, cfg["eval_seeds"])["return"]
+    train(cfg, tmp_path)
+    after = json.loads((tmp_path / "final_eval.json").read_text())["return"]
+    assert after > before + 0.4 * abs(before), (before, after)
+    assert (tmp_path / "learning_curve.png").exists() and (tmp_path / "vecnormalize.pkl").exists()
+    assert json.loads((tmp_path / "config.json").read_text())["timesteps"] == 40_000
+    # save/load round trip: the loaded policy acts exactly as the one in memory
+    loaded = SB3Policy(tmp_path)
+    obs = np.random.default_rng(0).standard_normal((2, sc.n_agents, loaded.model.observation_space.shape[0]))
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    mem_norm = VecNormalize.load(str(tmp_path / "vecnormalize.pkl"), ftmas_env.make_vec_env(sc, 1))
+    mem_norm.training = False
+    in_memory = SB3Policy.from_model(PPO.load(tmp_path / "model.zip", device="cpu"), sc, mem_norm)
+    assert np.array_equal(loaded.act(obs), in_memory.act(obs))
+    # resume from the checkpoint continues to the configured total
+    ckpt = sorted((tmp_path / "checkpoints").glob("ppo_*_steps.zip"))[0]
+    train(dict(cfg, timesteps=ckpt_steps(ckpt) + 2048), tmp_path / "resumed", resume=ckpt)
+    assert PPO.load(tmp_path / "resumed" / "model.zip").num_timesteps >= ckpt_steps(ckpt) + 2048
+
+
+def ckpt_steps(path) -> int:
+    return int(path.stem.split("_")[-2])
+
+
+def test_same_seed_same_result(tmp_path):
+    cfg = _quick_cfg(timesteps=4096)
+    a = train(cfg, tmp_path / "a")
+    b = train(cfg, tmp_path / "b")
+    for pa, pb in zip(a.policy.parameters(), b.policy.parameters()):
+        assert np.array_equal(pa.detach().numpy(), pb.detach().numpy())
+    assert (tmp_path / "a" / "final_eval.json").read_text() == (tmp_path / "b" / "final_eval.json").read_text()
+
+
+def test_sb3_policy_runs_through_the_protocol_and_evaluate_cli(tmp_path, capsys):
+    cfg = _quick_cfg(timesteps=2048)
+    train(cfg, tmp_path)
+    pol = SB3Policy(tmp_path / "model.zip")
+    res = rollout("paper-rl-v0", pol, seeds=[1, 2], n_steps=20)
+    assert len(res.metrics) == 2
+    assert evaluate_main(["--policy", str(tmp_path), "--scenario", "paper-rl-v0", "--seeds", "1",
+                          "--plot", str(tmp_path / "plots")]) == 0
+    assert evaluate_main(["--policy", "observer-smc", "--scenario", "paper-rl-v0", "--seeds", "1", "--json"]) == 0
+    out = capsys.readouterr().out
+    assert "tail_rms" in out and list((tmp_path / "plots").glob("*.png"))
+    with pytest.raises(ValueError, match="trained on a different scenario"):
+        SB3Policy(tmp_path / "model.zip", scenario="chain3-v0")
+    with pytest.raises(FileNotFoundError):
+        SB3Policy(tmp_path / "nothing.zip")

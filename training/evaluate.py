@@ -1,0 +1,103 @@
+"""``ftmas evaluate --policy PATH_OR_NAME --scenario ID --seeds ...``: metrics of any policy, optional plots.
+
+A policy is given as a baseline name (``observer-smc``, ``oracle``, ...), a trained model (a ``.zip`` or its
+run folder), or ``module:factory`` (a callable ``factory(scenario) -> Policy``). A model file is unpickled
+and a module is imported and run with your rights: name only what you trust.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from ftmas_env import get_scenario
+from ftmas_env.policy import rollout
+
+METRIC_KEYS = ("return", "ftb_satisfied", "ftb_margin", "settling_time", "observer_settling_time", "tail_rms",
+               "control_energy", "chattering", "episode_length")
+
+
+def load_policy(spec: str, scenario):
+    """A Policy for ``scenario`` from a baseline name, a model path, or ``module:factory``."""
+    from baselines import POLICIES, make_policy
+
+    if spec in POLICIES:
+        return make_policy(spec, scenario)
+    path = Path(spec)
+    if path.suffix == ".zip" or path.is_dir():
+        from training.sb3_policy import SB3Policy
+
+        return SB3Policy(path, scenario)
+    if ":" in spec:
+        module, _, attr = spec.partition(":")
+        factory = getattr(importlib.import_module(module), attr)
+        return factory(get_scenario(scenario))
+    raise ValueError(f"unknown policy {spec!r}: use a baseline name ({', '.join(sorted(POLICIES))}), a model .zip "
+                     "or run folder, or module:factory")
+
+
+def plot_trajectories(res, out: Path, label: str) -> list[Path]:
+    """Per seed: ||x_i - x_0|| of every agent and V / c2 over time."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out.mkdir(parents=True, exist_ok=True)
+    paths = []
+    err = np.linalg.norm(res.x - res.x0[:, :, None, :], axis=-1)  # (K, B, N)
+    for b in range(err.shape[1]):
+        fig, ax = plt.subplots(figsize=(7, 3.5))
+        ax.plot(res.times, err[:, b], lw=0.8)
+        ax.plot(res.times, res.V[:, b] / res.scenario.ftb.c2, "k--", label="V / c2")
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel("||x_i - x_0||")
+        ax.set_title(f"{label} on {res.scenario.id}, env {b}")
+        ax.legend()
+        ax.grid(alpha=0.3)
+        fig.tight_layout()
+        path = out / f"{res.scenario.id}_{label.replace('/', '_').replace(':', '_')}_{b}.png"
+        fig.savefig(path, dpi=90)
+        plt.close(fig)
+        paths.append(path)
+    return paths
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="ftmas evaluate", description=__doc__.splitlines()[0])
+    p.add_argument("--policy", required=True)
+    p.add_argument("--scenario", required=True)
+    p.add_argument("--seeds", type=int, nargs="+", default=[10_000, 10_001, 10_002])
+    p.add_argument("--plot", help="folder for trajectory plots")
+    p.add_argument("--json", action="store_true", help="print the metrics as JSON")
+    args = p.parse_args(argv)
+    sc = get_scenario(args.scenario)
+    policy = load_policy(args.policy, sc)
+    every = max(1, sc.n_steps // 2000)
+    res = rollout(sc, policy, seeds=args.seeds, record_every=every)
+    rows = [dict(seed=s, **m) for s, m in zip(args.seeds, res.metrics)]
+    if args.json:
+        print(json.dumps(rows, indent=2))
+    else:
+        print(f"{args.policy} on {sc.id}")
+        print("seed   " + "  ".join(f"{k:>14s}" for k in METRIC_KEYS))
+        for r in rows:
+            cells = []
+            for k in METRIC_KEYS:
+                v = r[k]
+                cells.append(f"{'-' if v is None else ('never' if isinstance(v, float) and math.isinf(v) else v):>14}"
+                             if not isinstance(v, float) or math.isinf(v) else f"{v:14.4g}")
+            print(f"{r['seed']:<6d} " + "  ".join(cells))
+    if args.plot:
+        for path in plot_trajectories(res, Path(args.plot), args.policy):
+            print(f"wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
