@@ -134,16 +134,16 @@ def plot(folder: Path, suite, rows: list[dict], aggregates: list[dict]) -> None:
 
     folder.mkdir(parents=True, exist_ok=True)
     for scenario in {a["scenario"] for a in aggregates}:
-        aggs = [a for a in aggregates if a["scenario"] == scenario and a["ok"]]
+        aggs = [a for a in aggregates if a["scenario"] == scenario and a["ok"] and a["tail_rms_mean"] > 0
+                and math.isfinite(a["tail_rms_mean"])]
         if aggs:
             fig, ax = plt.subplots(figsize=(7, 3.5))
             names = [a["policy"] for a in aggs]
             mean = np.array([a["tail_rms_mean"] for a in aggs])
             lo = np.array([a["tail_rms_ci_low"] for a in aggs])
             hi = np.array([a["tail_rms_ci_high"] for a in aggs])
-            finite = np.isfinite(mean)
-            ax.bar(np.flatnonzero(finite), mean[finite], yerr=[mean[finite] - lo[finite], hi[finite] - mean[finite]],
-                   capsize=4, color="tab:blue")
+            ax.bar(np.arange(len(aggs)), mean, yerr=[mean - np.nan_to_num(lo, nan=0.0),
+                                                     np.nan_to_num(hi, nan=0.0) - mean], capsize=4, color="tab:blue")
             ax.set_xticks(range(len(names)), names, rotation=30, ha="right", fontsize=8)
             ax.set_ylabel("tail RMS tracking error")
             ax.set_yscale("log")

@@ -9,16 +9,15 @@ Run: ``python benchmarks/speed_baseline.py``
 
 from __future__ import annotations
 
-import json
 import time
 import timeit
 import warnings
-from pathlib import Path
 
 import numpy as np
 
 import ftmas_env
 from baselines import ObserverSMCPolicy
+from benchmarks.speed_results import write_results
 from ftmas_env.core import BatchedFTMAS
 from ftmas_env.policy import rollout
 
@@ -44,10 +43,7 @@ def main() -> None:
     step_us = min(timeit.repeat(lambda: core.step(a), number=n, repeat=3)) / n * 1e6
     results = {"paper_v0_episode_seconds_best": min(episodes), "paper_v0_episode_seconds_all": episodes,
                "policy_act_us": act_us, "engine_step_us": step_us, "target_seconds": 5.0}
-    path = Path(__file__).parent / "results" / "speed_baseline.json"
-    path.parent.mkdir(exist_ok=True)
-    path.write_text(json.dumps(results, indent=2))
-    print(json.dumps(results, indent=2))
+    write_results("speed_baseline", results)
 
 
 if __name__ == "__main__":

@@ -11,14 +11,13 @@ Run: ``python benchmarks/speed_design.py``
 
 from __future__ import annotations
 
-import json
 import subprocess
 import sys
 import time
 import warnings
-from pathlib import Path
 
 import ftmas_env
+from benchmarks.speed_results import write_results
 from ftmas_env import design
 from ftmas_env.scenarios.integrator_chain import chain_agent
 
@@ -66,10 +65,7 @@ def main() -> None:
     cold = subprocess.run([sys.executable, "-c", COLD], capture_output=True, text=True, check=True)
     results["cold_seconds_paper_first_design_in_a_process"] = float(cold.stdout.strip().splitlines()[-1])
     results["target_seconds"] = 1.0
-    path = Path(__file__).parent / "results" / "speed_design.json"
-    path.parent.mkdir(exist_ok=True)
-    path.write_text(json.dumps(results, indent=2))
-    print(json.dumps(results, indent=2))
+    write_results("speed_design", results)
 
 
 if __name__ == "__main__":

@@ -11,15 +11,14 @@ Run: ``python benchmarks/speed_env.py`` (needs the ``bench`` extra for mpe2).
 
 from __future__ import annotations
 
-import json
 import platform
 import time
 import warnings
-from pathlib import Path
 
 import numpy as np
 
 import ftmas_env
+from benchmarks.speed_results import write_results
 from ftmas_env.core import BatchedFTMAS
 
 
@@ -104,10 +103,7 @@ def main() -> None:
         "raw_batched_stepping": raw_batched_stepping(),
         "per_agent_cost": per_agent_cost(),
     }
-    path = Path(__file__).parent / "results" / "speed_env.json"
-    path.parent.mkdir(exist_ok=True)
-    path.write_text(json.dumps(results, indent=2, default=str))
-    print(json.dumps(results, indent=2, default=str))
+    write_results("speed_env", results)
 
 
 if __name__ == "__main__":

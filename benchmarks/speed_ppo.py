@@ -9,12 +9,11 @@ benchmarks/results/speed_ppo.json. Run: ``python benchmarks/speed_ppo.py`` (need
 
 from __future__ import annotations
 
-import json
 import time
 import warnings
-from pathlib import Path
 
 import ftmas_env
+from benchmarks.speed_results import write_results
 
 SCENARIO, COPIES, N_STEPS = "paper-rl-v0", 64, 64
 
@@ -44,10 +43,7 @@ def main() -> None:
     results = {"scenario": SCENARIO, "env_copies": COPIES, "agent_slots": COPIES * 4, "n_steps": N_STEPS,
                "native_agent_steps_per_s": native, "supersuit_agent_steps_per_s": supersuit,
                "ratio": native / supersuit, "target_ratio": 8.0}
-    path = Path(__file__).parent / "results" / "speed_ppo.json"
-    path.parent.mkdir(exist_ok=True)
-    path.write_text(json.dumps(results, indent=2))
-    print(json.dumps(results, indent=2))
+    write_results("speed_ppo", results)
 
 
 if __name__ == "__main__":
