@@ -110,7 +110,7 @@ class ObserverSMCPolicy:
         # (58): eta + theta_error_bound sup_t ||Gamma0(t)|| bounds eta + ||Gamma0^T theta~_i||.
         self._d2_const = eta + theta_error_bound * dsg.gamma_norm
         # column cuts of the product in act(): eps | P1 eps | G C eps | C eps | B^T P1 eps | K e | L e | L(A+BK)e | w
-        self._cuts = np.cumsum([n, n, n, C.shape[0], m, m, m, m])
+        self._cuts = [int(v) for v in np.cumsum([n, n, n, C.shape[0], m, m, m, m])]
         self.switch_time_fixed = self.T1_bound if switch == "bound" else (None if switch == "dwell" else float(switch))
         self._rng = np.random.default_rng()
         self._batch = None
@@ -249,8 +249,8 @@ class ObserverSMCPolicy:
         LAe = lin[..., c[6]:c[7]]
         self.integral += LAe if self._all_switched else LAe * self.switched
         if p["disturbance_bound"] is None:
-            d = lin[..., c[7]:]
-            d2 = self._d2_const + np.sqrt(np.vecdot(d, d))[..., None]
+            d = lin[..., c[7]:]  # (L B)^-1 L F w_i; its norm is |d| when m = 1
+            d2 = self._d2_const + (np.abs(d) if m == 1 else np.sqrt(np.vecdot(d, d))[..., None])
         else:
             d2 = self._d2_const + p["disturbance_bound"]
         phi = p["boundary_layer"]

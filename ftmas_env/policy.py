@@ -78,29 +78,50 @@ def rollout(scenario, policy: Policy, seeds, record_every: int = 1, initial: dic
     end = np.full(B, K, dtype=np.int64)  # steps taken by each env
     alive = np.ones(B, dtype=bool)
     global_state = getattr(policy, "uses_global_state", False)
+    # Per-step errors are buffered for a chunk of steps and reduced to max-norms chunk by chunk.
+    C = int(max(1, min(K, 2**18 // (B * N * n))))
+    e_buf = np.empty((C, B, N, n))
+    est_buf = np.empty((C, B, N, n)) if has_est else None
+    r_buf = np.empty((C, B, N))
+
+    def flush(k_end: int, count: int) -> None:
+        span = slice(k_end - count, k_end)
+        err_inf[span] = np.abs(e_buf[:count]).reshape(count, B, -1).max(axis=-1)
+        reward[span] = r_buf[:count].sum(axis=-1)
+        if has_est:
+            x0 = x0_hist[:count, :, None, :]
+            est_inf[span] = np.abs(est_buf[:count] - x0).reshape(count, B, -1).max(axis=-1)
+
+    x0_hist = np.empty((C, B, n)) if has_est else None
     obs = core.observe()
-    j = 0
-    x0_b = core.x0[:, None, :]
+    j = c = 0
     for k in range(K):
         actions = policy.act(obs, core.state() if global_state else None)
         obs, r, term, _, info = core.step(actions)
+        e_buf[c] = info["error"]
+        r_buf[c] = r
         if has_est:
-            est_inf[k] = np.maximum.reduce(np.abs(policy.estimate - x0_b).reshape(B, -1), axis=1)
-        err_inf[k] = np.maximum.reduce(np.abs(info["error"]).reshape(B, -1), axis=1)
+            est_buf[c] = policy.estimate
+            x0_hist[c] = core.x0
         V[k] = info["ftb_value"]
         u_all[k] = info["u"]
-        reward[k] = np.add.reduce(r, axis=1)
+        c += 1
+        if c == C:
+            flush(k + 1, c)
+            c = 0
         if j < len(rec) and rec[j] == k:
             xs[j], x0s[j] = core.x, core.x0
             if has_est:
                 ests[j] = policy.estimate
             j += 1
-        if np.count_nonzero(term & alive):
+        if np.count_nonzero(term) and np.count_nonzero(term & alive):
             newly = term & alive
             end[newly] = k + 1
             alive &= ~newly
             if not alive.any():
                 break
+    if c:
+        flush(k + 1, c)
     # Entries after an env's end are NaN.
     for b in np.flatnonzero(end < K):
         after = slice(end[b], None)
