@@ -86,7 +86,6 @@ class ObserverSMCPolicy:
         self.K, self.L, self.P1, self.G, self.P2 = K, L, P1, G, P2
         n, m = a.n, a.m
         self.n, self.m, self.q = n, m, sc.leader.q
-        self.dt = sc.dt
         # Observer ZOH over one step, all in one product:
         # x^(t+dt) = [x^, Gamma0^T theta, m G C eps, sign(P1 eps)] @ [Ad^T; B^T Bd^T; -Bd^T; -d1 Bd^T]
         # The observer runs at a step of at most observer_dt (it is part of the agent's computer): with

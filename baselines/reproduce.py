@@ -47,14 +47,14 @@ def _fmt(x) -> str:
     return "never" if x is None or (isinstance(x, float) and math.isinf(x)) else f"{x:.3g}"
 
 
-def run_scenario(scenario_id: str, seed: int, out: Path, **policy_kwargs) -> dict:
-    """One episode, its two figures, and its row of the comparison table."""
+def run_scenario(scenario_id: str, seed: int, out: Path, horizon: float | None = None, **policy_kwargs) -> dict:
+    """One episode, its two figures, and its row of the comparison table (``horizon`` shortens it)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    sc = get_scenario(scenario_id)
+    sc = get_scenario(scenario_id) if horizon is None else get_scenario(scenario_id, horizon=horizon)
     pol = ObserverSMCPolicy(sc, **policy_kwargs)
     res = rollout(sc, pol, seeds=[seed], record_every=10)
     m = res.metrics[0]
@@ -130,13 +130,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", default="reproduction", help="output folder (default ./reproduction)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--scenarios", nargs="+", default=list(SCENARIOS))
+    parser.add_argument("--horizon", type=float, help="a shorter horizon in s, for a quick look (default: 100 s)")
     args = parser.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     rows = []
     for sid in args.scenarios:
         print(f"running {sid} ...", flush=True)
-        rows.append(run_scenario(sid, args.seed, out))
+        rows.append(run_scenario(sid, args.seed, out, args.horizon))
     (out / "reproduction.json").write_text(json.dumps(rows, indent=2))
     (out / "reproduction.md").write_text(markdown(rows))
     print(markdown(rows))
