@@ -61,10 +61,10 @@ def evaluate_model(model, scenario, normalizer, seeds, message_scale: float = 1.
         norm.training = False
     policy = SB3Policy.from_model(model, scenario, norm, message_scale=message_scale)
     res = rollout(scenario, policy, seeds=list(seeds), record_every=10**9)
-    out = {}
-    for key in ("return", "ftb_margin", "tail_rms", "control_energy", "episode_length"):
+    out = {"ftb_success_rate": float(np.mean([m["ftb_satisfied"] for m in res.metrics]))}
+    for key in ("return", "ftb_margin", "tail_rms", "settling_time", "control_energy", "chattering",
+                "episode_length"):  # the leaderboard's per-episode metrics, averaged over the seeds
         out[key] = float(np.mean([m[key] for m in res.metrics]))
-    out["ftb_success_rate"] = float(np.mean([m["ftb_satisfied"] for m in res.metrics]))
     return out
 
 
