@@ -1,12 +1,12 @@
 """The paper's controller: adaptive distributed observer (Sec. 3.1) + integral sliding-mode control (Sec. 3.3).
 
-Per follower i, from its own observation only (MODEL.md sections 2-5):
+Per follower i, from its own observation only (docs/MODEL.md sections 2-5):
 
   eps_i   = sum_j w_ij (x^_i - x^_j) + g_i (x^_i - x_0)                                     (13)
   x^_i'   = A x^_i + B Gamma0^T theta_i - m_i G C eps_i - d1 sign(P1 eps_i)                  (11)
   m_i'    = (xi / 2) ||C eps_i||^2                                                          (16)
   theta_i'= - tau Gamma0 B^T P1 eps_i                                                       (17)
-  e_i     = x_i - x^_i  (x_0 is unknown to unpinned followers; MODEL.md section 3)
+  e_i     = x_i - x^_i  (x_0 is unknown to unpinned followers; docs/MODEL.md section 3)
   s_i     = L e_i - int_{T1,i}^t L (A + B K) e_i                                            (35)
   u_i     = Gamma0^T theta_i(T1,i) + K e_i - d2_i sign(s_i)  for t >= T1,i                  (57)
   d2_i    = eta + ||(B^T P2^-1 B)^-1 B^T P2^-1 F w_i|| + theta_error_bound sup_t ||Gamma0(t)||  (58)

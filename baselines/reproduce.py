@@ -31,7 +31,7 @@ EXPLANATION = {
         "second, in line with the paper's 0.32 s. The tracking error does not fall below 0.1: the disturbance "
         "on x2 is unmatched (B[1] = 0, F[1] = 1.1), so (I - B (L B)^-1 L) F w stays in the sliding dynamics "
         "(38) and the x2 error settles near 1.1 / sqrt(5) = 0.49 whatever K, L, eta or d1 are. The paper's "
-        "'< 0.1 after 89.39 s' cannot hold for the system as printed (MODEL.md section 8.1); boundedness "
+        "'< 0.1 after 89.39 s' cannot hold for the system as printed (docs/MODEL.md section 8.1); boundedness "
         "(FTB) is what holds."),
     "paper-distributed-v0": (
         "Only follower 1 sees the leader; the others learn x_0 through the distributed observer, which "
@@ -103,7 +103,7 @@ def markdown(rows: list[dict]) -> str:
     lines = [
         "# Reproduction of Section 4 (observer + sliding-mode baseline)", "",
         f"Settling times to {SETTLING_EPS} in the max-norm over agents and states, as in the paper; tail = the "
-        f"last {int(TAIL_FRACTION * 100)} % of the horizon. Bounds are the corrected forms of MODEL.md "
+        f"last {int(TAIL_FRACTION * 100)} % of the horizon. Bounds are the corrected forms of docs/MODEL.md "
         "(printed forms in brackets).", "",
         "| scenario | observer settle [s] (paper 0.32) | tracking settle [s] (paper 89.39) "
         "| tail max abs error per state | T1 measured / bound [s] | reaching measured / bound [s] | FTB |",

@@ -1,4 +1,4 @@
-"""Speed of the analytic baseline (issue: baselines, point 7). Writes benchmarks/results/speed_baseline.json.
+"""Speed of the analytic baseline (README, speed table). Writes benchmarks/results/speed_baseline.json.
 
 One full paper-v0 episode (100 s, 1e5 steps, N = 4) with ObserverSMCPolicy through ``ftmas_env.policy.rollout``
 (engine step, policy act, per-step metric traces), best of 3; plus the policy's act() and the engine's step()

@@ -1,4 +1,4 @@
-"""Speed of the LMI design (issue: design toolkit, point 6). Writes benchmarks/results/speed_design.json.
+"""Speed of the LMI design (README, speed table). Writes benchmarks/results/speed_design.json.
 
 For agents of order n = 2 .. 8 (integrator chains and the paper's agent): the observer LMI (12) with
 its conditioning bisection, plus the alpha search of Theorem 2 (``certify_c2``), timed warm (cvxpy

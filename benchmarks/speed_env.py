@@ -1,4 +1,4 @@
-"""Speed of the core environment (issue: core environment, point 8). Writes benchmarks/results/speed_env.json.
+"""Speed of the core environment (README, speed table). Writes benchmarks/results/speed_env.json.
 
 1. ParallelEnv steps/s on paper-v0 against mpe2's simple_spread_v3 (N = 3, continuous actions),
    both with fixed actions, measured in this same run.

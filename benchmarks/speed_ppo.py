@@ -1,4 +1,4 @@
-"""PPO rollout collection: the native VecEnv against the SuperSuit route (issue: PPO, point 7).
+"""PPO rollout collection: the native VecEnv against the SuperSuit route (README, speed table).
 
 Both routes feed stable-baselines3's PPO ``collect_rollouts`` (policy forward pass included) on the same
 scenario with the same number of env copies; agent-steps per second, best of 3. The SuperSuit route is

@@ -8,7 +8,7 @@ Observer (Theorem 1):      LMI (12)  A^T P1 + P1 A - kappa C^T C + I < 0, P1 > 0
 Sliding mode (Theorem 2):  LMIs (39)-(41) in Q2 = P2^{-1}, Q3 = P3^{-1}, mu1, mu2 for fixed alpha and L;
                             K = -B^T P2 (42); the controller uses L = B^T P2^{-1} (Theorem 3).
 Bounds:                     d1 condition (31), observer settling bound T1 (32), reaching time (Theorem 3),
-                            each in the printed form and in the corrected form of MODEL.md.
+                            each in the printed form and in the corrected form of docs/MODEL.md.
 """
 
 from __future__ import annotations
@@ -368,7 +368,7 @@ def d1_condition(P1: np.ndarray, topology: Topology, agent: AgentModel, V1_0: fl
 
     h1 = lambda_max(H^2) lambda_max(C^T C) / k, h2 = theta~ ||Gamma0 B^T|| lambda_max(H) lambda_max(P1) / lambda_min(H).
     ``form="printed"`` uses k as printed; ``"corrected"`` uses k = sqrt(lambda_min(H) lambda_min(P1)), the radical
-    that (25)-(26) need (MODEL.md section 2).
+    that (25)-(26) need (docs/MODEL.md section 2).
     """
     h_min, h_max, p_min, p_max = _eigs(P1, topology)
     k = h_min * p_min if form == "printed" else math.sqrt(h_min * p_min)

@@ -17,7 +17,7 @@ from ftmas_env.systems import AgentModel, Leader
 
 @dataclass(frozen=True)
 class InformationModel:
-    """What a follower may observe (DESIGN.md, information model).
+    """What a follower may observe (the information model of the README).
 
     own: "state" (x_i, what the paper's controller needs) or "output" (y_i = C x_i).
     leader: "state" (x_0) or "output" (y_0), seen only by pinned followers (g_i > 0).

@@ -11,7 +11,7 @@ Registered ids:
   paper-matched-v0      F replaced by its matched part B (B^T B)^{-1} B^T F (see ``matched_F``).
   paper-rl-v0           paper-v0 with dt = 0.05 s and a 20 s horizon, for reinforcement learning.
 
-Pitfall (MODEL.md section 8.1): in paper-v0 the disturbance on x2 is unmatched (B[1] = 0, F[1] = 1.1),
+Pitfall (docs/MODEL.md section 8.1): in paper-v0 the disturbance on x2 is unmatched (B[1] = 0, F[1] = 1.1),
 so no controller brings max |x_ij - x_0j| below 0.1; the x2 error stays near 0.49. The paper's
 "< 0.1 after 89.39 s" is not reproducible as printed; FTB (boundedness) is what holds.
 """
