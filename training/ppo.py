@@ -21,7 +21,7 @@ EVAL_SEEDS = tuple(range(10_000, 10_008))  # held out: never used to seed traini
 DEFAULTS = {
     "scenario": "paper-rl-v0", "overrides": {}, "timesteps": 200_000, "num_envs": 16, "seed": 0,
     "normalize": True, "eval_every": 20_000, "eval_seeds": list(EVAL_SEEDS), "checkpoint_every": 50_000,
-    "progress_bar": True, "message_scale": 1.0,
+    "progress_bar": True, "message_scale": 1.0, "normalize_reward": True,
     "ppo": {"n_steps": 256, "batch_size": 1024, "learning_rate": 3e-4, "gamma": 0.99, "gae_lambda": 0.95,
             "n_epochs": 5, "ent_coef": 0.0, "clip_range": 0.2, "policy_kwargs": {"net_arch": [64, 64]}},
 }
@@ -148,7 +148,7 @@ def train(cfg: dict, out: str | Path, resume: str | Path | None = None):
         model = PPO.load(resume, env=venv, device="cpu", tensorboard_log=str(out / "tb"))
     else:
         if cfg["normalize"]:
-            venv = VecNormalize(venv, norm_obs=True, norm_reward=True, gamma=cfg["ppo"]["gamma"])
+            venv = VecNormalize(venv, norm_obs=True, norm_reward=cfg["normalize_reward"], gamma=cfg["ppo"]["gamma"])
         model = PPO("MlpPolicy", venv, seed=cfg["seed"], device="cpu", tensorboard_log=str(out / "tb"),
                     verbose=0, **cfg["ppo"])
     (out / "config.json").write_text(json.dumps(cfg, indent=2))
