@@ -12,13 +12,15 @@ evaluated there only). An entry is code that runs with your rights, and a model 
 load: nothing is loaded that you did not name on the command line.
 
 Each episode is one cell (policy, scenario, seed), run on its own and cached in ``OUT/.cache`` so a
-rerun skips finished cells; a policy that raises, produces NaN or exceeds the per-episode time limit
+rerun skips finished cells (the key includes the entry's files and the project's source, so a changed
+model or code re-runs them); a policy that raises, produces NaN or exceeds the per-episode time limit
 gives a failure row and the rest goes on. Results do not depend on the number of workers.
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
 import hashlib
 import json
 import signal
@@ -111,9 +113,19 @@ def _fingerprint(spec: str) -> str:
     return h.hexdigest()[:16]
 
 
+@functools.lru_cache(maxsize=1)
+def code_fingerprint() -> str:
+    """Hash of the project's source (ftmas_env, baselines, training, benchmarks): a code change re-runs cells."""
+    h = hashlib.sha256()
+    for package in ("ftmas_env", "baselines", "training", "benchmarks"):
+        for f in sorted((PROJECT_ROOT / package).rglob("*.py")):
+            h.update(f.read_bytes())
+    return h.hexdigest()[:16]
+
+
 def cell_key(task: dict) -> str:
     blob = json.dumps({k: task[k] for k in ("suite", "policy", "scenario", "overrides", "seed", "trace")},
-                      sort_keys=True) + _fingerprint(resolve_entry(task["policy"]))
+                      sort_keys=True) + _fingerprint(resolve_entry(task["policy"])) + code_fingerprint()
     return hashlib.sha256(blob.encode()).hexdigest()[:24]
 
 
