@@ -79,7 +79,8 @@ class ObserverSMCPolicy:
                            before_switch=before_switch, boundary_layer=boundary_layer,
                            theta_error_bound=theta_error_bound, disturbance_bound=disturbance_bound,
                            known_input=known_input)
-        P1, G, P2 = self._gains(gains, d1, eta, theta_error_bound)
+        dsg = design_for(sc, d1=d1, eta=eta, theta_error_bound=theta_error_bound)
+        P1, G, P2 = self._gains(gains, dsg)
         A, B, C, F = a.A, a.B, a.C, a.F
         K = -B.T @ P2
         L = B.T @ np.linalg.inv(P2)
@@ -104,7 +105,6 @@ class ObserverSMCPolicy:
         self._inv_u_max = 1.0 / sc.u_max
         self.layout = ObservationLayout(sc)
         self.theta0 = sc.leader.theta0 if known_input else None
-        dsg = design_for(sc, d1=d1, eta=eta, theta_error_bound=theta_error_bound)
         self.T1_bound = dsg.T1_bound
         # (58): eta + theta_error_bound sup_t ||Gamma0(t)|| bounds eta + ||Gamma0^T theta~_i||.
         self._d2_const = eta + theta_error_bound * dsg.gamma_norm
@@ -115,11 +115,11 @@ class ObserverSMCPolicy:
         self._batch = None
         self.estimate: np.ndarray | None = None  # x^ (B, N, n), the leader-state estimate of every agent
 
-    def _gains(self, gains: str, d1: float, eta: float, theta_error_bound: float):
+    def _gains(self, gains: str, dsg):
+        """(P1, G, P2): from the scenario's design ``dsg`` or the paper's printed Sec. 4 gains."""
         sc = self.scenario
         if gains == "design":
-            d = design_for(sc, d1=d1, eta=eta, theta_error_bound=theta_error_bound)
-            return d.observer.P1, d.observer.G, d.sliding.P2
+            return dsg.observer.P1, dsg.observer.G, dsg.sliding.P2
         if gains in ("paper", "paper-symmetrized"):
             from ftmas_env.scenarios.paper import paper_data
 

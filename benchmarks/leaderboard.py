@@ -52,12 +52,16 @@ class EpisodeTimeout(Exception):
 
 
 def _model_scenario(spec: str) -> str | None:
-    """The scenario a model path was trained on (None for baselines and module:factory entries)."""
+    """The scenario a model path was trained on (None for baselines, module:factory and unknown files)."""
+    from training.sb3_policy import model_files
+
     path = Path(spec)
     if not (path.suffix == ".zip" or path.is_dir()):
         return None
-    config = (path if path.is_dir() else path.parent) / "config.json"
-    return json.loads(config.read_text()).get("scenario") if config.is_file() else None
+    try:
+        return model_files(path)[2].get("scenario")
+    except FileNotFoundError:
+        return None  # load_policy reports the missing model as the cell's failure
 
 
 def run_cell(task: dict) -> dict:

@@ -59,8 +59,7 @@ def rollout(scenario, policy: Policy, seeds, record_every: int = 1, initial: dic
     B = len(seeds)
     core = BatchedFTMAS(sc, batch_size=B)
     for b, seed in enumerate(seeds):
-        core.reset(np.random.default_rng(int(seed)), env_ids=[b],
-                   initial=None if initial is None else {k: np.asarray(v) for k, v in initial.items()})
+        core.reset(np.random.default_rng(int(seed)), env_ids=[b], initial=initial)
     policy.reset(int(seeds[0]) if B == 1 else int(np.random.default_rng(seeds).integers(2**31)))
     K = sc.n_steps if n_steps is None else int(n_steps)
     N, n, m = sc.n_agents, sc.agent.n, sc.agent.m
@@ -83,6 +82,7 @@ def rollout(scenario, policy: Policy, seeds, record_every: int = 1, initial: dic
     e_buf = np.empty((C, B, N, n))
     est_buf = np.empty((C, B, N, n)) if has_est else None
     r_buf = np.empty((C, B, N))
+    x0_hist = np.empty((C, B, n)) if has_est else None
 
     def flush(k_end: int, count: int) -> None:
         span = slice(k_end - count, k_end)
@@ -92,7 +92,6 @@ def rollout(scenario, policy: Policy, seeds, record_every: int = 1, initial: dic
             x0 = x0_hist[:count, :, None, :]
             est_inf[span] = np.abs(est_buf[:count] - x0).reshape(count, B, -1).max(axis=-1)
 
-    x0_hist = np.empty((C, B, n)) if has_est else None
     obs = core.observe()
     j = c = 0
     for k in range(K):
