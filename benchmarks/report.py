@@ -10,6 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ftmas_env.metrics import format_metric
+
 METRICS = ("return", "ftb_margin", "tail_rms", "settling_time", "observer_settling_time", "control_energy",
            "chattering", "episode_length")
 BOOTSTRAP_SAMPLES = 2000
@@ -50,14 +52,6 @@ def aggregate(rows: list[dict]) -> list[dict]:
     return out
 
 
-def _num(x: float, fmt: str = ".3g") -> str:
-    if x is None or (isinstance(x, float) and math.isnan(x)):
-        return "-"
-    if math.isinf(x):
-        return "never"
-    return format(x, fmt)
-
-
 def machine_info() -> dict:
     import importlib.metadata as md
 
@@ -95,13 +89,14 @@ def markdown(suite, aggregates: list[dict], info: dict, command: str) -> str:
                   "| policy | FTB success | FTB margin | tail RMS | settling time [s] | return | energy | chattering "
                   "| episodes (failed) |", "|---|---|---|---|---|---|---|---|---|"]
         for a in rows:
-            tail = (f"{_num(a['tail_rms_mean'], '.4g')} +- {_num(a['tail_rms_std'], '.2g')} "
-                    f"[{_num(a['tail_rms_ci_low'], '.4g')}, {_num(a['tail_rms_ci_high'], '.4g')}]")
-            settle = _num(a["settling_time_mean"]) + (f" ({a['settling_time_never']} never)"
+            tail = (f"{format_metric(a['tail_rms_mean'], '.4g')} +- {format_metric(a['tail_rms_std'], '.2g')} "
+                    f"[{format_metric(a['tail_rms_ci_low'], '.4g')}, {format_metric(a['tail_rms_ci_high'], '.4g')}]")
+            settle = format_metric(a["settling_time_mean"]) + (f" ({a['settling_time_never']} never)"
                                                       if a["settling_time_never"] else "")
-            lines.append(f"| {a['policy']} | {_num(a['ftb_success_rate'], '.0%')} | {_num(a['ftb_margin_mean'])} "
-                         f"| {tail} | {settle} | {_num(a['return_mean'], '.4g')} | {_num(a['control_energy_mean'])} "
-                         f"| {_num(a['chattering_mean'])} | {a['episodes']} ({a['failed']}) |")
+            cells = [a["policy"], format_metric(a["ftb_success_rate"], ".0%"), format_metric(a["ftb_margin_mean"]),
+                     tail, settle, format_metric(a["return_mean"], ".4g"), format_metric(a["control_energy_mean"]),
+                     format_metric(a["chattering_mean"]), f"{a['episodes']} ({a['failed']})"]
+            lines.append("| " + " | ".join(cells) + " |")
         lines.append("")
     return "\n".join(lines)
 
@@ -142,8 +137,8 @@ def plot(folder: Path, suite, rows: list[dict], aggregates: list[dict]) -> None:
             mean = np.array([a["tail_rms_mean"] for a in aggs])
             lo = np.array([a["tail_rms_ci_low"] for a in aggs])
             hi = np.array([a["tail_rms_ci_high"] for a in aggs])
-            ax.bar(np.arange(len(aggs)), mean, yerr=[mean - np.nan_to_num(lo, nan=0.0),
-                                                     np.nan_to_num(hi, nan=0.0) - mean], capsize=4, color="tab:blue")
+            err = [mean - np.nan_to_num(lo, nan=0.0), np.nan_to_num(hi, nan=0.0) - mean]
+            ax.bar(np.arange(len(aggs)), mean, yerr=err, capsize=4, color="tab:blue")
             ax.set_xticks(range(len(names)), names, rotation=30, ha="right", fontsize=8)
             ax.set_ylabel("tail RMS tracking error")
             ax.set_yscale("log")

@@ -15,10 +15,21 @@ With e_i = x_i - x_0, V = e^T (I (x) R) e and the step times t_k = k dt (k = 1 .
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 TAIL_FRACTION = 0.2
 SETTLING_EPS = 0.1
+
+
+def format_metric(x, fmt: str = ".3g") -> str:
+    """A metric for a table: '-' for missing (None, NaN), 'never' for an infinite time, else ``fmt``."""
+    if x is None or (isinstance(x, float) and math.isnan(x)):
+        return "-"
+    if isinstance(x, float) and math.isinf(x):
+        return "never"
+    return format(x, fmt) if isinstance(x, float) else str(x)
 
 
 def settling_time(times: np.ndarray, err: np.ndarray, eps: float = SETTLING_EPS) -> np.ndarray:

@@ -10,12 +10,12 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
-import math
 from pathlib import Path
 
 import numpy as np
 
 from ftmas_env import get_scenario
+from ftmas_env.metrics import format_metric
 from ftmas_env.policy import rollout
 
 METRIC_KEYS = ("return", "ftb_satisfied", "ftb_margin", "settling_time", "observer_settling_time", "tail_rms",
@@ -87,12 +87,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{args.policy} on {sc.id}")
         print("seed   " + "  ".join(f"{k:>14s}" for k in METRIC_KEYS))
         for r in rows:
-            cells = []
-            for k in METRIC_KEYS:
-                v = r[k]
-                cells.append(f"{'-' if v is None else ('never' if isinstance(v, float) and math.isinf(v) else v):>14}"
-                             if not isinstance(v, float) or math.isinf(v) else f"{v:14.4g}")
-            print(f"{r['seed']:<6d} " + "  ".join(cells))
+            print(f"{r['seed']:<6d} " + "  ".join(f"{format_metric(r[k], '.4g'):>14s}" for k in METRIC_KEYS))
     if args.plot:
         for path in plot_trajectories(res, Path(args.plot), args.policy):
             print(f"wrote {path}")
