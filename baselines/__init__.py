@@ -7,6 +7,7 @@ from baselines.observer_smc import ObserverSMCPolicy
 from baselines.oracle import OraclePolicy
 from baselines.simple import RandomPolicy, ZeroPolicy
 from baselines.static_consensus import StaticConsensusPolicy
+from ftmas_env.errors import OptionError, suggest
 
 POLICIES = {"observer-smc": ObserverSMCPolicy, "static-consensus": StaticConsensusPolicy,
             "oracle": OraclePolicy, "zero": ZeroPolicy, "random": RandomPolicy}
@@ -15,7 +16,7 @@ POLICIES = {"observer-smc": ObserverSMCPolicy, "static-consensus": StaticConsens
 def make_policy(name: str, scenario, **kwargs):
     """A baseline policy by name (see ``POLICIES``) for a scenario id or Scenario."""
     if name not in POLICIES:
-        raise ValueError(f"unknown policy {name!r}; baselines: {', '.join(sorted(POLICIES))}")
+        raise OptionError(f"unknown policy {name!r}{suggest(name, POLICIES)}; baselines: {', '.join(sorted(POLICIES))}")
     return POLICIES[name](scenario, **kwargs)
 
 

@@ -11,7 +11,9 @@ Per follower i, from its own observation only (docs/MODEL.md sections 2-5):
   u_i     = Gamma0^T theta_i(T1,i) + K e_i - d2_i sign(s_i)  for t >= T1,i                  (57)
   d2_i    = eta + ||(B^T P2^-1 B)^-1 B^T P2^-1 F w_i|| + theta_error_bound sup_t ||Gamma0(t)||  (58)
 
-x^_i is sent to the neighbours as the message. The observer's linear part is integrated exactly
+x^_i is sent to the neighbours as the message. Each step, every agent reads g_i, its neighbour mask and
+weights w_ij and the neighbours' last messages from its own observation, per env: nothing about the graph
+is cached, so a graph that changes between steps or envs is followed. The observer's linear part is integrated exactly
 over each step (zero-order hold); its other terms are held over the step. Before the switch time
 T1,i, u_i = 0 (or, with ``before_switch="feedforward"``, Gamma0^T theta_i + K e_i). Each follower
 switches on its own: when ||eps_i|| has stayed below ``switch_tol`` for ``dwell`` seconds
@@ -24,7 +26,9 @@ import numpy as np
 
 from ftmas_env import get_scenario
 from ftmas_env.design import design_for
+from ftmas_env.errors import OptionError
 from ftmas_env.observations import ObservationLayout
+from ftmas_env.seeding import policy_streams, streams_for_batch
 from ftmas_env.simulator import discretize
 
 
@@ -54,25 +58,25 @@ class ObserverSMCPolicy:
                             ("switch_tol", switch_tol), ("dwell", dwell), ("boundary_layer", boundary_layer),
                             ("theta_error_bound", theta_error_bound), ("observer_dt", observer_dt)):
             if not (np.isfinite(value) and value >= 0):
-                raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+                raise OptionError(f"{name} must be a finite number >= 0, got {value!r}")
         if eta <= 0 or observer_dt <= 0:
-            raise ValueError(f"eta (the reaching margin of (58)) and observer_dt must be > 0, "
+            raise OptionError(f"eta (the reaching margin of (58)) and observer_dt must be > 0, "
                              f"got eta={eta}, observer_dt={observer_dt}")
         if xhat_init not in ("uniform", "zeros"):
-            raise ValueError(f"xhat_init must be 'uniform' or 'zeros', got {xhat_init!r}")
+            raise OptionError(f"xhat_init must be 'uniform' or 'zeros', got {xhat_init!r}")
         if before_switch not in ("zero", "feedforward"):
-            raise ValueError(f"before_switch must be 'zero' or 'feedforward', got {before_switch!r}")
+            raise OptionError(f"before_switch must be 'zero' or 'feedforward', got {before_switch!r}")
         if not (switch in ("dwell", "bound") or (isinstance(switch, (int, float)) and switch >= 0)):
-            raise ValueError(f"switch must be 'dwell', 'bound' or a time >= 0 in seconds (inf: never), "
+            raise OptionError(f"switch must be 'dwell', 'bound' or a time >= 0 in seconds (inf: never), "
                              f"got {switch!r}")
         if info.own != "state" or info.leader != "state":
-            raise ValueError(f"{sc.id}: the observer + SMC needs the own state and the leader state "
+            raise OptionError(f"{sc.id}: the observer + SMC needs the own state and the leader state "
                              "(info.own = info.leader = 'state')")
         if info.message_size < a.n:
-            raise ValueError(f"{sc.id}: the observer sends x^_i (n = {a.n}) to its neighbours, but messages have "
+            raise OptionError(f"{sc.id}: the observer sends x^_i (n = {a.n}) to its neighbours, but messages have "
                              f"size {info.message_size}; use a scenario with message_size >= {a.n}")
         if not info.measure_disturbance and disturbance_bound is None:
-            raise ValueError(f"{sc.id} does not measure w_i: give disturbance_bound, a bound on "
+            raise OptionError(f"{sc.id} does not measure w_i: give disturbance_bound, a bound on "
                              "||(L B)^-1 L F w_i||, for d2 in (58)")
         self.params = dict(d1=d1, eta=eta, xi=xi, tau=tau, m_init=m_init, theta_init=theta_init,
                            xhat_init=xhat_init, gains=gains, switch=switch, switch_tol=switch_tol, dwell=dwell,
@@ -110,8 +114,20 @@ class ObserverSMCPolicy:
         self._d2_const = eta + theta_error_bound * dsg.gamma_norm
         # column cuts of the product in act(): eps | P1 eps | G C eps | C eps | B^T P1 eps | K e | L e | L(A+BK)e | w
         self._cuts = [int(v) for v in np.cumsum([n, n, n, C.shape[0], m, m, m, m])]
+        # The part of every agent's map that does not depend on the graph: [obs, x^] -> [K e, L e, ..., w term]
+        lay, rows = self.layout, self.layout.dim + n
+        X = np.zeros((rows, n))  # [obs, x^] -> e = x - x^
+        X[lay.slices["own"], :] = np.eye(n)
+        X[lay.dim + np.arange(n), np.arange(n)] = -1.0
+        Wd = np.zeros((rows, m))  # [obs, x^] -> (L B)^-1 L F w
+        if "disturbance" in lay.slices:
+            Wd[lay.slices["disturbance"]] = self._dist_map
+        self._fixed_map = np.concatenate([X @ self._e_map, Wd], axis=-1)
+        self._map_cols = self._cuts[4] + self._fixed_map.shape[1]
+        graph_blocks = [name for name in ("pinning_weight", "neighbor_mask", "neighbor_weight") if name in lay.slices]
+        self._graph_index = np.concatenate([np.arange(lay.dim)[lay.slices[name]] for name in graph_blocks])
         self.switch_time_fixed = self.T1_bound if switch == "bound" else (None if switch == "dwell" else float(switch))
-        self._rng = np.random.default_rng()
+        self._rngs: list[np.random.Generator] | None = None
         self._batch = None
         self.estimate: np.ndarray | None = None  # x^ (B, N, n), the leader-state estimate of every agent
 
@@ -124,51 +140,29 @@ class ObserverSMCPolicy:
             from ftmas_env.scenarios.paper import paper_data
 
             if sc.agent.n != 4 or sc.agent.m != 1 or not sc.id.startswith("paper"):
-                raise ValueError(f"gains={gains!r} are the printed Sec. 4 gains: only for the paper scenarios")
+                raise OptionError(f"gains={gains!r} are the printed Sec. 4 gains: only for the paper scenarios")
             pg = paper_data()["paper_printed_gains"]
             P1, P2 = np.array(pg["P1"]), np.array(pg["P2"])
             if gains == "paper":
                 return P1, np.array(pg["G"]), P2
             P1s = (P1 + P1.T) / 2
             return P1s, 0.5 * np.linalg.solve(P1s, sc.agent.C.T), P2
-        raise ValueError(f"gains must be 'design', 'paper' or 'paper-symmetrized', got {gains!r}")
+        raise OptionError(f"gains must be 'design', 'paper' or 'paper-symmetrized', got {gains!r}")
 
     # ----- protocol -------------------------------------------------------------------------------
-    def reset(self, seed: int | None = None) -> None:
-        self._rng = np.random.default_rng(seed)
+    def reset(self, seeds) -> None:
+        """A new batch of len(seeds) envs; env b's initial estimate comes from ``policy_rng(seeds[b])``."""
+        self._rngs = policy_streams(seeds)
         self._batch = None
 
-    def _allocate(self, B: int, N: int, obs: np.ndarray) -> None:
-        """State arrays for B envs x N agents, and each agent's linear map of [its observation, x^_i].
-
-        Agent i reads its g_i and w_ij from its own observation (they are constant) and builds M_i with
-        [obs_i, x^_i] @ M_i = [eps_i, P1 eps_i, G C eps_i, sqrt(xi dt/2) C eps_i, tau dt B^T P1 eps_i,
-                               K e_i, L e_i, dt L (A + B K) e_i, (L B)^-1 L F w_i],  e_i = x_i - x^_i.
-        """
+    def _allocate(self, B: int, N: int) -> None:
+        """State arrays for B envs x N agents, and room for each agent's linear map (see _refresh_maps)."""
+        self._rngs = streams_for_batch(self._rngs, B)
         n, m = self.n, self.m
-        sl, lay = self.layout.slices, self.layout
-        own = lay.unpack(obs[0])
-        rows = lay.dim + n
-        idx = np.arange(n)
-        g = own["pinning_weight"][:, 0]
-        E = np.zeros((N, rows, n))  # [obs, x^] -> eps (13)
-        E[:, sl["leader"].start + idx, idx] = -g[:, None]
-        deg = g.copy()
-        if "neighbor_weight" in sl:
-            w = own["neighbor_weight"]
-            for d in range(w.shape[1]):
-                E[:, sl["neighbor_message"].start + d * self._k + idx, idx] = -w[:, d:d + 1]
-            deg += w.sum(axis=1)
-        E[:, lay.dim + idx, idx] = deg[:, None]
-        X = np.zeros((rows, n))  # [obs, x^] -> e = x - x^
-        X[sl["own"], :] = np.eye(n)
-        X[lay.dim + idx, idx] = -1.0
-        Wd = np.zeros((rows, m))  # [obs, x^] -> (L B)^-1 L F w
-        if "disturbance" in sl:
-            Wd[sl["disturbance"]] = self._dist_map
-        self._lin_map = np.concatenate([E, E @ self._eps_map, np.broadcast_to(X @ self._e_map, (N, rows, 3 * m)),
-                                        np.broadcast_to(Wd, (N, rows, m))], axis=-1)
-        self._g, self._deg = g[:, None], deg[:, None]
+        rows = self.layout.dim + n
+        self._lin_map = np.zeros((B, N, rows, self._map_cols))
+        self._graph = np.full((B, N, self._graph_index.size), np.nan)  # the graph the maps were built for
+        self._g, self._deg = np.zeros((B, N, 1)), np.zeros((B, N, 1))
         self._vec = np.zeros((B, N, 1, rows))
         self.estimate = np.zeros((B, N, n))
         self.m_gain = np.zeros((B, N, 1))
@@ -183,12 +177,44 @@ class ObserverSMCPolicy:
         self._all_switched = False
         self._all_reached = False
         self._batch = (B, N)
+
+    def _refresh_maps(self, obs: np.ndarray) -> None:
+        """Rebuild the linear map of every agent of every env whose graph (g_i, neighbour mask, w_ij, read
+        from this step's observation) differs from the one its map was built for.
+
+        Agent i's map M_i gives [obs_i, x^_i] @ M_i = [eps_i, P1 eps_i, G C eps_i, sqrt(xi dt/2) C eps_i,
+        tau dt B^T P1 eps_i, K e_i, L e_i, dt L (A + B K) e_i, (L B)^-1 L F w_i] with e_i = x_i - x^_i.
+        """
+        graph = obs.take(self._graph_index, axis=-1)
+        if graph.tobytes() == self._graph.tobytes():  # the common case, one cheap comparison
+            return
+        changed = np.flatnonzero((graph != self._graph).any(axis=(1, 2)))
+        self._graph[changed] = graph[changed]
+        n, sl, lay = self.n, self.layout.slices, self.layout
+        view = lay.unpack(obs[changed])
+        idx = np.arange(n)
+        g = view["pinning_weight"]  # (b, N, 1)
+        E = np.zeros((len(changed), obs.shape[1], lay.dim + n, n))  # [obs, x^] -> eps (13)
+        E[..., sl["leader"].start + idx, idx] = -g
+        deg = g.copy()
+        if "neighbor_weight" in sl:
+            w = view["neighbor_weight"] * view["neighbor_mask"]  # (b, N, D)
+            D = w.shape[-1]
+            msg_rows = sl["neighbor_message"].start + np.arange(D)[:, None] * self._k + idx  # (D, n)
+            E[..., msg_rows, np.broadcast_to(idx, (D, n))] = -w[..., None]
+            deg = deg + w.sum(axis=-1, keepdims=True)
+        E[..., lay.dim + idx, idx] = deg
+        self._lin_map[changed] = np.concatenate([E, E @ self._eps_map, np.broadcast_to(self._fixed_map, (
+            *E.shape[:3], self._fixed_map.shape[-1]))], axis=-1)
+        self._g[changed], self._deg[changed] = g, deg
+
     def _start(self, envs: np.ndarray) -> None:
-        """Initial internal state of the envs ``envs`` (an episode starts: t = 0 in their observation)."""
+        """Initial internal state of the envs ``envs``, whose episode starts with this observation."""
         p = self.params
         half = self.scenario.init.follower_halfwidth
-        shape = (len(envs),) + self.estimate.shape[1:]
-        self.estimate[envs] = self._rng.uniform(-half, half, shape) if p["xhat_init"] == "uniform" else 0.0
+        for b in envs:  # each env draws from its own stream
+            self.estimate[b] = (self._rngs[b].uniform(-half, half, self.estimate.shape[1:])
+                                if p["xhat_init"] == "uniform" else 0.0)
         self.m_gain[envs] = float(p["m_init"])
         self.theta[envs] = float(p["theta_init"])
         self.theta_frozen[envs] = 0.0
@@ -201,27 +227,29 @@ class ObserverSMCPolicy:
         self._all_switched = False
         self._all_reached = False
 
-    def act(self, obs: np.ndarray, state: np.ndarray | None = None) -> np.ndarray:
+    def act(self, obs: np.ndarray, episode_start: np.ndarray, state: np.ndarray | None = None) -> np.ndarray:
         """Actions (B, N, m + k) = [u_i / u_max, x^_i(t + dt), 0 ...] from observations (B, N, obs_dim)."""
         B, N = obs.shape[:2]
         if self._batch != (B, N):
-            self._allocate(B, N, obs)
+            self._allocate(B, N)
+        self._refresh_maps(obs)
         p, sl = self.params, self.layout.slices
         n, m = self.n, self.m
-        t = obs[:, :1, sl["time"]]  # (B, 1, 1): each env's time; t = 0 starts an episode
-        started = np.count_nonzero(t == 0)
-        if started:
-            self._start(np.flatnonzero(t[:, 0, 0] == 0))
+        started = np.asarray(episode_start, dtype=bool).reshape(B)
+        any_started = np.count_nonzero(started)
+        if any_started:
+            self._start(np.flatnonzero(started))
+        t = obs[:, :1, sl["time"]]  # (B, 1, 1): each env's time
         xhat = self.estimate
         vec = self._vec
         vec[:, :, 0, : self.layout.dim] = obs
         vec[:, :, 0, self.layout.dim:] = xhat
-        lin = (vec @ self._lin_map)[:, :, 0]  # see _allocate
+        lin = (vec @ self._lin_map)[:, :, 0]  # see _refresh_maps
         c = self._cuts
-        if started:  # no message has arrived yet: only the leader term of (13) counts
+        if any_started:  # no message has arrived yet: only the leader term of (13) counts
             eps0 = self._g * (xhat - obs[..., sl["leader"]])
             lin = lin.copy()
-            lin[..., : c[4]] = np.where(t == 0, np.concatenate([eps0, eps0 @ self._eps_map], axis=-1),
+            lin[..., : c[4]] = np.where(started[:, None, None], np.concatenate([eps0, eps0 @ self._eps_map], axis=-1),
                                         lin[..., : c[4]])
         gamma = obs[..., sl["gamma"]].reshape(B, N, m, self.q)
         theta = self.theta if self.theta0 is None else np.broadcast_to(self.theta0, self.theta.shape)

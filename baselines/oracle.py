@@ -17,13 +17,14 @@ from scipy.linalg import expm, solve_continuous_are, solve_sylvester
 
 from ftmas_env import get_scenario
 from ftmas_env.core import state_slices
+from ftmas_env.errors import OptionError
 from ftmas_env.metrics import TAIL_FRACTION
 
 
 def regulator_basis(A, B, S_z, E):
     """X_E and X_k with X(U) = X_E + sum_k u_k X_k solving X S_z - A X = B U + E (U = sum_k u_k e_k)."""
     if np.min(np.abs(np.subtract.outer(np.linalg.eigvals(A), np.linalg.eigvals(S_z)))) < 1e-9:
-        raise ValueError("A and the exosystem share an eigenvalue: the regulator equation has no unique "
+        raise OptionError("A and the exosystem share an eigenvalue: the regulator equation has no unique "
                          "solution, so the oracle's feedforward is not defined for this scenario")
     m, d = B.shape[1], S_z.shape[0]
     X_E = solve_sylvester(-A, S_z, E)
@@ -73,7 +74,7 @@ class OraclePolicy:
         self._U = self._X = None
         self.predicted_tail_ms = None
 
-    def reset(self, seed: int | None = None) -> None:
+    def reset(self, seeds) -> None:
         self._U = self._X = None
 
     def _plan(self, zeta0: np.ndarray, envs: np.ndarray) -> None:
@@ -85,9 +86,9 @@ class OraclePolicy:
         self._X[envs] = self.X_E + np.einsum("...k,kij->...ij", u, self.X_basis)
         self.predicted_tail_ms[envs] = ms
 
-    def act(self, obs: np.ndarray, state: np.ndarray | None = None) -> np.ndarray:
+    def act(self, obs: np.ndarray, episode_start: np.ndarray, state: np.ndarray | None = None) -> np.ndarray:
         if state is None:
-            raise ValueError("OraclePolicy is centralized: pass the global state (B, state_dim) to act()")
+            raise OptionError("OraclePolicy is centralized: pass the global state (B, state_dim) to act()")
         sc, sl = self.scenario, self._slices
         B, N = obs.shape[:2]
         n, r, m = sc.agent.n, sc.agent.r, sc.agent.m
@@ -95,12 +96,12 @@ class OraclePolicy:
         x = state[:, sl["x"]].reshape(B, N, n)
         w = state[:, sl["w"]].reshape(B, N, r)
         zeta = np.concatenate([np.broadcast_to(v[:, None, :], (B, N, v.shape[1])), w], axis=-1)
+        started = np.flatnonzero(np.asarray(episode_start, dtype=bool).reshape(B))
         if self._U is None or self._U.shape[0] != B:
             d = self.S_z.shape[0]
             self._U, self._X = np.zeros((B, N, m, d)), np.zeros((B, N, n, d))
             self.predicted_tail_ms = np.zeros((B, N))
-            self._plan(zeta, np.arange(B))
-        started = np.flatnonzero(state[:, sl["t"]][:, 0] == 0)
+            started = np.arange(B)  # a first call plans every env from its current state
         if started.size:
             self._plan(zeta[started], started)
         e = x - x0[:, None, :]

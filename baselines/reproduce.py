@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 from pathlib import Path
 
 import numpy as np
@@ -18,7 +17,7 @@ import numpy as np
 from baselines.observer_smc import ObserverSMCPolicy
 from ftmas_env import get_scenario
 from ftmas_env.design import design_for, reaching_time_bound
-from ftmas_env.metrics import SETTLING_EPS, TAIL_FRACTION
+from ftmas_env.metrics import SETTLING_EPS, TAIL_FRACTION, format_metric
 from ftmas_env.policy import rollout
 from ftmas_env.scenarios.paper import paper_data
 
@@ -41,10 +40,6 @@ EXPLANATION = {
         "With F replaced by its matched part the sliding mode rejects the whole disturbance and the tracking "
         "error falls below 0.1 within seconds: the paper's qualitative claim holds for a matched disturbance."),
 }
-
-
-def _fmt(x) -> str:
-    return "never" if x is None or (isinstance(x, float) and math.isinf(x)) else f"{x:.3g}"
 
 
 def run_scenario(scenario_id: str, seed: int, out: Path, horizon: float | None = None, **policy_kwargs) -> dict:
@@ -93,7 +88,7 @@ def run_scenario(scenario_id: str, seed: int, out: Path, horizon: float | None =
         "T1_bound_s": d.T1_bound, "T1_bound_printed_s": d.T1_bound_printed,
         "reaching_time_measured_s": reach_measured,
         "reaching_time_bound_s": reach_bound, "reaching_time_bound_printed_s": reach_bound_printed,
-        "ftb_satisfied": m["ftb_satisfied"], "ftb_margin": m["ftb_margin"],
+        "ftb_satisfied": m["ftb_satisfied"], "max_ftb_ratio": m["max_ftb_ratio"],
         "paper_observer_s": PAPER_OBSERVER_S, "paper_tracking_s": PAPER_TRACKING_S,
         "explanation": EXPLANATION.get(scenario_id, ""),
     }
@@ -112,11 +107,12 @@ def markdown(rows: list[dict]) -> str:
     for r in rows:
         tail = ", ".join(f"{v:.3f}" for v in r["tail_max_abs_error_per_state"])
         lines.append(
-            f"| {r['scenario']} | {_fmt(r['observer_settling_time_s'])} | {_fmt(r['tracking_settling_time_s'])} "
-            f"| {tail} | {_fmt(r['switch_time_T1_measured_s'])} / {_fmt(r['T1_bound_s'])} "
-            f"({_fmt(r['T1_bound_printed_s'])}) | {_fmt(r['reaching_time_measured_s'])} / "
-            f"{_fmt(r['reaching_time_bound_s'])} ({_fmt(r['reaching_time_bound_printed_s'])}) "
-            f"| {'holds' if r['ftb_satisfied'] else 'violated'} (max V/c2 = {r['ftb_margin']:.3g}) |")
+            f"| {r['scenario']} | {format_metric(r['observer_settling_time_s'])} "
+            f"| {format_metric(r['tracking_settling_time_s'])} "
+            f"| {tail} | {format_metric(r['switch_time_T1_measured_s'])} / {format_metric(r['T1_bound_s'])} "
+            f"({format_metric(r['T1_bound_printed_s'])}) | {format_metric(r['reaching_time_measured_s'])} / "
+            f"{format_metric(r['reaching_time_bound_s'])} ({format_metric(r['reaching_time_bound_printed_s'])}) "
+            f"| {'holds' if r['ftb_satisfied'] else 'violated'} (max V/c2 = {format_metric(r['max_ftb_ratio'])}) |")
     lines += ["", "## Why the numbers differ from the paper", ""]
     lines += [f"- **{r['scenario']}**: {r['explanation']}" for r in rows]
     lines += ["", "The paper does not give theta0, d1, eta, the initial conditions or the FTB constants; the values "

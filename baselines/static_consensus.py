@@ -17,6 +17,7 @@ import math
 from baselines.observer_smc import ObserverSMCPolicy
 from ftmas_env import get_scenario
 from ftmas_env.design import design_for
+from ftmas_env.errors import OptionError
 
 
 class StaticConsensusPolicy(ObserverSMCPolicy):
@@ -26,12 +27,12 @@ class StaticConsensusPolicy(ObserverSMCPolicy):
         sc = get_scenario(scenario)
         for fixed in ("d1", "xi", "m_init", "switch", "before_switch"):
             if fixed in kwargs:
-                raise ValueError(f"{fixed!r} is fixed by the static protocol; use ObserverSMCPolicy to change it")
+                raise OptionError(f"{fixed!r} is fixed by the static protocol; use ObserverSMCPolicy to change it")
         if coupling is None:
             lam_min = sc.topology.eigenvalues_H()[0]  # global information
             coupling = margin * design_for(sc).observer.kappa / lam_min
         if not (math.isfinite(coupling) and coupling > 0):
-            raise ValueError(f"coupling must be a positive finite number, got {coupling!r}")
+            raise OptionError(f"coupling must be a positive finite number, got {coupling!r}")
         self.coupling = float(coupling)
         super().__init__(sc, d1=0.0, xi=0.0, m_init=self.coupling, switch=math.inf,
                          before_switch="feedforward", **kwargs)

@@ -34,6 +34,7 @@ import numpy as np
 
 from benchmarks.report import write_outputs
 from benchmarks.suite import get_suite
+from ftmas_env.errors import OptionError
 
 TRACE_POINTS = 400
 PROJECT_ROOT = Path(__file__).resolve().parents[1]  # where the shipped models/ live in a checkout
@@ -60,7 +61,7 @@ def _model_scenario(spec: str) -> str | None:
         return None
     try:
         return model_files(path)[2].get("scenario")
-    except FileNotFoundError:
+    except OptionError:
         return None  # load_policy reports the missing model as the cell's failure
 
 
@@ -202,7 +203,7 @@ def run_leaderboard(suite_id: str = "suite-v0", policies: list[str] | None = Non
     elif executor == "ray":
         run_ray(todo, address, on_done)
     else:
-        raise ValueError(f"executor must be 'local' or 'ray', got {executor!r}")
+        raise OptionError(f"executor must be 'local' or 'ray', got {executor!r}")
     if bar is not None:
         bar.close()
     ordered = sorted((rows[cell_key(t)] for t in tasks), key=lambda r: (r["scenario"], r["policy"], r["seed"]))

@@ -10,10 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ftmas_env.metrics import format_metric
+from ftmas_env.metrics import AVERAGED_METRICS, format_metric
 
-METRICS = ("return", "ftb_margin", "tail_rms", "settling_time", "observer_settling_time", "control_energy",
-           "chattering", "episode_length")
 BOOTSTRAP_SAMPLES = 2000
 
 
@@ -41,7 +39,7 @@ def aggregate(rows: list[dict]) -> list[dict]:
                "failed": sum(r["status"] == "failed" for r in group),
                "not_applicable": all(r["status"] == "n/a" for r in group)}
         agg["ftb_success_rate"] = float(np.mean([r["ftb_satisfied"] for r in ok])) if ok else math.nan
-        for key in METRICS:
+        for key in AVERAGED_METRICS:
             vals = np.array([math.nan if r.get(key) is None else r[key] for r in ok], dtype=float)
             vals = vals[~np.isnan(vals)]
             agg[f"{key}_mean"] = float(vals.mean()) if vals.size else math.nan
@@ -74,9 +72,10 @@ def markdown(suite, aggregates: list[dict], info: dict, command: str) -> str:
              f"Machine: Python {info['python']}, {info['platform']}, {info['cpus']} CPUs; "
              + ", ".join(f"{k} {v}" for k, v in info["versions"].items()) + ".", "",
              "Per scenario, entries sorted by FTB success rate, then tail RMS. Cells: mean +- std [95 % bootstrap CI] "
-             "over seeds. FTB margin = max V/c2 over [0, T] (< 1 inside the bound); settling time to 0.1 in the "
-             "max-norm ('never' when it never settles, counted in brackets); tail RMS over the last 20 % of the "
-             "horizon; energy = int ||u||^2 dt; chattering = total variation of u.", ""]
+             "over seeds. max V/c2 = max_ftb_ratio, the peak of V/c2 over [0, T] (< 1 inside the bound); "
+             "settling time to 0.1 in the max-norm ('never' when it never settles, counted in brackets); "
+             "tail RMS over the last 20 % of the horizon; energy = int ||u||^2 dt; chattering = total variation "
+             "of u.", ""]
     by_scenario: dict[str, list[dict]] = {}
     for a in aggregates:
         by_scenario.setdefault(a["scenario"], []).append(a)
@@ -86,14 +85,14 @@ def markdown(suite, aggregates: list[dict], info: dict, command: str) -> str:
         rows.sort(key=lambda a: (-(a["ftb_success_rate"] if not math.isnan(a["ftb_success_rate"]) else -1),
                                  a["tail_rms_mean"] if not math.isnan(a["tail_rms_mean"]) else math.inf))
         lines += [f"## {scenario}", "",
-                  "| policy | FTB success | FTB margin | tail RMS | settling time [s] | return | energy | chattering "
+                  "| policy | FTB success | max V/c2 | tail RMS | settling time [s] | return | energy | chattering "
                   "| episodes (failed) |", "|---|---|---|---|---|---|---|---|---|"]
         for a in rows:
             tail = (f"{format_metric(a['tail_rms_mean'], '.4g')} +- {format_metric(a['tail_rms_std'], '.2g')} "
                     f"[{format_metric(a['tail_rms_ci_low'], '.4g')}, {format_metric(a['tail_rms_ci_high'], '.4g')}]")
             settle = format_metric(a["settling_time_mean"]) + (f" ({a['settling_time_never']} never)"
                                                       if a["settling_time_never"] else "")
-            cells = [a["policy"], format_metric(a["ftb_success_rate"], ".0%"), format_metric(a["ftb_margin_mean"]),
+            cells = [a["policy"], format_metric(a["ftb_success_rate"], ".0%"), format_metric(a["max_ftb_ratio_mean"]),
                      tail, settle, format_metric(a["return_mean"], ".4g"), format_metric(a["control_energy_mean"]),
                      format_metric(a["chattering_mean"]), f"{a['episodes']} ({a['failed']})"]
             lines.append("| " + " | ".join(cells) + " |")

@@ -33,13 +33,14 @@ def main() -> None:
         episodes.append(time.perf_counter() - t)
     core = BatchedFTMAS(sc)
     core.reset(np.random.default_rng(0))
-    pol.reset(0)
+    pol.reset([0])
     obs = core.observe()
-    for _ in range(1000):
-        a = pol.act(obs)
+    start, running = np.ones(1, dtype=bool), np.zeros(1, dtype=bool)
+    for k in range(1000):
+        a = pol.act(obs, start if k == 0 else running)
         obs, *_ = core.step(a)
     n = 20_000
-    act_us = min(timeit.repeat(lambda: pol.act(obs), number=n, repeat=3)) / n * 1e6
+    act_us = min(timeit.repeat(lambda: pol.act(obs, running), number=n, repeat=3)) / n * 1e6
     step_us = min(timeit.repeat(lambda: core.step(a), number=n, repeat=3)) / n * 1e6
     results = {"paper_v0_episode_seconds_best": min(episodes), "paper_v0_episode_seconds_all": episodes,
                "policy_act_us": act_us, "engine_step_us": step_us, "target_seconds": 5.0}

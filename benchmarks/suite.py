@@ -8,6 +8,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from ftmas_env.errors import OptionError, suggest
+
 
 @dataclass(frozen=True)
 class Suite:
@@ -25,7 +27,7 @@ class Suite:
         for sid, overrides in self.scenarios:
             if sid == scenario_id:
                 return dict(overrides)
-        raise KeyError(f"{scenario_id} is not in {self.id}; its scenarios: {[s for s, _ in self.scenarios]}")
+        raise OptionError(f"{scenario_id} is not in {self.id}; its scenarios: {[s for s, _ in self.scenarios]}")
 
     def cells(self, quick: bool = False) -> list[tuple[str, dict, int]]:
         """(scenario id, overrides, seed) of every episode of the suite (or of its quick subset)."""
@@ -52,5 +54,5 @@ SUITES = {
 
 def get_suite(suite_id: str) -> Suite:
     if suite_id not in SUITES:
-        raise ValueError(f"unknown suite {suite_id!r}; suites: {', '.join(SUITES)}")
+        raise OptionError(f"unknown suite {suite_id!r}{suggest(suite_id, SUITES)}; suites: {', '.join(SUITES)}")
     return SUITES[suite_id]

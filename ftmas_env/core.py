@@ -14,10 +14,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from ftmas_env.errors import ActionError, ScenarioError
+from ftmas_env.errors import ActionError, OptionError
 from ftmas_env.observations import ObservationBuilder
 from ftmas_env.scenario import Scenario
 from ftmas_env.simulator import LinearSimulator
+from ftmas_env.validation import check_keys, check_memory, integer
 
 INITIAL_CONDITION_KEYS = ("leader_state", "follower_states", "disturbance_states")
 
@@ -34,6 +35,16 @@ def state_slices(scenario: Scenario) -> dict[str, slice]:
     return out
 
 
+def engine_bytes(scenario: Scenario, batch_size: int) -> int:
+    """Bytes an engine of ``batch_size`` envs allocates: its buffer, the observation index, and the
+    observations of one step (float64 and a float32 copy), estimated before allocating them."""
+    a, N, D = scenario.agent, scenario.n_agents, scenario.topology.max_degree
+    k = scenario.info.message_size
+    obs_dim = 2 * a.n + a.r + 2 + a.m * scenario.leader.q + D * (2 + a.p + k)
+    source = N * (a.n + a.r + a.m + a.p + k + 1 + 2 * D) + 64
+    return 8 * (batch_size * source + N * obs_dim) + 12 * batch_size * N * obs_dim
+
+
 class BatchedFTMAS:
     """B copies of ``scenario``. Each env's state lives in one flat buffer row: the N follower rows
     [x_i, w_i, u_i, y_i] and the leader row [x_0, v, k, 1, y_0, Gamma0^T, t] of ``LinearSimulator``,
@@ -42,12 +53,15 @@ class BatchedFTMAS:
     """
 
     def __init__(self, scenario: Scenario, batch_size: int = 1):
-        if int(batch_size) != batch_size or batch_size < 1:
-            raise ValueError(f"batch_size must be a positive integer, got {batch_size!r}")
+        if not isinstance(scenario, Scenario):
+            raise OptionError(f"BatchedFTMAS needs a Scenario (see ftmas_env.get_scenario), got "
+                              f"{type(scenario).__name__}")
         self.scenario = sc = scenario
-        self.B, self.N = B, N = int(batch_size), scenario.n_agents
+        self.B, self.N = B, N = integer(batch_size, "batch_size", minimum=1, error=OptionError), scenario.n_agents
         a = sc.agent
         self.n, self.m, self.r, self.k = n, m, r, k = a.n, a.m, a.r, sc.info.message_size
+        check_memory(engine_bytes(sc, B), f"{B} env(s) of {sc.id} with {N} followers",
+                     "use a smaller batch_size or fewer followers", error=OptionError)
         self.sim = sim = LinearSimulator(a, sc.leader, sc.dt, u_scale=sc.u_max)
         self.observer = ObservationBuilder(sc, sim)
         self.obs_dim = self.observer.layout.dim
@@ -81,6 +95,14 @@ class BatchedFTMAS:
                                   rows_idx[:, n:n + r].ravel(), src_idx[src["msg"]], src["leader"].start + ld["t"]]
         self.z0[:, n:] = sc.leader.v0
         sim.refresh_outputs(self.rows, self.leader_rows)
+
+    # ----- copies and pickles: the views are rebuilt over the copied buffer ----------------------------
+    def __getstate__(self) -> dict:
+        return {"scenario": self.scenario, "batch_size": self.B, "buffer": self.buffer}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__init__(state["scenario"], state["batch_size"])
+        self.buffer[...] = state["buffer"]
 
     # ----- views of the state -------------------------------------------------------------------
     @property
@@ -121,36 +143,64 @@ class BatchedFTMAS:
     def reset(self, rng: np.random.Generator, env_ids=None, initial: dict | None = None) -> None:
         """Reset envs ``env_ids`` (default all): sample the initial distribution from ``rng``, then
         overwrite with any explicit ``initial`` conditions (keys INITIAL_CONDITION_KEYS; shapes
-        (n,), (N, n), (N, r), or with a leading batch axis over env_ids)."""
-        ids = np.arange(self.B) if env_ids is None else np.atleast_1d(np.asarray(env_ids, dtype=np.int64))
-        b, sc, init = len(ids), self.scenario, self.scenario.init
+        (n,), (N, n), (N, r), or with a leading batch axis over env_ids).
+
+        Everything is validated before ``rng`` is drawn from or any state changes: a rejected reset
+        leaves the engine and the generator as they were.
+        """
+        ids = self._env_ids(env_ids)
+        b = len(ids)
+        given = self.validate_initial(initial, b)
+        init = self.scenario.init
         x0 = rng.uniform(-init.leader_halfwidth, init.leader_halfwidth, (b, self.n))
         x = rng.uniform(-init.follower_halfwidth, init.follower_halfwidth, (b, self.N, self.n))
         w = np.asarray(init.w0) + rng.uniform(-init.w_spread, init.w_spread, (b, self.N, self.r))
-        if initial:
-            x0 = self._initial(initial, "leader_state", (self.n,), b, x0)
-            x = self._initial(initial, "follower_states", (self.N, self.n), b, x)
-            w = self._initial(initial, "disturbance_states", (self.N, self.r), b, w)
+        x0, x, w = (given.get(key, default) for key, default in zip(INITIAL_CONDITION_KEYS, (x0, x, w)))
         self.rows[ids] = 0.0
         self.leader_rows[ids] = 0.0
         self.messages[ids] = 0.0
         self.x0[ids] = x0
-        self.z0[ids, self.n:] = sc.leader.v0
+        self.z0[ids, self.n:] = self.scenario.leader.v0
         self.x[ids] = x
         self.w[ids] = w
         self.sim.refresh_outputs(self.rows, self.leader_rows)
 
-    @staticmethod
-    def _initial(initial: dict, key: str, shape: tuple, b: int, default: np.ndarray) -> np.ndarray:
-        if initial.get(key) is None:
-            return default
-        value = np.asarray(initial[key], dtype=np.float64)
-        if value.shape not in (shape, (b, *shape)):
-            raise ScenarioError(f"reset option {key!r} has shape {value.shape}, expected {shape} "
-                                f"or {(b, *shape)}")
-        if not np.all(np.isfinite(value)):
-            raise ScenarioError(f"reset option {key!r} contains NaN or inf")
-        return np.broadcast_to(value, (b, *shape))
+    def _env_ids(self, env_ids) -> np.ndarray:
+        if env_ids is None:
+            return np.arange(self.B)
+        ids = np.atleast_1d(np.asarray(env_ids))
+        if ids.dtype.kind not in "iu" or ids.ndim != 1 or ids.size == 0 or ids.min() < 0 or ids.max() >= self.B \
+                or np.unique(ids).size != ids.size:
+            raise OptionError(f"env_ids must be distinct integers in [0, {self.B}), got {env_ids!r}")
+        return ids
+
+    def validate_initial(self, initial: dict | None, b: int) -> dict[str, np.ndarray]:
+        """Explicit initial conditions as float arrays of shape (b, ...), checked: keys, numbers, shapes."""
+        if initial is None:
+            return {}
+        if not isinstance(initial, dict):
+            raise OptionError(f"initial conditions must be a dict with keys {list(INITIAL_CONDITION_KEYS)}, "
+                              f"got {type(initial).__name__}")
+        check_keys(initial, INITIAL_CONDITION_KEYS, "the initial conditions", error=OptionError)
+        shapes = dict(zip(INITIAL_CONDITION_KEYS, ((self.n,), (self.N, self.n), (self.N, self.r))))
+        out = {}
+        for key, shape in shapes.items():
+            if initial.get(key) is None:
+                continue
+            try:
+                raw = np.asarray(initial[key])
+            except (TypeError, ValueError):
+                raw = np.asarray(None)
+            if raw.dtype.kind not in "iuf":
+                raise OptionError(f"reset option {key!r} must be an array of numbers of shape {shape}, "
+                                  f"got {initial[key]!r}")
+            if raw.shape not in (shape, (b, *shape)):
+                raise OptionError(f"reset option {key!r} has shape {raw.shape}, expected {shape} or {(b, *shape)}")
+            value = raw.astype(np.float64)
+            if not np.all(np.isfinite(value)):
+                raise OptionError(f"reset option {key!r} contains NaN or inf")
+            out[key] = np.broadcast_to(value, (b, *shape))
+        return out
 
     def validate_actions(self, actions) -> np.ndarray:
         """actions (B, N, act_dim) as an array; raises ActionError on shape, dtype or NaN/inf."""

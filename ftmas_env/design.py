@@ -18,19 +18,43 @@ import hashlib
 import json
 import math
 import warnings
+from collections import OrderedDict
+from collections.abc import Mapping
 from dataclasses import dataclass
+from types import MappingProxyType
 
 import cvxpy as cp
 import numpy as np
 
-from ftmas_env.errors import DesignInfeasibleError
+from ftmas_env.errors import DesignInfeasibleError, OptionError
 from ftmas_env.graphs import Topology
 from ftmas_env.rewards import FTBSpec
 from ftmas_env.systems import AgentModel
 
 SOLVERS = ("CLARABEL", "SCS")
 SOLVER_OPTIONS = {"SCS": {"max_iters": 2000}}  # the fallback is bounded: an unverifiable answer is rejected anyway
+CACHE_SIZE = 64  # designs (and sliding-mode problems) kept per process, the most recently used
 LMI_MARGIN = 1e-6  # every strict LMI "X < 0" is solved as X <= -LMI_MARGIN I and verified as lambda_max(X) < 0
+
+
+class _BoundedCache(OrderedDict):
+    """A dict that keeps the ``maxsize`` most recently used entries."""
+
+    def __init__(self, maxsize: int):
+        super().__init__()
+        self.maxsize = maxsize
+
+    def get_recent(self, key):
+        if key in self:
+            self.move_to_end(key)
+            return self[key]
+        return None
+
+    def put(self, key, value) -> None:
+        self[key] = value
+        self.move_to_end(key)
+        while len(self) > self.maxsize:
+            self.popitem(last=False)
 
 
 # ----- results ------------------------------------------------------------------------------------
@@ -39,13 +63,35 @@ def _jsonable(value):
         return value.to_dict()
     if isinstance(value, np.ndarray):
         return value.tolist()
-    if isinstance(value, dict):
+    if isinstance(value, Mapping):
         return {k: _jsonable(v) for k, v in value.items()}
     return value
 
 
 class _Result:
-    """Frozen result with ``to_dict`` / ``to_json`` (arrays as nested lists)."""
+    """Frozen result with ``to_dict`` / ``to_json`` (arrays as nested lists).
+
+    Results are shared through the design cache, so they are read-only all the way down: arrays are
+    not writeable and mappings are read-only views.
+    """
+
+    def __post_init__(self):
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, np.ndarray):
+                value = np.array(value)
+                value.setflags(write=False)
+                object.__setattr__(self, f.name, value)
+            elif isinstance(value, dict):
+                object.__setattr__(self, f.name, MappingProxyType(dict(value)))
+
+    def __getstate__(self) -> dict:
+        return {k: dict(v) if isinstance(v, MappingProxyType) else v for k, v in self.__dict__.items()}
+
+    def __setstate__(self, state: dict) -> None:
+        for k, v in state.items():
+            object.__setattr__(self, k, v)
+        self.__post_init__()
 
     def to_dict(self) -> dict:
         return {f.name: _jsonable(getattr(self, f.name)) for f in dataclasses.fields(self)}
@@ -154,7 +200,7 @@ def design_observer(agent: AgentModel, kappa: float | None = None, solver: str |
     A, C = agent.A, agent.C
     n = agent.n
     if kappa < 1:
-        raise ValueError(f"kappa must be >= 1 (the adaptive gain only grows), got {kappa}")
+        raise OptionError(f"kappa must be >= 1 (the adaptive gain only grows), got {kappa}")
     P = cp.Variable((n, n), symmetric=True)
     s = cp.Variable()
     cond = cp.Parameter(nonneg=True)
@@ -251,24 +297,32 @@ def _check_sliding(agent, ftb, Q2, Q3, mu1, mu2, c2, alpha, decay, mu_term, L) -
     }
 
 
-_PROBLEMS: dict[bytes, _SlidingProblem] = {}
+_PROBLEMS = _BoundedCache(CACHE_SIZE)
 
 
 def _sliding_problem(agent: AgentModel, ftb: FTBSpec, L: np.ndarray) -> _SlidingProblem:
     """The compiled problem for (agent, ftb, L), reused across alphas."""
     key = _fingerprint(agent.A, agent.B, agent.F, agent.Phi, ftb.R, [ftb.c1, ftb.delta], L)
-    if key not in _PROBLEMS:
-        _PROBLEMS[key] = _SlidingProblem(agent, ftb, L)
-    return _PROBLEMS[key]
+    problem = _PROBLEMS.get_recent(key)
+    if problem is None:
+        problem = _SlidingProblem(agent, ftb, L)
+        _PROBLEMS.put(key, problem)
+    return problem
 
 
-def _fingerprint(*arrays) -> bytes:
+def _fingerprint(*parts) -> bytes:
+    """Hash of arrays, numbers and strings with their dtypes and shapes (None hashes as itself)."""
     h = hashlib.sha256()
-    for a in arrays:
-        arr = np.ascontiguousarray(a, dtype=np.float64)
-        h.update(str(arr.shape).encode())
+    for part in parts:
+        if part is None or isinstance(part, str):
+            h.update(repr(part).encode())
+            continue
+        arr = np.ascontiguousarray(part)
+        h.update(f"{arr.dtype.str}{arr.shape}".encode())
         h.update(arr.tobytes())
     return h.digest()
+
+
 
 
 def design_sliding_mode(agent: AgentModel, ftb: FTBSpec, alpha: float, T1: float = 0.0, mu: float = 0.0,
@@ -280,9 +334,9 @@ def design_sliding_mode(agent: AgentModel, ftb: FTBSpec, alpha: float, T1: float
     controller uses, B^T P2^{-1}; (39) is re-checked with it and, if it fails, re-solved with it fixed.
     """
     if not alpha > 0:
-        raise ValueError(f"alpha must be > 0, got {alpha}")
+        raise OptionError(f"alpha must be > 0, got {alpha}")
     if not 0 <= T1 < ftb.T:
-        raise ValueError(f"T1 must lie in [0, T) = [0, {ftb.T}), got {T1}")
+        raise OptionError(f"T1 must lie in [0, T) = [0, {ftb.T}), got {T1}")
     L_fixed = agent.B.T.copy() if L is None else np.asarray(L, dtype=float)
     decay, mu_term = math.exp(-alpha * (ftb.T - T1)), mu * (ftb.T - T1)
     for _ in range(3):
@@ -373,7 +427,7 @@ def d1_condition(P1: np.ndarray, topology: Topology, agent: AgentModel, V1_0: fl
     h_min, h_max, p_min, p_max = _eigs(P1, topology)
     k = h_min * p_min if form == "printed" else math.sqrt(h_min * p_min)
     if form not in ("printed", "corrected"):
-        raise ValueError(f"form must be 'printed' or 'corrected', got {form!r}")
+        raise OptionError(f"form must be 'printed' or 'corrected', got {form!r}")
     h1 = h_max**2 * float(np.linalg.eigvalsh(agent.C.T @ agent.C)[-1]) / k
     h2 = theta_tilde * gamma_norm * float(np.linalg.norm(agent.B, 2)) * h_max * p_max / h_min
     return (m_tilde * h1 * math.sqrt(V1_0) + h2) / k
@@ -387,9 +441,9 @@ def observer_settling_bound(P1: np.ndarray, topology: Topology, d1: float, V1_0:
     lambda_min(P1) as printed, or 2 d1 sqrt(lambda_min(H) lambda_min(P1)) in the corrected form.
     """
     if form not in ("printed", "corrected"):
-        raise ValueError(f"form must be 'printed' or 'corrected', got {form!r}")
+        raise OptionError(f"form must be 'printed' or 'corrected', got {form!r}")
     if not d1 >= 0:
-        raise ValueError(f"d1 must be >= 0, got {d1}")
+        raise OptionError(f"d1 must be >= 0, got {d1}")
     if d1 == 0:
         return math.inf  # without the sign term Lemma 5 gives no finite settling time
     h_min, _, p_min, p_max = _eigs(P1, topology)
@@ -405,14 +459,14 @@ def reaching_time_bound(s_T1: np.ndarray, B: np.ndarray, P2: np.ndarray, eta: fl
     printed:   2 ||s(T1)|| / (lambda_max((B^T P2^{-1} B)^{-1}) eta) (the literal reading of the text).
     """
     if not eta > 0:
-        raise ValueError(f"eta must be > 0, got {eta}")
+        raise OptionError(f"eta must be > 0, got {eta}")
     lam = float(np.linalg.eigvalsh(np.linalg.inv(B.T @ np.linalg.solve(P2, B)))[-1])
     s = np.atleast_2d(np.asarray(s_T1, dtype=float))
     if form == "corrected":
         return float(np.linalg.norm(s, axis=-1).max()) * lam / eta
     if form == "printed":
         return 2 * float(np.linalg.norm(s)) / (lam * eta)
-    raise ValueError(f"form must be 'printed' or 'corrected', got {form!r}")
+    raise OptionError(f"form must be 'printed' or 'corrected', got {form!r}")
 
 
 # ----- the whole design of a scenario ------------------------------------------------------------------
@@ -459,7 +513,7 @@ def gamma_sup_norm(leader, T: float, samples: int = 4001) -> float:
     return best
 
 
-_DESIGNS: dict[bytes, ScenarioDesign] = {}
+_DESIGNS = _BoundedCache(CACHE_SIZE)
 
 
 def design_for(scenario, d1: float = 5.0, eta: float = 0.1, theta_error_bound: float = 2.0, m_tilde: float = 1.0,
@@ -470,12 +524,16 @@ def design_for(scenario, d1: float = 5.0, eta: float = 0.1, theta_error_bound: f
     mu = N theta_error_bound^2 sup||Gamma0||^2.
     """
     a, topo, ftb, ldr = scenario.agent, scenario.topology, scenario.ftb, scenario.leader
-    key = _fingerprint(a.A, a.B, a.C, a.F, a.Phi, ldr.S, ldr.v0, ldr.gamma_map, ftb.R, topo.adjacency.toarray()
-                       if topo.n_agents <= 2000 else topo.adjacency.data, topo.pinning,
+    if solver is not None and solver not in SOLVERS:
+        raise OptionError(f"solver must be one of {SOLVERS} or None, got {solver!r}")
+    W = topo.adjacency
+    key = _fingerprint(scenario.id, a.A, a.B, a.C, a.F, a.Phi, ldr.S, ldr.v0, ldr.gamma_map, ldr.theta0, ftb.R,
+                       W.shape, W.indptr, W.indices, W.data, topo.pinning, solver,
                        [ftb.c1, ftb.c2, ftb.T, ftb.delta, d1, eta, theta_error_bound, m_tilde,
                         scenario.init.leader_halfwidth, scenario.init.follower_halfwidth])
-    if key in _DESIGNS:
-        return _DESIGNS[key]
+    cached = _DESIGNS.get_recent(key)
+    if cached is not None:
+        return cached
     obs = design_observer(a, solver=solver)
     half = scenario.init.leader_halfwidth + scenario.init.follower_halfwidth
     V1_0 = observer_V1_bound(obs.P1, topo, half, a.n)
@@ -497,7 +555,7 @@ def design_for(scenario, d1: float = 5.0, eta: float = 0.1, theta_error_bound: f
         reaching_time_bound=reaching_time_bound(s_vec, a.B, sliding.P2, eta),
         reaching_time_bound_printed=reaching_time_bound(s_vec, a.B, sliding.P2, eta, form="printed"),
     )
-    _DESIGNS[key] = result
+    _DESIGNS.put(key, result)
     return result
 
 

@@ -8,11 +8,14 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
+from pettingzoo.utils.conversions import parallel_to_aec_wrapper
+from pettingzoo.utils.wrappers import OrderEnforcingWrapper
 
 from ftmas_env.core import INITIAL_CONDITION_KEYS, BatchedFTMAS
-from ftmas_env.errors import ActionError
+from ftmas_env.errors import ActionError, OptionError, suggest
 from ftmas_env.registry import get_scenario
 from ftmas_env.render import Renderer
+from ftmas_env.validation import integer
 
 
 def action_box(m: int, k: int, bound: float, copies: int = 1) -> spaces.Box:
@@ -80,7 +83,7 @@ class FTMASParallelEnv(ParallelEnv):
 
     def __init__(self, scenario="paper-v0", render_mode: str | None = None, **overrides):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, "
+            raise OptionError(f"render_mode must be one of {self.metadata['render_modes']} or None, "
                              f"got {render_mode!r}")
         self.scenario = get_scenario(scenario, **overrides)
         self.render_mode = render_mode
@@ -90,7 +93,8 @@ class FTMASParallelEnv(ParallelEnv):
         self.agents: list[str] = []
         self._agent_keys = frozenset(self.possible_agents)
         self.observation_layout = self.core.observer.layout
-        self._obs_space = self.observation_layout.space(self.scenario.horizon)
+        self._obs_dtype = np.dtype(self.scenario.info.observation_dtype)
+        self._obs_space = self.observation_layout.space(self.scenario.horizon, self._obs_dtype)
         self._act_space = action_box(self.core.m, self.core.k, self.scenario.info.action_bound)
         self.observation_spaces = dict.fromkeys(self.possible_agents, self._obs_space)
         self.action_spaces = dict.fromkeys(self.possible_agents, self._act_space)
@@ -105,17 +109,16 @@ class FTMASParallelEnv(ParallelEnv):
         return self.action_spaces[agent]
 
     def reset(self, seed: int | None = None, options: dict | None = None):
-        if seed is not None:
-            self.np_random, self._np_random_seed = seeding.np_random(seed)
-        options = dict(options or {})
-        unknown = set(options) - set(INITIAL_CONDITION_KEYS)
-        if unknown:
-            warnings.warn(f"reset options {sorted(unknown)} are not used; known keys: "
-                          f"{list(INITIAL_CONDITION_KEYS)}", stacklevel=2)
+        """Start an episode. A rejected call (bad seed or options) changes nothing, the generator included."""
+        options = check_reset_options(options, stacklevel=3)
         core = self.core
-        core.reset(self.np_random, initial=options)
+        given = core.validate_initial(options, 1)
+        rng = self.np_random if seed is None else seeding.np_random(check_seed(seed))[0]
+        core.reset(rng, initial=given)
+        if seed is not None:
+            self.np_random, self._np_random_seed = rng, seed
         self.agents = self.possible_agents[:]
-        obs = core.observe()[0]
+        obs = core.observe()[0].astype(self._obs_dtype)
         V0 = float(core.ftb_value()[0])
         ftb = self.scenario.ftb
         admissible = bool(V0 <= ftb.c1 and float(np.sum(core.w**2)) <= ftb.delta)
@@ -136,6 +139,26 @@ class FTMASParallelEnv(ParallelEnv):
                         "ftb_margin": margin, "time": t}
                 for agent, ei, ui in zip(self.agents, e, u)}
 
+    def validate_action(self, agent: str, action) -> np.ndarray:
+        """One agent's action as a float array (m + k,); ActionError naming the agent otherwise."""
+        if agent not in self._agent_keys:
+            raise ActionError(f"unknown agent {agent!r}{suggest(agent, self.possible_agents)}")
+        try:
+            a = np.asarray(action)
+        except (TypeError, ValueError):  # ragged nesting
+            a = np.asarray(None)
+        if a.dtype.kind not in "fiu":
+            raise ActionError(f"action of {agent} must be an array of {self.core.act_dim} real numbers, "
+                              f"got {action!r}")
+        if a.shape != (self.core.act_dim,):
+            raise ActionError(f"action of {agent} has shape {a.shape}, expected ({self.core.act_dim},) "
+                              "= m + message_size")
+        bound = self.scenario.info.action_bound
+        if not np.all(np.abs(a) <= bound):
+            raise ActionError(f"action of {agent} has a NaN or inf entry or one beyond action_bound: every "
+                              f"entry must be finite with |a| <= {bound:g}")
+        return a
+
     def _stack(self, actions: dict) -> np.ndarray:
         if not self.agents:
             raise ActionError("the episode is over (or reset() was never called): call reset() "
@@ -149,14 +172,11 @@ class FTMASParallelEnv(ParallelEnv):
                               f"unknown {unknown}")
         try:
             a = np.array([actions[agent] for agent in self.possible_agents])
-        except ValueError:
+        except (TypeError, ValueError):  # ragged: found and named below
             a = np.empty(0, dtype=object)
-        if a.ndim != 2 or a.shape[1] != self.core.act_dim or a.dtype == object:
+        if a.shape != (self.core.N, self.core.act_dim) or a.dtype.kind not in "fiu":
             for agent in self.possible_agents:
-                shape = np.shape(actions[agent])
-                if shape != (self.core.act_dim,):
-                    raise ActionError(f"action of {agent} has shape {shape}, expected "
-                                      f"({self.core.act_dim},) = m + message_size")
+                self.validate_action(agent, actions[agent])
         return a[None]
 
     def step(self, actions: dict):
@@ -170,7 +190,7 @@ class FTMASParallelEnv(ParallelEnv):
         agents = self.agents
         infos = self._infos(e, info["u"][0], V, t)
         term, trunc = bool(terminated[0]), bool(truncated[0])
-        out = (dict(zip(agents, obs[0])), dict(zip(agents, reward[0].tolist())),
+        out = (dict(zip(agents, obs[0].astype(self._obs_dtype))), dict(zip(agents, reward[0].tolist())),
                dict.fromkeys(agents, term), dict.fromkeys(agents, trunc), infos)
         if self._renderer is not None:
             self._renderer.record(t, np.linalg.norm(e, axis=1), V / self.scenario.ftb.c2)
@@ -198,8 +218,42 @@ def parallel_env(scenario="paper-v0", render_mode: str | None = None, **override
     return FTMASParallelEnv(scenario, render_mode=render_mode, **overrides)
 
 
+class FTMASAECEnv(parallel_to_aec_wrapper):
+    """The AEC face: agents act in turn and the engine steps after the last one.
+
+    Each action is validated when it is given, so a bad action raises at the agent that sent it and is
+    not stored: the same agent may then act again with a valid one, and the env stays usable.
+    """
+
+    def step(self, action) -> None:
+        agent = self.agent_selection
+        if not (self.terminations[agent] or self.truncations[agent]):
+            action = self.env.validate_action(agent, action)
+        super().step(action)
+
+
 def env(scenario="paper-v0", render_mode: str | None = None, **overrides):
     """The same task as a PettingZoo AEC env (agents act in turn, the step happens after the last)."""
-    from pettingzoo.utils.conversions import parallel_to_aec
+    return OrderEnforcingWrapper(FTMASAECEnv(parallel_env(scenario, render_mode=render_mode, **overrides)))
 
-    return parallel_to_aec(parallel_env(scenario, render_mode=render_mode, **overrides))
+
+def check_seed(seed) -> int:
+    """A reset seed: an integer >= 0 (what numpy's SeedSequence takes), else OptionError."""
+    return integer(seed, "seed", minimum=0, error=OptionError)
+
+
+def check_reset_options(options, stacklevel: int = 2) -> dict:
+    """The known reset options of ``options`` (a dict or None); unknown keys are warned about, not used.
+
+    PettingZoo's own API test passes unknown options, so they warn instead of raising.
+    """
+    if options is None:
+        return {}
+    if not isinstance(options, dict):
+        raise OptionError(f"reset options must be a dict with keys {list(INITIAL_CONDITION_KEYS)}, "
+                          f"got {type(options).__name__}")
+    unknown = sorted(set(options) - set(INITIAL_CONDITION_KEYS), key=str)
+    if unknown:
+        warnings.warn(f"reset options {unknown} are not used; known keys: {list(INITIAL_CONDITION_KEYS)}",
+                      stacklevel=stacklevel)
+    return {k: v for k, v in options.items() if k in INITIAL_CONDITION_KEYS}

@@ -1,8 +1,12 @@
-"""Exceptions raised on bad user input. Each message names the problem and the fix."""
+"""Exceptions raised on bad user input. Each message names the field or argument and the fix."""
+
+from __future__ import annotations
+
+import difflib
 
 
 class FTMASError(ValueError):
-    """Base class of every input error raised by ftmas_env."""
+    """Base class of every input error raised by ftmas_env and the layers above it."""
 
 
 class ModelError(FTMASError):
@@ -21,5 +25,17 @@ class ActionError(FTMASError):
     """An action with the wrong keys, shape, dtype or a non-finite value."""
 
 
+class OptionError(FTMASError):
+    """An invalid argument of a call: reset options, seeds, policy parameters, command-line flags, configs."""
+
+
 class DesignInfeasibleError(FTMASError):
     """An LMI of the control design is infeasible or its solution fails verification."""
+
+
+def suggest(name: str, choices) -> str:
+    """' (did you mean 'a' or 'b'?)' for the choices closest to ``name``, '' if none is close."""
+    close = difflib.get_close_matches(str(name), [str(c) for c in choices], n=3, cutoff=0.6)
+    if not close:
+        return ""
+    return " (did you mean " + " or ".join(repr(c) for c in close) + "?)"

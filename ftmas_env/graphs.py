@@ -66,8 +66,8 @@ class Topology:
         object.__setattr__(self, "pinning", g)
         if self.positions is not None:
             pos = np.array(self.positions, dtype=np.float64)
-            if pos.shape != (N, 2):
-                raise TopologyError(f"positions must have shape ({N}, 2), got {pos.shape}")
+            if pos.shape != (N, 2) or not np.all(np.isfinite(pos)):
+                raise TopologyError(f"positions must be finite with shape ({N}, 2), got shape {pos.shape}")
             object.__setattr__(self, "positions", pos)
 
     @property
@@ -142,16 +142,19 @@ def _as_sparse(adjacency) -> sp.csr_array:
     if sp.issparse(adjacency):
         return sp.csr_array(adjacency, dtype=np.float64, copy=True)
     try:
-        arr = np.array(adjacency, dtype=np.float64)
+        raw = np.asarray(adjacency)
     except (TypeError, ValueError) as exc:
         raise TopologyError(f"adjacency must be a numeric (N, N) array or sparse matrix: {exc}") from exc
+    if raw.dtype.kind not in "biuf":
+        raise TopologyError(f"adjacency must hold numbers only, got dtype {raw.dtype}")
+    arr = raw.astype(np.float64)
     if arr.ndim != 2:
         raise TopologyError(f"adjacency must be 2-D (N, N), got shape {arr.shape}")
     return sp.csr_array(arr)
 
 
 def pinning_vector(n_agents: int, pinned, weight: float = 1.0) -> np.ndarray:
-    """g (N,) from ``pinned``: "all", an iterable of follower indices, or a length-N weight array."""
+    """g (N,) from ``pinned``: "all", an iterable of follower indices, or a length-N float weight array."""
     if isinstance(pinned, str):
         if pinned != "all":
             raise TopologyError(f"pinned must be 'all', indices or weights, got {pinned!r}")
@@ -159,30 +162,59 @@ def pinning_vector(n_agents: int, pinned, weight: float = 1.0) -> np.ndarray:
     arr = np.asarray(pinned)
     if arr.dtype.kind == "f" and arr.shape == (n_agents,):
         return arr.astype(np.float64)
-    idx = arr.astype(int).reshape(-1)
+    arr = arr.reshape(-1)
+    if arr.size and (arr.dtype.kind not in "iuf" or not np.all(np.isfinite(arr)) or np.any(arr != np.round(arr))):
+        raise TopologyError(f"pinned follower indices must be integers, got {arr.tolist()[:10]}; give N = "
+                            f"{n_agents} float weights g_i to set pinning weights instead")
+    idx = arr.astype(np.int64)
     if idx.size and (idx.min() < 0 or idx.max() >= n_agents):
-        raise TopologyError(f"pinned indices {idx.tolist()} out of range for {n_agents} followers")
+        raise TopologyError(f"pinned indices {idx.tolist()[:10]} out of range for {n_agents} followers (0 .. "
+                            f"{n_agents - 1})")
     g = np.zeros(n_agents)
     g[idx] = weight
     return g
 
 
 def edge_adjacency(n_agents: int, edges, weight: float = 1.0) -> sp.csr_array:
-    """Symmetric sparse W (N, N) from an undirected edge list [(i, j) or (i, j, w_ij)]."""
-    if n_agents < 1:
-        raise TopologyError(f"n_agents must be >= 1, got {n_agents}")
+    """Symmetric sparse W (N, N) from an undirected edge list [(i, j) or (i, j, w_ij)].
+
+    Each undirected edge may appear once: (0, 1) together with (1, 0) is a duplicate and an error, as are
+    self-loops, node indices that are not integers in [0, N) and weights that are not finite and > 0.
+    """
+    if isinstance(n_agents, bool) or not isinstance(n_agents, (int, np.integer)) or n_agents < 1:
+        raise TopologyError(f"n_agents must be an integer >= 1, got {n_agents!r}")
     rows, cols, data = [], [], []
-    for e in edges:
-        i, j = int(e[0]), int(e[1])
-        w = float(e[2]) if len(e) > 2 else weight
+    seen: dict[tuple[int, int], int] = {}
+    for k, e in enumerate(edges):
+        if not isinstance(e, (list, tuple, np.ndarray)) or len(e) not in (2, 3):
+            raise TopologyError(f"edge {k} is {e!r}: give [i, j] or [i, j, w_ij]")
+        ends = []
+        for end in e[:2]:
+            ok = isinstance(end, (int, np.integer)) and not isinstance(end, bool)
+            if not ok and isinstance(end, (float, np.floating)) and float(end).is_integer():
+                ok = True
+            if not ok:
+                raise TopologyError(f"edge {k} {list(e)!r}: node indices must be integers, got {end!r}")
+            ends.append(int(end))
+        i, j = ends
+        if not (0 <= i < n_agents and 0 <= j < n_agents):
+            raise TopologyError(f"edge {k} {list(e)!r}: node index out of range for {n_agents} followers "
+                                f"(0 .. {n_agents - 1})")
+        if i == j:
+            raise TopologyError(f"edge {k} {list(e)!r} is a self-loop; remove it")
+        pair = (min(i, j), max(i, j))
+        if pair in seen:
+            raise TopologyError(f"edge {k} {list(e)!r} repeats edge {seen[pair]} (edges are undirected: (i, j) "
+                                "and (j, i) are the same edge); give each edge once")
+        seen[pair] = k
+        w = e[2] if len(e) > 2 else weight
+        if isinstance(w, bool) or not isinstance(w, (int, float, np.integer, np.floating)) or not (
+                np.isfinite(w) and w > 0):
+            raise TopologyError(f"edge {k} {list(e)!r}: the weight w_ij must be a finite number > 0, got {w!r}")
         rows += [i, j]
         cols += [j, i]
-        data += [w, w]
-    if rows and (min(rows) < 0 or max(rows) >= n_agents):
-        raise TopologyError(f"edge index out of range for {n_agents} followers")
-    W = sp.coo_array((data, (rows, cols)), shape=(n_agents, n_agents)).tocsr()
-    W.sum_duplicates()
-    return W
+        data += [float(w), float(w)]
+    return sp.csr_array(sp.coo_array((data, (rows, cols)), shape=(n_agents, n_agents)).tocsr())
 
 
 def from_edges(n_agents: int, edges, pinned=(0,), weight: float = 1.0, positions=None) -> Topology:

@@ -1,16 +1,7 @@
 """Episode metrics of tracking control, computed from full-resolution traces (one value per env).
 
-With e_i = x_i - x_0, V = e^T (I (x) R) e and the step times t_k = k dt (k = 1 .. K):
-
-  return                 sum over steps and agents of the reward
-  ftb_satisfied          V(t) < c2 for every t <= T (and the episode was not terminated)
-  ftb_margin             max over t <= T of V(t) / c2  (< 1 means inside the bound)
-  settling_time          first t after which max_ij |e_ij| < eps for good (inf: "never")
-  observer_settling_time the same for max_ij |x^_ij - x_0j|, where the policy reports an estimate x^
-  tail_rms               sqrt(mean over the last TAIL_FRACTION of the horizon of V / N)
-  control_energy         int ||u||^2 dt, summed over agents
-  chattering             total variation sum_k ||u(t_k) - u(t_{k-1})||_1, summed over agents
-  episode_length         number of steps taken
+With e_i = x_i - x_0, V = e^T (I (x) R) e and the step times t_k = k dt (k = 1 .. K), the per-episode
+metrics are the keys of ``EPISODE_METRICS`` (the one list that tables, evaluation and training read):
 """
 
 from __future__ import annotations
@@ -18,6 +9,22 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
+EPISODE_METRICS = {
+    "return": "sum over steps and agents of the reward",
+    "ftb_satisfied": "V(t) < c2 for every t <= T (and the episode was not terminated)",
+    "max_ftb_ratio": "max over t <= T of V(t) / c2 (< 1 inside the bound; the env's infos give V / c2 per step "
+                     "as ftb_ratio and 1 - V / c2 as ftb_margin)",
+    "settling_time": "first t after which max_ij |e_ij| < SETTLING_EPS for good (inf: 'never')",
+    "observer_settling_time": "the same for max_ij |x^_ij - x_0j|, where the policy reports an estimate x^",
+    "tail_rms": "sqrt(mean over the last TAIL_FRACTION of the horizon of V / N)",
+    "control_energy": "int ||u||^2 dt, summed over agents",
+    "chattering": "total variation sum_k ||u(t_k) - u(t_{k-1})||_1, summed over agents",
+    "episode_length": "number of steps taken",
+}
+__doc__ += "\n".join(f"  {name:24s}{text}" for name, text in EPISODE_METRICS.items())
+#: The metrics that are averaged over episodes (``ftb_satisfied`` becomes the FTB success rate instead).
+AVERAGED_METRICS = tuple(name for name in EPISODE_METRICS if name != "ftb_satisfied")
 
 TAIL_FRACTION = 0.2
 SETTLING_EPS = 0.1
@@ -63,7 +70,7 @@ def episode_metrics(times: np.ndarray, err_inf: np.ndarray, V: np.ndarray, u: np
     length (B,) steps taken, terminated (B,) bool. Entries past an env's length must be NaN."""
     sc = scenario
     within_T = times <= sc.ftb.T + 1e-12
-    margin = np.nanmax(np.where(within_T[:, None], V, np.nan), axis=0) / sc.ftb.c2
+    peak = np.nanmax(np.where(within_T[:, None], V, np.nan), axis=0) / sc.ftb.c2
     du = np.abs(np.diff(np.nan_to_num(u), axis=0)).sum(axis=(2, 3))
     valid_du = np.arange(1, len(times))[:, None] < length[None, :]
     chatter = np.where(valid_du, du, 0.0).sum(axis=0)
@@ -75,8 +82,8 @@ def episode_metrics(times: np.ndarray, err_inf: np.ndarray, V: np.ndarray, u: np
     for b in range(V.shape[1]):
         out.append({
             "return": float(np.nansum(reward[:, b])),
-            "ftb_satisfied": bool(margin[b] < 1.0 and not terminated[b]),
-            "ftb_margin": float(margin[b]),
+            "ftb_satisfied": bool(peak[b] < 1.0 and not terminated[b]),
+            "max_ftb_ratio": float(peak[b]),
             "settling_time": float(settle[b]),
             "observer_settling_time": None if obs_settle is None else float(obs_settle[b]),
             "tail_rms": float(rms[b]),
@@ -84,4 +91,13 @@ def episode_metrics(times: np.ndarray, err_inf: np.ndarray, V: np.ndarray, u: np
             "chattering": float(chatter[b]),
             "episode_length": int(length[b]),
         })
+    return out
+
+
+def mean_metrics(episodes: list[dict]) -> dict:
+    """FTB success rate and the mean of every averaged metric over ``episodes`` (missing values skipped)."""
+    out = {"ftb_success_rate": float(np.mean([m["ftb_satisfied"] for m in episodes]))}
+    for key in AVERAGED_METRICS:
+        values = [m[key] for m in episodes if m.get(key) is not None]
+        out[key] = float(np.mean(values)) if values else math.nan
     return out

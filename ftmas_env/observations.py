@@ -61,8 +61,9 @@ class ObservationLayout:
         lead = obs.shape[:-1]
         return {name: obs[..., sl].reshape(*lead, *self.shapes[name]) for name, sl in self.slices.items()}
 
-    def space(self, horizon: float) -> spaces.Box:
-        """Box of one observation: masks in [0, 1], weights and time >= 0, the rest unbounded."""
+    def space(self, horizon: float, dtype: str = "float32", copies: int = 1) -> spaces.Box:
+        """Box of one observation (tiled ``copies`` times): masks in [0, 1], weights and time >= 0, the rest
+        unbounded; ``dtype`` is the scenario's ``info.observation_dtype``."""
         low = np.full(self.dim, -np.inf)
         high = np.full(self.dim, np.inf)
         for name in ("pinning_weight", "neighbor_mask", "neighbor_weight", "time"):
@@ -71,7 +72,7 @@ class ObservationLayout:
         if "neighbor_mask" in self.slices:
             high[self.slices["neighbor_mask"]] = 1.0
         high[self.slices["time"]] = horizon
-        return spaces.Box(low, high, dtype=np.float64)
+        return spaces.Box(np.tile(low, copies).astype(dtype), np.tile(high, copies).astype(dtype), dtype=dtype)
 
 
 class ObservationBuilder:

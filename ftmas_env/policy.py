@@ -1,40 +1,100 @@
 """The Policy protocol shared by every controller, and a batched rollout that measures it.
 
 A policy maps batched local observations (B, N, obs_dim) to batched actions (B, N, m + k); its
-per-agent internal state lives in arrays. A centralized policy (the oracle) declares
-``uses_global_state = True`` and then also receives the global state (B, state_dim) of
-``BatchedFTMAS.state``. A policy that estimates the leader state exposes it as ``estimate``
-(B, N, n) so that its observer settling time can be measured.
+per-agent internal state lives in arrays. What a caller relies on, all of it part of the protocol:
+
+``reset(seeds)``
+    A new batch of ``len(seeds)`` envs. Env b's own randomness (an initial estimate, exploration) comes
+    from ``ftmas_env.seeding.policy_rng(seeds[b])``, so it depends on that env's seed alone.
+``act(obs, episode_start, state=None) -> actions``
+    ``episode_start`` (B,) bool says which envs start an episode with this observation: their internal
+    state is initialized from their stream (nothing is inferred from the time in the observation).
+    ``state`` (B, state_dim), the global state of ``BatchedFTMAS.state``, is passed only to a policy that
+    declares ``uses_global_state = True``.
+
+Optional attributes, read through ``uses_global_state(policy)`` and ``estimate_of(policy)``:
+
+``uses_global_state: bool = False``
+    A centralized policy (the oracle): it receives the global state, and tables mark it as centralized.
+``estimate: np.ndarray | None = None``
+    The leader-state estimates x^ (B, N, n) after the last ``act``, so that its observer settling time
+    can be measured.
+
+A policy reads the graph it acts on (masks, weights, pinning) from each env's observation at every step.
 """
 
 from __future__ import annotations
 
+import inspect
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
 import numpy as np
 
 from ftmas_env.core import BatchedFTMAS
+from ftmas_env.errors import OptionError
 from ftmas_env.metrics import episode_metrics
 from ftmas_env.registry import get_scenario
 from ftmas_env.scenario import Scenario
+from ftmas_env.seeding import episode_rng
+from ftmas_env.validation import integer
 
 
 @runtime_checkable
 class Policy(Protocol):
-    """``reset(seed)`` before an episode; ``act(obs)`` each step, all agents and envs in one call."""
+    """``reset(seeds)`` before a batch of episodes; ``act(obs, episode_start, state)`` each step."""
 
-    def reset(self, seed: int | None = None) -> None: ...
+    def reset(self, seeds: Sequence[int | None]) -> None: ...
 
-    def act(self, obs: np.ndarray, state: np.ndarray | None = None) -> np.ndarray: ...
+    def act(self, obs: np.ndarray, episode_start: np.ndarray, state: np.ndarray | None = None) -> np.ndarray: ...
+
+
+def uses_global_state(policy) -> bool:
+    """The optional ``uses_global_state`` attribute (default False); it must be a bool."""
+    value = getattr(policy, "uses_global_state", False)
+    if not isinstance(value, (bool, np.bool_)):
+        raise OptionError(f"{type(policy).__name__}.uses_global_state must be True or False, got {value!r}")
+    return bool(value)
+
+
+def estimate_of(policy) -> np.ndarray | None:
+    """The optional ``estimate`` attribute (default None): x^ (B, N, n) after the last act."""
+    return getattr(policy, "estimate", None)
+
+
+def check_policy(policy) -> None:
+    """OptionError unless ``policy`` has ``reset(seeds)`` and ``act(obs, episode_start, state=None)``."""
+    for name, args, kwargs in (("reset", ([0],), {}), ("act", (None, None), {"state": None})):
+        method = getattr(policy, name, None)
+        if not callable(method):
+            raise OptionError(f"{type(policy).__name__} has no {name}() method: a policy needs reset(seeds) and "
+                              "act(obs, episode_start, state=None) (see ftmas_env.policy.Policy)")
+        try:
+            inspect.signature(method).bind(*args, **kwargs)
+        except TypeError as exc:
+            raise OptionError(f"{type(policy).__name__}.{name}() does not take the protocol's arguments ({exc}): "
+                              "use reset(seeds) and act(obs, episode_start, state=None)") from None
+        except ValueError:  # no signature (a builtin): trust it
+            pass
+    uses_global_state(policy)
+
+
+def check_seeds(seeds) -> list[int]:
+    """Episode seeds as a non-empty list of integers >= 0."""
+    values = [seeds] if np.isscalar(seeds) else list(seeds)
+    if not values:
+        raise OptionError("seeds must hold at least one episode seed")
+    return [integer(s, f"seeds[{i}]", minimum=0, error=OptionError) for i, s in enumerate(values)]
 
 
 @dataclass
 class Rollout:
-    """Traces of a batched episode, recorded every ``record_every`` steps, and per-env metrics.
+    """Traces of a batched episode, recorded at t = 0 and every ``record_every`` steps, and per-env metrics.
 
-    times (K,), x (K, B, N, n), x0 (K, B, n), estimate (K, B, N, n) or None, u (K, B, N, m), V (K, B).
-    Entries after an env's end are NaN.
+    times (R,) with times[0] = 0, x (R, B, N, n), x0 (R, B, n), V (R, B) at those times; estimate
+    (R, B, N, n) or None (NaN at t = 0: a policy forms it on its first act); u (R, B, N, m) the input held
+    from each time on (NaN at the horizon). Entries after an env's end are NaN.
     """
 
     scenario: Scenario
@@ -49,34 +109,40 @@ class Rollout:
 
 def rollout(scenario, policy: Policy, seeds, record_every: int = 1, initial: dict | None = None,
             n_steps: int | None = None) -> Rollout:
-    """Run ``policy`` on ``len(seeds)`` copies of ``scenario`` (env b reset with seeds[b]) to the horizon.
+    """Run ``policy`` on ``len(seeds)`` copies of ``scenario`` (env b starts from episode seed seeds[b]).
 
-    Each env stops at its own termination; metrics use every step, the returned traces every
-    ``record_every``-th. ``initial`` sets initial conditions as in ``BatchedFTMAS.reset``.
+    Each env stops at its own termination; metrics use every step, the returned traces t = 0 and every
+    ``record_every``-th step. ``initial`` sets initial conditions as in ``BatchedFTMAS.reset``. Every
+    env's result depends only on its own seed, not on its place in ``seeds``.
     """
     sc = get_scenario(scenario)
-    seeds = list(np.atleast_1d(seeds))
+    check_policy(policy)
+    seeds = check_seeds(seeds)
+    record_every = integer(record_every, "record_every", minimum=1, error=OptionError)
+    K = sc.n_steps if n_steps is None else integer(n_steps, "n_steps", minimum=1, error=OptionError)
     B = len(seeds)
     core = BatchedFTMAS(sc, batch_size=B)
+    core.validate_initial(initial, 1)
     for b, seed in enumerate(seeds):
-        core.reset(np.random.default_rng(int(seed)), env_ids=[b], initial=initial)
-    policy.reset(int(seeds[0]) if B == 1 else int(np.random.default_rng(seeds).integers(2**31)))
-    K = sc.n_steps if n_steps is None else int(n_steps)
+        core.reset(episode_rng(seed), env_ids=[b], initial=initial)
+    policy.reset(seeds)
     N, n, m = sc.n_agents, sc.agent.n, sc.agent.m
     times = (np.arange(K) + 1) * sc.dt
     err_inf = np.full((K, B), np.nan)
     V = np.full((K, B), np.nan)
     reward = np.full((K, B), np.nan)
-    u_all = np.full((K, B, N, m), np.nan)
-    has_est = hasattr(policy, "estimate")  # a policy that estimates x_0 reports it (B, N, n)
+    u_all = np.full((K + 1, B, N, m), np.nan)  # u_all[k]: the input over step k (row K: none, at the horizon)
+    global_state = uses_global_state(policy)
+    has_est = hasattr(policy, "estimate")  # a policy that estimates x_0 declares the attribute
     est_inf = np.full((K, B), np.nan) if has_est else None
-    rec = np.arange(record_every - 1, K, record_every)
-    xs = np.full((len(rec), B, N, n), np.nan)
-    x0s = np.full((len(rec), B, n), np.nan)
-    ests = np.full((len(rec), B, N, n), np.nan) if has_est else None
+    rec = np.arange(record_every - 1, K, record_every)  # record the state after step rec[j] (0-based)
+    xs = np.full((len(rec) + 1, B, N, n), np.nan)
+    x0s = np.full((len(rec) + 1, B, n), np.nan)
+    ests = np.full((len(rec) + 1, B, N, n), np.nan) if has_est else None
+    xs[0], x0s[0] = core.x, core.x0
+    V_start = core.ftb_value()
     end = np.full(B, K, dtype=np.int64)  # steps taken by each env
     alive = np.ones(B, dtype=bool)
-    global_state = getattr(policy, "uses_global_state", False)
     # Per-step errors are buffered for a chunk of steps and reduced to max-norms chunk by chunk.
     C = int(max(1, min(K, 2**18 // (B * N * n))))
     e_buf = np.empty((C, B, N, n))
@@ -93,14 +159,17 @@ def rollout(scenario, policy: Policy, seeds, record_every: int = 1, initial: dic
             est_inf[span] = np.abs(est_buf[:count] - x0).reshape(count, B, -1).max(axis=-1)
 
     obs = core.observe()
+    start = np.ones(B, dtype=bool)
+    no_start = np.zeros(B, dtype=bool)
     j = c = 0
     for k in range(K):
-        actions = policy.act(obs, core.state() if global_state else None)
+        actions = policy.act(obs, start, core.state() if global_state else None)
+        start = no_start
         obs, r, term, _, info = core.step(actions)
         e_buf[c] = info["error"]
         r_buf[c] = r
         if has_est:
-            est_buf[c] = policy.estimate
+            est_buf[c] = estimate_of(policy)
             x0_hist[c] = core.x0
         V[k] = info["ftb_value"]
         u_all[k] = info["u"]
@@ -109,9 +178,9 @@ def rollout(scenario, policy: Policy, seeds, record_every: int = 1, initial: dic
             flush(k + 1, c)
             c = 0
         if j < len(rec) and rec[j] == k:
-            xs[j], x0s[j] = core.x, core.x0
+            xs[j + 1], x0s[j + 1] = core.x, core.x0
             if has_est:
-                ests[j] = policy.estimate
+                ests[j + 1] = estimate_of(policy)
             j += 1
         if np.count_nonzero(term) and np.count_nonzero(term & alive):
             newly = term & alive
@@ -124,14 +193,15 @@ def rollout(scenario, policy: Policy, seeds, record_every: int = 1, initial: dic
     # Entries after an env's end are NaN.
     for b in np.flatnonzero(end < K):
         after = slice(end[b], None)
-        for arr in (err_inf, V, reward, u_all) + ((est_inf,) if has_est else ()):
+        for arr in (err_inf, V, reward) + ((est_inf,) if has_est else ()):
             arr[after, b] = np.nan
-        gone = rec >= end[b]
+        u_all[after, b] = np.nan
+        gone = np.r_[False, rec >= end[b]]
         xs[gone, b] = np.nan
         x0s[gone, b] = np.nan
         if has_est:
             ests[gone, b] = np.nan
     length, terminated_any = end, end < K
-    metrics = episode_metrics(times, err_inf, V, u_all, reward, length, terminated_any, sc, est_inf)
-    return Rollout(scenario=sc, times=times[rec], x=xs, x0=x0s, u=u_all[rec], V=V[rec], estimate=ests,
-                   metrics=metrics)
+    metrics = episode_metrics(times, err_inf, V, u_all[:K], reward, length, terminated_any, sc, est_inf)
+    return Rollout(scenario=sc, times=np.r_[0.0, times[rec]], x=xs, x0=x0s, u=u_all[np.r_[0, rec + 1]],
+                   V=np.concatenate([V_start[None], V[rec]]), estimate=ests, metrics=metrics)

@@ -6,7 +6,7 @@ import inspect
 from collections.abc import Callable
 from pathlib import Path
 
-from ftmas_env.errors import ScenarioError
+from ftmas_env.errors import ScenarioError, suggest
 from ftmas_env.scenario import Scenario, load_scenario
 
 _REGISTRY: dict[str, Callable[..., Scenario]] = {}
@@ -54,8 +54,8 @@ def get_scenario(scenario: str | Path | Scenario, **overrides) -> Scenario:
         return base.replace(**overrides) if overrides else base
     _load_builtin()
     if name not in _REGISTRY:
-        raise ScenarioError(f"unknown scenario {name!r}; registered ids: {', '.join(sorted(_REGISTRY))} "
-                            "(or give a path to a .json/.yaml scenario file)")
+        raise ScenarioError(f"unknown scenario {name!r}{suggest(name, _REGISTRY)}; registered ids: "
+                            f"{', '.join(sorted(_REGISTRY))} (or give a path to a .json/.yaml scenario file)")
     factory = _REGISTRY[name]
     params = inspect.signature(factory).parameters
     factory_kwargs = {k: v for k, v in overrides.items() if k in params}

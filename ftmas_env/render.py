@@ -34,6 +34,10 @@ class Renderer:
         self.ratios: list[float] = []
         self._fig = None
 
+    def __getstate__(self) -> dict:
+        """A copy keeps the history but not the window: it opens its own on its first render."""
+        return {**self.__dict__, "_fig": None}
+
     def reset(self) -> None:
         self.times.clear()
         self.errors.clear()

@@ -21,7 +21,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ftmas_env.errors import ScenarioError
+from ftmas_env.errors import ModelError, ScenarioError
+from ftmas_env.systems import as_matrix
+from ftmas_env.validation import real_number
 
 
 @dataclass(frozen=True, eq=False)
@@ -35,19 +37,21 @@ class FTBSpec:
     delta: float
 
     def __post_init__(self):
-        R = np.array(self.R, dtype=np.float64)
+        for name in ("c1", "c2", "T"):
+            object.__setattr__(self, name, real_number(getattr(self, name), f"ftb.{name}", positive=True))
+        object.__setattr__(self, "delta", real_number(self.delta, "ftb.delta", minimum=0.0))
+        try:
+            R = np.array(as_matrix(self.R, "ftb.R"))
+        except ModelError as exc:
+            raise ScenarioError(str(exc)) from None
         if R.ndim != 2 or R.shape[0] != R.shape[1]:
-            raise ScenarioError(f"FTB weight R must be square (n, n), got shape {R.shape}")
+            raise ScenarioError(f"ftb.R must be square (n, n), got shape {R.shape}")
         if not np.allclose(R, R.T) or np.linalg.eigvalsh((R + R.T) / 2)[0] <= 0:
-            raise ScenarioError("FTB weight R must be symmetric positive definite")
-        if not (0 < self.c1 < self.c2) or not np.isfinite(self.c2):
-            raise ScenarioError(f"FTB bounds need 0 < c1 < c2 < inf, got c1={self.c1}, c2={self.c2}")
-        if not self.T > 0 or self.delta < 0:
-            raise ScenarioError(f"FTB needs T > 0 and delta >= 0, got T={self.T}, delta={self.delta}")
+            raise ScenarioError("ftb.R must be symmetric positive definite")
+        if not self.c1 < self.c2:
+            raise ScenarioError(f"FTB bounds need 0 < c1 < c2, got c1={self.c1}, c2={self.c2}: raise ftb.c2")
         R.setflags(write=False)
         object.__setattr__(self, "R", R)
-        for name in ("c1", "c2", "T", "delta"):
-            object.__setattr__(self, name, float(getattr(self, name)))
 
     def quadratic(self, e: np.ndarray) -> np.ndarray:
         """e_i^T R e_i for e (..., n) -> (...)."""
@@ -68,6 +72,13 @@ class RewardWeights:
 
     effort_weight: float = 0.01
     violation_penalty: float | None = None
+
+    def __post_init__(self):
+        object.__setattr__(self, "effort_weight", real_number(self.effort_weight, "reward.effort_weight",
+                                                              minimum=0.0))
+        if self.violation_penalty is not None:
+            object.__setattr__(self, "violation_penalty", real_number(
+                self.violation_penalty, "reward.violation_penalty", minimum=0.0))
 
     def penalty(self, horizon: float, t):
         """Penalty per agent for a violation at time(s) t (s)."""

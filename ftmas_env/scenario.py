@@ -10,9 +10,14 @@ from pathlib import Path
 import numpy as np
 
 from ftmas_env import graphs
-from ftmas_env.errors import ScenarioError
+from ftmas_env.errors import FTMASError, ScenarioError, suggest
 from ftmas_env.rewards import FTBSpec, RewardWeights
 from ftmas_env.systems import AgentModel, Leader
+from ftmas_env.validation import check_finite_tree, check_keys, check_memory, integer, real_number
+
+OBSERVATION_DTYPES = ("float32", "float64")
+MAX_STEPS = 10**9  # horizon / dt above this is a typo, not an episode
+BYTES_PER_AGENT_MIN = 512  # the least an engine of one env needs per follower (observation index, rows, dicts)
 
 
 @dataclass(frozen=True)
@@ -25,6 +30,8 @@ class InformationModel:
     message_size: k, the length of the message each follower sends its neighbours (0 = none).
     action_bound: every action entry must satisfy |a| <= action_bound (messages are sent unchanged; the
     control part is saturated to [-1, 1] anyway). A finite bound keeps every action space a finite Box.
+    observation_dtype: the dtype of the observations every face returns ("float32", what PettingZoo and
+    the RL libraries expect, or "float64"); the engine computes in float64 either way.
     """
 
     own: str = "state"
@@ -32,16 +39,19 @@ class InformationModel:
     measure_disturbance: bool = True
     message_size: int = 0
     action_bound: float = 1e6
+    observation_dtype: str = "float32"
 
     def __post_init__(self):
         for name in ("own", "leader"):
             if getattr(self, name) not in ("state", "output"):
-                raise ScenarioError(f"information model {name!r} must be 'state' or 'output', "
-                                    f"got {getattr(self, name)!r}")
-        if int(self.message_size) != self.message_size or self.message_size < 0:
-            raise ScenarioError(f"message_size must be an integer >= 0, got {self.message_size!r}")
-        if not (np.isfinite(self.action_bound) and self.action_bound >= 1):
-            raise ScenarioError(f"action_bound must be finite and >= 1, got {self.action_bound!r}")
+                raise ScenarioError(f"info.{name} must be 'state' or 'output', got {getattr(self, name)!r}")
+        if not isinstance(self.measure_disturbance, (bool, np.bool_)):
+            raise ScenarioError(f"info.measure_disturbance must be true or false, got {self.measure_disturbance!r}")
+        object.__setattr__(self, "message_size", integer(self.message_size, "info.message_size", minimum=0))
+        object.__setattr__(self, "action_bound", real_number(self.action_bound, "info.action_bound", minimum=1.0))
+        if self.observation_dtype not in OBSERVATION_DTYPES:
+            raise ScenarioError(f"info.observation_dtype must be one of {OBSERVATION_DTYPES}, "
+                                f"got {self.observation_dtype!r}")
 
 
 @dataclass(frozen=True)
@@ -55,10 +65,11 @@ class InitialDistribution:
     w_spread: float = 0.0
 
     def __post_init__(self):
-        object.__setattr__(self, "w0", tuple(float(x) for x in self.w0))
+        if not isinstance(self.w0, (list, tuple, np.ndarray)):
+            raise ScenarioError(f"init.w0 must be a list of r numbers, got {self.w0!r}")
+        object.__setattr__(self, "w0", tuple(real_number(x, f"init.w0[{i}]") for i, x in enumerate(self.w0)))
         for name in ("leader_halfwidth", "follower_halfwidth", "w_spread"):
-            if not getattr(self, name) >= 0:
-                raise ScenarioError(f"initial distribution {name} must be >= 0")
+            object.__setattr__(self, name, real_number(getattr(self, name), f"init.{name}", minimum=0.0))
 
     def max_error_quadratic(self, R: np.ndarray) -> float:
         """sup of e_i^T R e_i over the box e_i in [-(a0 + a), a0 + a]^n (vertex enumeration, n <= 12)."""
@@ -97,11 +108,14 @@ class Scenario:
             raise ScenarioError(f"leader input has m = {ldr.m} but the agents have m = {a.m}")
         if self.ftb.R.shape != (a.n, a.n):
             raise ScenarioError(f"FTB weight R has shape {self.ftb.R.shape}, expected ({a.n}, {a.n})")
+        for name in ("id", "description"):
+            if not isinstance(getattr(self, name), str):
+                raise ScenarioError(f"{name} must be a string, got {getattr(self, name)!r}")
         for name in ("dt", "horizon", "u_max"):
-            value = float(getattr(self, name))
-            if not (np.isfinite(value) and value > 0):
-                raise ScenarioError(f"{name} must be positive and finite, got {getattr(self, name)!r}")
-            object.__setattr__(self, name, value)
+            object.__setattr__(self, name, real_number(getattr(self, name), name, positive=True))
+        if self.horizon / self.dt > MAX_STEPS:
+            raise ScenarioError(f"horizon / dt = {self.horizon / self.dt:.3g} steps is more than {MAX_STEPS:.0e}: "
+                                "raise dt or shorten the horizon")
         if self.horizon < self.dt:
             raise ScenarioError(f"horizon {self.horizon} s is shorter than one step dt = {self.dt} s")
         if len(self.init.w0) != a.r:
@@ -136,6 +150,10 @@ class Scenario:
         """
         sub = {"info": InformationModel, "init": InitialDistribution, "reward": RewardWeights, "ftb": FTBSpec}
         top = {f.name for f in dataclasses.fields(self)}
+        bad = [key for key, value in changes.items() if key in sub and not isinstance(value, sub[key])]
+        if bad:
+            raise ScenarioError(f"override {bad[0]!r} must be a {sub[bad[0]].__name__}; to change one of its "
+                                f"fields, pass that field by name (e.g. c2=..., message_size=...)")
         direct = {k: v for k, v in changes.items() if k in top}
         nested: dict[str, dict] = {}
         for key, value in changes.items():
@@ -145,7 +163,8 @@ class Scenario:
                           if key in {f.name for f in dataclasses.fields(cls)}), None)
             if owner is None:
                 valid = sorted(top | {f.name for cls in sub.values() for f in dataclasses.fields(cls)})
-                raise ScenarioError(f"unknown scenario override {key!r}; valid names: {', '.join(valid)}")
+                raise ScenarioError(f"unknown scenario override {key!r}{suggest(key, valid)}; valid names: "
+                                    f"{', '.join(valid)}")
             nested.setdefault(owner, {})[key] = value
         for owner, values in nested.items():
             direct[owner] = dataclasses.replace(direct.get(owner, getattr(self, owner)), **values)
@@ -163,21 +182,66 @@ class Scenario:
         }
 
 
+SECTIONS = {
+    "agent": ("A", "B", "C", "F", "Phi", "check_assumptions"),
+    "leader": ("S", "v0", "gamma_map", "theta0"),
+    "topology": ("n_agents", "edges", "adjacency", "pinning", "positions"),
+}
+REQUIRED = {
+    "": ("agent", "leader", "topology", "ftb", "dt", "horizon", "u_max"),
+    "agent": ("A", "B", "C", "F", "Phi"),
+    "leader": ("S", "v0", "gamma_map", "theta0"),
+    "topology": ("pinning",),
+    "ftb": ("c1", "c2", "T", "R", "delta"),
+}
+
+
+def _section_keys() -> dict[str, tuple[str, ...]]:
+    dataclass_sections = {"ftb": FTBSpec, "info": InformationModel, "init": InitialDistribution,
+                          "reward": RewardWeights}
+    keys = dict(SECTIONS)
+    keys.update({name: tuple(f.name for f in dataclasses.fields(cls)) for name, cls in dataclass_sections.items()})
+    return keys
+
+
+def _check_schema(d) -> None:
+    """Known keys at every level, required keys present, every number finite (errors name the path)."""
+    check_keys(d, [f.name for f in dataclasses.fields(Scenario)], "the scenario")
+    sections = _section_keys()
+    for name, keys in sections.items():
+        if name in d:
+            check_keys(d[name], keys, f"scenario section {name!r}")
+    for where, keys in REQUIRED.items():
+        block = d if where == "" else d.get(where, {})
+        missing = [k for k in keys if k not in block]
+        if missing:
+            label = "the scenario" if where == "" else f"scenario section {where!r}"
+            raise ScenarioError(f"{label} lacks {missing}; required keys: {list(keys)}")
+    top = d["topology"]
+    if ("adjacency" in top) == ("edges" in top or "n_agents" in top):
+        raise ScenarioError("scenario section 'topology' needs either 'adjacency' (N x N) or both 'n_agents' "
+                            "and 'edges' ([[i, j, w_ij], ...]), not both and not neither")
+    if "edges" in top and "n_agents" not in top or "n_agents" in top and "edges" not in top:
+        raise ScenarioError("scenario section 'topology' needs 'n_agents' together with 'edges'")
+    check_finite_tree(d, "")
+
+
 def scenario_from_dict(d: dict) -> Scenario:
     """Build a Scenario from a dict with the keys of ``Scenario.to_dict`` (see README for an example).
 
     ``topology`` is ``{"n_agents", "edges": [[i, j, w], ...], "pinning": [...]}`` or
-    ``{"adjacency": [[...]], "pinning": [...]}``; ``pinning`` holds the N weights g_i.
+    ``{"adjacency": [[...]], "pinning": [...]}``; ``pinning`` holds the N weights g_i. Unknown keys at
+    any level, missing required keys and non-finite numbers anywhere raise ``ScenarioError`` naming them.
     """
-    required = ("agent", "leader", "topology", "ftb", "dt", "horizon", "u_max")
-    missing = [k for k in required if k not in d]
-    if missing:
-        raise ScenarioError(f"scenario definition lacks {missing}; required keys: {list(required)}")
+    _check_schema(d)
     top = d["topology"]
     if "adjacency" in top:
         W = top["adjacency"]
     else:
-        W = graphs.edge_adjacency(top["n_agents"], top["edges"])
+        n_agents = integer(top["n_agents"], "topology.n_agents", minimum=1)
+        check_memory(n_agents * BYTES_PER_AGENT_MIN, f"a scenario of {n_agents} followers",
+                     "use fewer followers")
+        W = graphs.edge_adjacency(n_agents, top["edges"])
     topology = graphs.Topology(W, top["pinning"], top.get("positions"))
     return Scenario(
         id=d.get("id", "custom-v0"), description=d.get("description", ""),
@@ -189,19 +253,35 @@ def scenario_from_dict(d: dict) -> Scenario:
 
 
 def load_scenario(path: str | Path) -> Scenario:
-    """Read a scenario from a .json or .yaml/.yml file (schema of ``scenario_from_dict``)."""
+    """Read a scenario from a .json or .yaml/.yml file (schema of ``scenario_from_dict``).
+
+    Every error names the file: a parse error with its line and column, a schema error with its key path.
+    """
     path = Path(path)
     if not path.is_file():
         raise ScenarioError(f"scenario file {path} does not exist")
-    text = path.read_text()
-    if path.suffix in (".yaml", ".yml"):
+    if path.suffix not in (".json", ".yaml", ".yml"):
+        raise ScenarioError(f"scenario file {path} must end in .json, .yaml or .yml")
+    try:
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError(f"scenario file {path} cannot be read: {exc}") from None
+    if path.suffix == ".json":
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise ScenarioError(f"scenario file {path} is not valid JSON: {exc.msg} at line {exc.lineno}, "
+                                f"column {exc.colno}") from None
+    else:
         import yaml
 
-        data = yaml.safe_load(text)
-    elif path.suffix == ".json":
-        data = json.loads(text)
-    else:
-        raise ScenarioError(f"scenario file {path} must end in .json, .yaml or .yml")
+        try:
+            data = yaml.safe_load(text)
+        except yaml.YAMLError as exc:
+            raise ScenarioError(f"scenario file {path} is not valid YAML: {' '.join(str(exc).split())}") from None
     if not isinstance(data, dict):
-        raise ScenarioError(f"scenario file {path} must hold a mapping at top level")
-    return scenario_from_dict(data)
+        raise ScenarioError(f"scenario file {path} must hold a mapping at top level, got {type(data).__name__}")
+    try:
+        return scenario_from_dict(data)
+    except FTMASError as exc:
+        raise type(exc)(f"scenario file {path}: {exc}") from None

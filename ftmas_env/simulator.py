@@ -21,6 +21,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import expm
 
+from ftmas_env.errors import OptionError
 from ftmas_env.systems import AgentModel, Leader
 
 
@@ -43,7 +44,7 @@ class LinearSimulator:
 
     def __init__(self, agent: AgentModel, leader: Leader, dt: float, u_scale: float = 1.0):
         if not (np.isfinite(dt) and dt > 0):
-            raise ValueError(f"dt must be a positive finite number of seconds, got {dt}")
+            raise OptionError(f"dt must be a positive finite number of seconds, got {dt}")
         n, r, s, m, p = agent.n, agent.r, leader.s, agent.m, agent.p
         mq = leader.m * leader.q
         self.dt = float(dt)

@@ -16,15 +16,18 @@ import numpy as np
 
 from ftmas_env.errors import ModelError
 
-_TOL = 1e-9
+_TOL = 1e-9  # relative tolerance on Re(lambda) >= 0
 
 
 def as_matrix(value, name: str, shape: tuple[int | None, ...] | None = None) -> np.ndarray:
     """Return ``value`` as a read-only finite float64 array, checking its shape (None = any size)."""
     try:
-        arr = np.array(value, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise ModelError(f"{name} must be a real numeric array, got {value!r}") from exc
+        raw = np.asarray(value)
+    except (TypeError, ValueError) as exc:  # ragged nesting
+        raise ModelError(f"{name} must be a rectangular real numeric array, got {value!r}") from exc
+    if raw.dtype.kind not in "iuf":
+        raise ModelError(f"{name} must be a real numeric array (numbers only), got {value!r}")
+    arr = np.array(raw, dtype=np.float64)
     if shape is not None:
         if arr.ndim != len(shape) or any(s is not None and s != d for s, d in zip(shape, arr.shape)):
             want = "x".join("?" if s is None else str(s) for s in shape)
@@ -36,15 +39,27 @@ def as_matrix(value, name: str, shape: tuple[int | None, ...] | None = None) -> 
 
 
 def _unstable_eigenvalues(A: np.ndarray) -> np.ndarray:
+    """Eigenvalues with Re >= 0, to a tolerance relative to the size of A."""
     eig = np.linalg.eigvals(A)
-    return eig[eig.real >= -_TOL]
+    return eig[eig.real >= -_TOL * max(1.0, float(np.abs(A).max(initial=0.0)))]
+
+
+def _unit(M: np.ndarray) -> np.ndarray:
+    """M scaled to unit spectral norm (a zero matrix stays zero): the rank of a block is scale-free."""
+    norm = np.linalg.norm(M, 2) if M.size else 0.0
+    return M / norm if norm > 0 else M
 
 
 def is_stabilizable(A: np.ndarray, B: np.ndarray) -> bool:
-    """PBH test: rank [A - lambda I, B] = n for every eigenvalue with Re(lambda) >= 0."""
+    """PBH test: rank [A - lambda I, B] = n for every eigenvalue with Re(lambda) >= 0.
+
+    Both blocks are scaled to unit norm first and the rank uses numpy's default relative tolerance,
+    so that the answer does not depend on the units of the input (B = 1e-9 is as good as B = 1).
+    """
     n = A.shape[0]
+    Bu = _unit(B)
     return all(
-        np.linalg.matrix_rank(np.hstack([A - lam * np.eye(n), B]), tol=1e-8) == n
+        np.linalg.matrix_rank(np.hstack([_unit(A - lam * np.eye(n)), Bu])) == n
         for lam in _unstable_eigenvalues(A)
     )
 

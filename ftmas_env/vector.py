@@ -6,7 +6,8 @@ slots of that copy then report ``done`` with ``infos[slot]["terminal_observation
 ``infos[slot]["TimeLimit.truncated"]`` (True only for a truncation that is not also a termination), so
 that PPO bootstraps at the time limit and not at an FTB violation. Observations are float32.
 Seeding: ``make_vec_env(..., seed=s)`` or ``VecEnv.seed(s)`` (what ``PPO(seed=s)`` calls) gives env copy
-b the generator ``default_rng(s + b * N)`` at the next reset.
+b the training stream ``ftmas_env.seeding.training_rng(s, b)`` at the next reset, disjoint by construction
+from every episode seed of held-out evaluation and of the leaderboard suites.
 
 Actions are in [-1, 1]^(m + k) (stable-baselines3 needs a finite box): the control as in the env, the
 message scaled by ``message_scale`` before it is sent (a scaling, not a clipping: PPO itself clips its
@@ -16,13 +17,15 @@ samples to the box).
 from __future__ import annotations
 
 import numpy as np
-from gymnasium import spaces
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
 from ftmas_env.core import BatchedFTMAS
 from ftmas_env.env import action_box
+from ftmas_env.errors import ActionError, OptionError
 from ftmas_env.registry import get_scenario
 from ftmas_env.render import Renderer
+from ftmas_env.seeding import training_rng
+from ftmas_env.validation import integer, real_number
 
 
 class FTMASVecEnv(VecEnv):
@@ -31,15 +34,16 @@ class FTMASVecEnv(VecEnv):
     def __init__(self, scenario="paper-rl-v0", num_envs: int = 1, seed: int | None = None,
                  render_mode: str | None = None, message_scale: float = 1.0, **overrides):
         if render_mode not in (None, "rgb_array"):
-            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+            raise OptionError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.scenario = get_scenario(scenario, **overrides)
+        num_envs = integer(num_envs, "num_envs", minimum=1, error=OptionError)
         self.core = BatchedFTMAS(self.scenario, batch_size=num_envs)
-        self.n_copies, self.n_agents = int(num_envs), self.scenario.n_agents
-        local = self.core.observer.layout.space(self.scenario.horizon)
-        obs_space = spaces.Box(local.low.astype(np.float32), local.high.astype(np.float32), dtype=np.float32)
+        self.n_copies, self.n_agents = num_envs, self.scenario.n_agents
+        self._obs_dtype = np.dtype(self.scenario.info.observation_dtype)
+        obs_space = self.core.observer.layout.space(self.scenario.horizon, self._obs_dtype)
         self.render_mode = render_mode
-        if not 0 < message_scale <= self.scenario.info.action_bound:
-            raise ValueError(f"message_scale must be in (0, action_bound], got {message_scale}")
+        if not 0 < real_number(message_scale, "message_scale", error=OptionError) <= self.scenario.info.action_bound:
+            raise OptionError(f"message_scale must be in (0, action_bound], got {message_scale}")
         self.message_scale = float(message_scale)
         super().__init__(self.n_copies * self.n_agents, obs_space, action_box(self.core.m, self.core.k, 1.0))
         self._renderers = [Renderer(self.scenario, "rgb_array") for _ in range(self.n_copies)] if render_mode else []
@@ -49,14 +53,11 @@ class FTMASVecEnv(VecEnv):
         self._actions: np.ndarray | None = None
 
     # ----- the VecEnv contract ---------------------------------------------------------------------
-    def _copy_seed(self, b: int) -> int | None:
-        return self._seeds[b * self.n_agents]
-
     def reset(self) -> np.ndarray:
+        run_seed = self._seeds[0]
+        if run_seed is not None:
+            self._rngs = [training_rng(run_seed, b) for b in range(self.n_copies)]
         for b in range(self.n_copies):
-            seed = self._copy_seed(b)
-            if seed is not None:
-                self._rngs[b] = np.random.default_rng(seed)
             self._reset_copy(b)
         self._reset_seeds()
         self._reset_options()
@@ -68,16 +69,21 @@ class FTMASVecEnv(VecEnv):
             self._renderers[b].reset()
 
     def _flat_obs(self, obs: np.ndarray) -> np.ndarray:
-        return obs.reshape(self.num_envs, -1).astype(np.float32)
+        return obs.reshape(self.num_envs, -1).astype(self._obs_dtype)
 
     def step_async(self, actions: np.ndarray) -> None:
         self._actions = actions
 
     def step_wait(self):
         if self._actions is None:
-            raise RuntimeError("step_wait() called without step_async(actions)")
-        a = np.asarray(self._actions).reshape(self.n_copies, self.n_agents, -1)
+            raise OptionError("step_wait() called without step_async(actions)")
+        a = np.asarray(self._actions)
         self._actions = None
+        if a.shape not in ((self.num_envs, self.core.act_dim), (self.num_envs * self.core.act_dim,)) \
+                or a.dtype.kind not in "fiu":
+            raise ActionError(f"actions must be real numbers of shape (num_envs * N, m + k) = "
+                              f"{(self.num_envs, self.core.act_dim)}, got shape {a.shape}, dtype {a.dtype}")
+        a = a.reshape(self.n_copies, self.n_agents, -1)
         if self.core.k and self.message_scale != 1.0:
             a = a.astype(np.float64)  # a copy: the caller's array stays as it was
             a[..., self.core.m:] *= self.message_scale
@@ -106,7 +112,7 @@ class FTMASVecEnv(VecEnv):
 
     def get_images(self) -> list[np.ndarray]:
         if not self._renderers:
-            raise RuntimeError("make the VecEnv with render_mode='rgb_array' to render it")
+            raise OptionError("make the VecEnv with render_mode='rgb_array' to render it")
         return [rend.render() for rend in self._renderers]
 
     def get_attr(self, attr_name: str, indices=None) -> list:

@@ -8,19 +8,19 @@ from baselines import ZeroPolicy
 
 
 class _Broken(ZeroPolicy):
-    def act(self, obs, state=None):
+    def act(self, obs, episode_start, state=None):
         raise RuntimeError("this entry is broken on purpose")
 
 
 class _NaN(ZeroPolicy):
-    def act(self, obs, state=None):
-        return np.full(super().act(obs).shape, np.nan)
+    def act(self, obs, episode_start, state=None):
+        return np.full(super().act(obs, episode_start).shape, np.nan)
 
 
 class _Slow(ZeroPolicy):
-    def act(self, obs, state=None):
+    def act(self, obs, episode_start, state=None):
         time.sleep(0.05)
-        return super().act(obs)
+        return super().act(obs, episode_start)
 
 
 def broken(scenario):

@@ -72,14 +72,15 @@ def test_actions_depend_only_on_the_agents_own_observation(name):
     core = BatchedFTMAS(sc, batch_size=2)
     core.reset(np.random.default_rng(0))
     a, b = make_policy(name, sc), make_policy(name, sc)
-    a.reset(5)
-    b.reset(5)
+    a.reset([5, 6])
+    b.reset([5, 6])
     obs = core.observe()
     rng = np.random.default_rng(1)
-    for _ in range(20):
+    for k in range(20):
         other = obs.copy()
         other[:, 1:] += rng.standard_normal(other[:, 1:].shape)  # everyone but follower 0
-        act_a, act_b = a.act(obs), b.act(other)
+        start = np.full(2, k == 0)
+        act_a, act_b = a.act(obs, start), b.act(other, start)
         assert np.array_equal(act_a[:, 0], act_b[:, 0])
         obs, *_ = core.step(act_a)
 
@@ -151,7 +152,7 @@ def test_information_model_requirements():
     with pytest.raises(ValueError, match="unknown policy"):
         make_policy("pid", "paper-v0")
     with pytest.raises(ValueError, match="global state"):
-        OraclePolicy("paper-v0").act(np.zeros((1, 4, 30)))
+        OraclePolicy("paper-v0").act(np.zeros((1, 4, 30)), np.ones(1, bool))
     with pytest.raises(ValueError, match="fixed by the static protocol"):
         StaticConsensusPolicy("paper-v0", d1=3.0)
 

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import ftmas_env
-from ftmas_env.errors import ActionError, ScenarioError
+from ftmas_env.errors import ActionError, OptionError
 
 from .conftest import zero_actions
 
@@ -179,9 +179,9 @@ def test_reset_options_set_initial_conditions():
     assert infos["follower_0"]["ftb_admissible"] is True
     far = env.reset(options={"follower_states": np.full((4, 4), 10.0)})[1]
     assert far["follower_0"]["ftb_admissible"] is False
-    with pytest.raises(ScenarioError, match="follower_states"):
+    with pytest.raises(OptionError, match="follower_states"):
         env.reset(options={"follower_states": np.zeros(3)})
-    with pytest.raises(ScenarioError, match="NaN"):
+    with pytest.raises(OptionError, match="NaN"):
         env.reset(options={"leader_state": [np.nan, 0, 0, 0]})
     with pytest.warns(UserWarning, match="not used"):
         env.reset(options={"leader_stat": x0})

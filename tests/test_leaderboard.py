@@ -79,7 +79,7 @@ def test_aggregates_and_bootstrap():
     lo, hi = bootstrap_ci(np.array([1.0, 2.0, 3.0, 4.0]))
     assert lo < 2.5 < hi and bootstrap_ci(np.array([1.0, 2.0])) == bootstrap_ci(np.array([1.0, 2.0]))
     rows = [{"scenario": "s", "policy": "p", "seed": i, "status": "ok", "ftb_satisfied": i < 3, "return": -i,
-             "ftb_margin": 0.5, "tail_rms": 0.1 * i, "settling_time": np.inf if i == 0 else 1.0,
+             "max_ftb_ratio": 0.5, "tail_rms": 0.1 * i, "settling_time": np.inf if i == 0 else 1.0,
              "observer_settling_time": None, "control_energy": 1.0, "chattering": 0.0, "episode_length": 10}
             for i in range(4)]
     (agg,) = aggregate(rows)

@@ -13,7 +13,9 @@ from stable_baselines3.common.vec_env import VecEnvWrapper  # noqa: E402
 
 import ftmas_env  # noqa: E402
 from ftmas_env.centralized import CentralizedFTMASEnv  # noqa: E402
+from ftmas_env.errors import OptionError  # noqa: E402
 from ftmas_env.policy import rollout  # noqa: E402
+from ftmas_env.seeding import training_rng  # noqa: E402
 from training import SB3Policy  # noqa: E402
 from training.evaluate import main as evaluate_main  # noqa: E402
 from training.ppo import DEFAULTS, evaluate_model, load_config, train  # noqa: E402
@@ -31,7 +33,7 @@ def test_vec_env_shapes_and_contract():
     assert venv.env_is_wrapped(object) == [False] * (3 * N)
     venv.set_attr("message_scale", 2.0)
     assert venv.get_attr("message_scale", indices=[0]) == [2.0]
-    assert venv.env_method("_copy_seed", 0, indices=[1, 2]) == [None, None]
+    assert venv.get_attr("n_agents", indices=[1, 2]) == [N, N]
 
 
 def test_vec_env_matches_the_engine_slot_by_slot():
@@ -39,7 +41,7 @@ def test_vec_env_matches_the_engine_slot_by_slot():
     obs = venv.reset()
     core = ftmas_env.BatchedFTMAS(venv.scenario, batch_size=2)
     for b in range(2):
-        core.reset(np.random.default_rng(4 + b * venv.n_agents), env_ids=[b])
+        core.reset(training_rng(4, b), env_ids=[b])
     assert np.allclose(obs, core.observe().reshape(venv.num_envs, -1).astype(np.float32))
 
 
@@ -165,7 +167,8 @@ def test_short_training_improves_clearly(tmp_path):
     mem_norm = VecNormalize.load(str(tmp_path / "vecnormalize.pkl"), ftmas_env.make_vec_env(sc, 1))
     mem_norm.training = False
     in_memory = SB3Policy.from_model(PPO.load(tmp_path / "model.zip", device="cpu"), sc, mem_norm)
-    assert np.array_equal(loaded.act(obs), in_memory.act(obs))
+    start = np.ones(2, dtype=bool)
+    assert np.array_equal(loaded.act(obs, start), in_memory.act(obs, start))
     # resume from the checkpoint continues to the configured total
     ckpt = sorted((tmp_path / "checkpoints").glob("ppo_*_steps.zip"))[0]
     train(dict(cfg, timesteps=ckpt_steps(ckpt) + 2048), tmp_path / "resumed", resume=ckpt)
@@ -198,5 +201,5 @@ def test_sb3_policy_runs_through_the_protocol_and_evaluate_cli(tmp_path, capsys)
     assert "tail_rms" in out and list((tmp_path / "plots").glob("*.png"))
     with pytest.raises(ValueError, match="trained on a different scenario"):
         SB3Policy(tmp_path / "model.zip", scenario="chain3-v0")
-    with pytest.raises(FileNotFoundError):
+    with pytest.raises(OptionError, match="no model at"):
         SB3Policy(tmp_path / "nothing.zip")

@@ -15,11 +15,10 @@ from pathlib import Path
 import numpy as np
 
 from ftmas_env import get_scenario
-from ftmas_env.metrics import format_metric
+from ftmas_env.errors import OptionError, suggest
+from ftmas_env.metrics import EPISODE_METRICS, format_metric
 from ftmas_env.policy import rollout
-
-METRIC_KEYS = ("return", "ftb_satisfied", "ftb_margin", "settling_time", "observer_settling_time", "tail_rms",
-               "control_energy", "chattering", "episode_length")
+from ftmas_env.seeding import HELD_OUT_SEEDS
 
 
 def load_policy(spec: str, scenario):
@@ -37,8 +36,9 @@ def load_policy(spec: str, scenario):
         module, _, attr = spec.partition(":")
         factory = getattr(importlib.import_module(module), attr)
         return factory(get_scenario(scenario))
-    raise ValueError(f"unknown policy {spec!r}: use a baseline name ({', '.join(sorted(POLICIES))}), a model .zip "
-                     "or run folder, or module:factory")
+    raise OptionError(f"unknown policy {spec!r}{suggest(spec, POLICIES)}: use a baseline name "
+                      f"({', '.join(sorted(POLICIES))}), a model .zip "
+                      "or run folder, or module:factory")
 
 
 def plot_trajectories(res, out: Path, label: str) -> list[Path]:
@@ -72,7 +72,8 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="ftmas evaluate", description=__doc__.splitlines()[0])
     p.add_argument("--policy", required=True)
     p.add_argument("--scenario", required=True)
-    p.add_argument("--seeds", type=int, nargs="+", default=[10_000, 10_001, 10_002])
+    p.add_argument("--seeds", type=int, nargs="+", default=list(HELD_OUT_SEEDS[:3]),
+                   help="episode seeds (default: the first three held-out seeds)")
     p.add_argument("--plot", help="folder for trajectory plots")
     p.add_argument("--json", action="store_true", help="print the metrics as JSON")
     args = p.parse_args(argv)
@@ -85,9 +86,9 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(rows, indent=2))
     else:
         print(f"{args.policy} on {sc.id}")
-        print("seed   " + "  ".join(f"{k:>14s}" for k in METRIC_KEYS))
+        print("seed   " + "  ".join(f"{k:>14s}" for k in EPISODE_METRICS))
         for r in rows:
-            print(f"{r['seed']:<6d} " + "  ".join(f"{format_metric(r[k], '.4g'):>14s}" for k in METRIC_KEYS))
+            print(f"{r['seed']:<6d} " + "  ".join(f"{format_metric(r[k], '.4g'):>14s}" for k in EPISODE_METRICS))
     if args.plot:
         for path in plot_trajectories(res, Path(args.plot), args.policy):
             print(f"wrote {path}")

@@ -13,11 +13,16 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import shutil
 from pathlib import Path
 
-import numpy as np
+from ftmas_env.errors import OptionError
+from ftmas_env.policy import check_seeds
+from ftmas_env.seeding import HELD_OUT_SEEDS
+from ftmas_env.validation import check_keys, integer, real_number
 
-EVAL_SEEDS = tuple(range(10_000, 10_008))  # held out: never used to seed training
+EVAL_SEEDS = tuple(HELD_OUT_SEEDS[:8])  # episode seeds; training draws from streams disjoint from them
+RUN_FILES = ("model.zip", "config.json", "eval.csv", "vecnormalize.pkl", "checkpoints")
 DEFAULTS = {
     "scenario": "paper-rl-v0", "overrides": {}, "timesteps": 200_000, "num_envs": 16, "seed": 0,
     "normalize": True, "eval_every": 20_000, "eval_seeds": list(EVAL_SEEDS), "checkpoint_every": 50_000,
@@ -32,24 +37,39 @@ def load_config(path: str | Path | None) -> dict:
     cfg = json.loads(json.dumps(DEFAULTS))
     if path is None:
         return cfg
-    text = Path(path).read_text()
-    if str(path).endswith((".yaml", ".yml")):
-        import yaml
+    import yaml
 
-        data = yaml.safe_load(text) or {}
-    else:
-        data = json.loads(text)
-    unknown = set(data) - set(DEFAULTS)
-    if unknown:
-        raise ValueError(f"unknown config keys {sorted(unknown)}; valid: {sorted(DEFAULTS)}")
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise OptionError(f"config file {path} cannot be read: {exc.strerror}") from None
+    try:
+        data = (yaml.safe_load(text) or {}) if path.suffix in (".yaml", ".yml") else json.loads(text)
+    except (yaml.YAMLError, json.JSONDecodeError) as exc:
+        raise OptionError(f"config file {path} does not parse: {' '.join(str(exc).split())}") from None
+    check_keys(data, DEFAULTS, f"config file {path}", error=OptionError)
     ppo = dict(cfg["ppo"], **data.pop("ppo", {}))
     cfg.update(data)
     cfg["ppo"] = ppo
     return cfg
 
 
+def check_config(cfg: dict) -> dict:
+    """The run's settings, checked before anything is written: counts are integers >= 1, the seed >= 0."""
+    for key in ("timesteps", "num_envs", "eval_every", "checkpoint_every"):
+        cfg[key] = integer(cfg[key], key, minimum=1, error=OptionError)
+    cfg["seed"] = integer(cfg["seed"], "seed", minimum=0, error=OptionError)
+    cfg["message_scale"] = real_number(cfg["message_scale"], "message_scale", positive=True, error=OptionError)
+    cfg["eval_seeds"] = check_seeds(cfg["eval_seeds"])
+    if not isinstance(cfg["ppo"], dict):
+        raise OptionError(f"config key 'ppo' must be a mapping of PPO arguments, got {cfg['ppo']!r}")
+    return cfg
+
+
 def evaluate_model(model, scenario, normalizer, seeds, message_scale: float = 1.0) -> dict:
     """Mean leaderboard metrics of the deterministic policy over ``seeds``."""
+    from ftmas_env.metrics import mean_metrics
     from ftmas_env.policy import rollout
     from training.sb3_policy import SB3Policy
 
@@ -61,11 +81,7 @@ def evaluate_model(model, scenario, normalizer, seeds, message_scale: float = 1.
         norm.training = False
     policy = SB3Policy.from_model(model, scenario, norm, message_scale=message_scale)
     res = rollout(scenario, policy, seeds=list(seeds), record_every=10**9)
-    out = {"ftb_success_rate": float(np.mean([m["ftb_satisfied"] for m in res.metrics]))}
-    for key in ("return", "ftb_margin", "tail_rms", "settling_time", "control_energy", "chattering",
-                "episode_length"):  # the leaderboard's per-episode metrics, averaged over the seeds
-        out[key] = float(np.mean([m[key] for m in res.metrics]))
-    return out
+    return mean_metrics(res.metrics)
 
 
 def _callbacks(cfg: dict, out: Path, scenario, venv):
@@ -128,32 +144,61 @@ def plot_learning_curve(out: Path) -> Path | None:
     return out / "learning_curve.png"
 
 
-def train(cfg: dict, out: str | Path, resume: str | Path | None = None):
-    """Train PPO as configured; returns the model. Writes everything into ``out``."""
+def _resume_files(resume: Path, normalize: bool) -> Path | None:
+    """The VecNormalize statistics saved with checkpoint ``resume`` (None without normalization)."""
+    if not resume.is_file():
+        raise OptionError(f"--resume {resume}: no such checkpoint; give a .zip from OUT/checkpoints")
+    if not normalize:
+        return None
+    parts = resume.stem.split("_")
+    stats = resume.parent / f"ppo_vecnormalize_{parts[-2]}_steps.pkl" if len(parts) >= 3 else None
+    if stats is None or not stats.is_file():
+        raise OptionError(f"--resume {resume}: the VecNormalize statistics saved with it "
+                          f"({stats.name if stats else 'ppo_vecnormalize_<steps>_steps.pkl'}) are missing; resume "
+                          "from a checkpoint written by this trainer, or pass --no-normalize")
+    return stats
+
+
+def train(cfg: dict, out: str | Path, resume: str | Path | None = None, force: bool = False):
+    """Train PPO as configured; returns the model. Writes everything into ``out``.
+
+    An ``out`` that already holds a run is only written into with ``resume`` (continue it) or ``force``
+    (start over and replace it); otherwise OptionError, and nothing is touched.
+    """
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
     from ftmas_env import get_scenario
     from ftmas_env.vector import make_vec_env
 
+    cfg = check_config(cfg)
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    existing = [name for name in RUN_FILES if (out / name).exists()]
+    if existing and resume is None and not force:
+        raise OptionError(f"{out} already holds a run ({', '.join(existing)}): pass --resume CHECKPOINT to "
+                          "continue it, --force to replace it, or choose another --out")
+    resume = None if resume is None else Path(resume)
+    stats = None if resume is None else _resume_files(resume, cfg["normalize"])
     scenario = get_scenario(cfg["scenario"], **cfg["overrides"])
     venv = VecMonitor(make_vec_env(scenario, cfg["num_envs"], seed=cfg["seed"], message_scale=cfg["message_scale"]))
+    out.mkdir(parents=True, exist_ok=True)
     if resume is not None:
-        resume = Path(resume)
-        if cfg["normalize"]:
-            steps = resume.stem.split("_")[-2]
-            venv = VecNormalize.load(str(resume.parent / f"ppo_vecnormalize_{steps}_steps.pkl"), venv)
+        if stats is not None:
+            venv = VecNormalize.load(str(stats), venv)
         model = PPO.load(resume, env=venv, device="cpu", tensorboard_log=str(out / "tb"))
     else:
         if cfg["normalize"]:
             venv = VecNormalize(venv, norm_obs=True, norm_reward=cfg["normalize_reward"], gamma=cfg["ppo"]["gamma"])
-        model = PPO("MlpPolicy", venv, seed=cfg["seed"], device="cpu", tensorboard_log=str(out / "tb"),
-                    verbose=0, **cfg["ppo"])
+        try:
+            model = PPO("MlpPolicy", venv, seed=cfg["seed"], device="cpu", tensorboard_log=str(out / "tb"),
+                        verbose=0, **cfg["ppo"])
+        except TypeError as exc:
+            raise OptionError(f"config section 'ppo' holds an argument PPO does not take: {exc}") from None
+    if resume is None:  # a fresh run (with --force over an old one) starts from an empty folder of run files
+        for name in RUN_FILES + ("final_eval.json", "learning_curve.png"):
+            target = out / name
+            shutil.rmtree(target) if target.is_dir() else target.unlink(missing_ok=True)
     (out / "config.json").write_text(json.dumps(cfg, indent=2))
-    if resume is None:
-        (out / "eval.csv").unlink(missing_ok=True)  # a fresh run starts a fresh learning curve
     remaining = cfg["timesteps"] - (model.num_timesteps if resume is not None else 0)
     model.learn(total_timesteps=max(remaining, 0), callback=_callbacks(cfg, out, scenario, venv),
                 progress_bar=cfg["progress_bar"], reset_num_timesteps=resume is None, tb_log_name="ppo")
@@ -179,6 +224,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--eval-every", type=int)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--resume", help="a checkpoint .zip of this run to continue from")
+    p.add_argument("--force", action="store_true", help="replace a run already in --out")
     p.add_argument("--out", required=True, help="output folder")
     return p
 
@@ -192,7 +238,7 @@ def main(argv: list[str] | None = None) -> int:
             cfg[key] = value
     if args.no_progress:
         cfg["progress_bar"] = False
-    train(cfg, args.out, resume=args.resume)
+    train(cfg, args.out, resume=args.resume, force=args.force)
     print(json.dumps(json.loads((Path(args.out) / "final_eval.json").read_text()), indent=2))
     return 0
 

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from ftmas_env import get_scenario
+from ftmas_env.errors import OptionError
 
 
 def model_files(path: str | Path) -> tuple[Path, Path | None, dict]:
@@ -18,7 +19,7 @@ def model_files(path: str | Path) -> tuple[Path, Path | None, dict]:
     p = Path(path)
     model = p / "model.zip" if p.is_dir() else p
     if not model.is_file():
-        raise FileNotFoundError(f"no model at {model}: give a .zip saved by SB3 or a training run folder")
+        raise OptionError(f"no model at {model}: give a .zip saved by SB3 or a training run folder")
     folder = model.parent
     stats = folder / "vecnormalize.pkl"
     config = folder / "config.json"
@@ -38,7 +39,7 @@ class SB3Policy:
         model_path, stats, config = model_files(path)
         if scenario is None:
             if "scenario" not in config:
-                raise ValueError(f"{model_path} has no config.json beside it: pass the scenario explicitly")
+                raise OptionError(f"{model_path} has no config.json beside it: pass the scenario explicitly")
             scenario = get_scenario(config["scenario"], **config.get("overrides", {}))
         self.scenario = get_scenario(scenario)
         self.model = PPO.load(model_path, device=device)
@@ -69,16 +70,16 @@ class SB3Policy:
         dim = ObservationLayout(self.scenario).dim
         shape = self.model.observation_space.shape
         if shape != (dim,):
-            raise ValueError(f"the model observes {shape}, but {self.scenario.id} gives ({dim},): it was trained "
+            raise OptionError(f"the model observes {shape}, but {self.scenario.id} gives ({dim},): it was trained "
                              "on a different scenario layout")
         if self.model.action_space.shape != (self.scenario.action_dim,):
-            raise ValueError(f"the model acts in {self.model.action_space.shape}, the scenario expects "
+            raise OptionError(f"the model acts in {self.model.action_space.shape}, the scenario expects "
                              f"({self.scenario.action_dim},)")
 
-    def reset(self, seed: int | None = None) -> None:
+    def reset(self, seeds) -> None:
         pass
 
-    def act(self, obs: np.ndarray, state: np.ndarray | None = None) -> np.ndarray:
+    def act(self, obs: np.ndarray, episode_start: np.ndarray, state: np.ndarray | None = None) -> np.ndarray:
         B, N = obs.shape[:2]
         flat = obs.reshape(B * N, -1).astype(np.float32)
         if self.normalizer is not None:

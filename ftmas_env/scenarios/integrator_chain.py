@@ -16,6 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from ftmas_env import graphs
+from ftmas_env.errors import OptionError
 from ftmas_env.registry import register_scenario
 from ftmas_env.rewards import FTBSpec
 from ftmas_env.scenario import InformationModel, InitialDistribution, Scenario
@@ -25,7 +26,7 @@ from ftmas_env.systems import AgentModel, Leader
 def chain_agent(order: int, gust: float = 0.5, gust_frequency: float = 0.5) -> AgentModel:
     """Integrator chain of the given order (n = order, m = 1, p = 1, r = 2)."""
     if order < 1:
-        raise ValueError(f"order must be >= 1, got {order}")
+        raise OptionError(f"order must be >= 1, got {order}")
     A = np.eye(order, k=1)
     B = np.eye(order)[:, -1:]
     F = np.zeros((order, 2))
