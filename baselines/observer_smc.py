@@ -29,7 +29,7 @@ from ftmas_env.design import design_for
 from ftmas_env.errors import OptionError
 from ftmas_env.observations import ObservationLayout
 from ftmas_env.seeding import policy_streams, streams_for_batch
-from ftmas_env.simulator import discretize
+from ftmas_env.simulator import discretize, rowwise_matmul
 
 
 class ObserverSMCPolicy:
@@ -204,7 +204,7 @@ class ObserverSMCPolicy:
             E[..., msg_rows, np.broadcast_to(idx, (D, n))] = -w[..., None]
             deg = deg + w.sum(axis=-1, keepdims=True)
         E[..., lay.dim + idx, idx] = deg
-        self._lin_map[changed] = np.concatenate([E, E @ self._eps_map, np.broadcast_to(self._fixed_map, (
+        self._lin_map[changed] = np.concatenate([E, rowwise_matmul(E, self._eps_map), np.broadcast_to(self._fixed_map, (
             *E.shape[:3], self._fixed_map.shape[-1]))], axis=-1)
         self._g[changed], self._deg[changed] = g, deg
 
@@ -249,8 +249,8 @@ class ObserverSMCPolicy:
         if any_started:  # no message has arrived yet: only the leader term of (13) counts
             eps0 = self._g * (xhat - obs[..., sl["leader"]])
             lin = lin.copy()
-            lin[..., : c[4]] = np.where(started[:, None, None], np.concatenate([eps0, eps0 @ self._eps_map], axis=-1),
-                                        lin[..., : c[4]])
+            at_start = np.concatenate([eps0, rowwise_matmul(eps0, self._eps_map)], axis=-1)
+            lin[..., : c[4]] = np.where(started[:, None, None], at_start, lin[..., : c[4]])
         gamma = obs[..., sl["gamma"]].reshape(B, N, m, self.q)
         theta = self.theta if self.theta0 is None else np.broadcast_to(self.theta0, self.theta.shape)
         u_hat = np.vecdot(gamma, theta[..., None, :])  # Gamma0^T theta_i, (B, N, m)
@@ -259,10 +259,10 @@ class ObserverSMCPolicy:
         for sub in range(self.substeps):  # neighbours' messages are held over the control period
             if sub:
                 u_hat = np.vecdot(gamma, theta[..., None, :])
-                prod = (lin[..., : c[0]] + self._deg * (self.estimate - xhat)) @ self._eps_map
+                prod = rowwise_matmul(lin[..., : c[0]] + self._deg * (self.estimate - xhat), self._eps_map)
             z = np.concatenate([self.estimate, u_hat, self.m_gain * prod[..., n:2 * n], np.sign(prod[..., :n])],
                                axis=-1)
-            self.estimate = z @ self._est_map
+            self.estimate = rowwise_matmul(z, self._est_map)
             Ce = prod[..., 2 * n:c[3] - c[0]]
             self.m_gain += np.vecdot(Ce, Ce)[..., None]
             if self.theta0 is None:

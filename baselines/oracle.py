@@ -19,6 +19,7 @@ from ftmas_env import get_scenario
 from ftmas_env.core import state_slices
 from ftmas_env.errors import OptionError
 from ftmas_env.metrics import TAIL_FRACTION
+from ftmas_env.simulator import rowwise_matmul
 
 
 def regulator_basis(A, B, S_z, E):
@@ -106,7 +107,7 @@ class OraclePolicy:
             self._plan(zeta[started], started)
         e = x - x0[:, None, :]
         ex = e - (self._X @ zeta[..., None])[..., 0]
-        u = (self._U @ zeta[..., None])[..., 0] + ex @ self.K.T  # u_0 is inside U zeta (E = [-B M, F])
+        u = (self._U @ zeta[..., None])[..., 0] + rowwise_matmul(ex, self.K.T)  # u_0 is inside U zeta (E = [-B M, F])
         actions = np.zeros((B, N, sc.action_dim))
         actions[..., :m] = u / sc.u_max
         return actions

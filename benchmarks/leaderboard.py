@@ -52,15 +52,20 @@ class EpisodeTimeout(Exception):
     """The episode exceeded the suite's per-episode time limit."""
 
 
+def is_model_entry(spec: str) -> bool:
+    """A learned model (a .zip or a run folder): its numbers are reproducible to float32 precision only."""
+    path = Path(spec)
+    return ":" not in spec and (path.suffix == ".zip" or path.is_dir())
+
+
 def _model_scenario(spec: str) -> str | None:
     """The scenario a model path was trained on (None for baselines, module:factory and unknown files)."""
     from training.sb3_policy import model_files
 
-    path = Path(spec)
-    if not (path.suffix == ".zip" or path.is_dir()):
+    if not is_model_entry(spec):
         return None
     try:
-        return model_files(path)[2].get("scenario")
+        return model_files(spec)[2].get("scenario")
     except OptionError:
         return None  # load_policy reports the missing model as the cell's failure
 
@@ -71,9 +76,10 @@ def run_cell(task: dict) -> dict:
     from ftmas_env.policy import rollout
     from training.evaluate import load_policy
 
-    row = {"policy": task["policy"], "scenario": task["scenario"], "seed": task["seed"]}
     spec = resolve_entry(task["policy"])
     trained_on = _model_scenario(spec)
+    row = {"policy": task["policy"], "scenario": task["scenario"], "seed": task["seed"],
+           "arithmetic": "float32" if is_model_entry(spec) else "float64"}
     if trained_on is not None and trained_on != task["scenario"]:
         return dict(row, status="n/a", error=f"trained on {trained_on}")
 
@@ -87,6 +93,10 @@ def run_cell(task: dict) -> dict:
     start = time.perf_counter()
     try:
         sc = get_scenario(task["scenario"], **task["overrides"])
+        if is_model_entry(spec):
+            import torch
+
+            torch.set_num_threads(1)  # the same kernels on every run: numbers depend on the CPU only
         policy = load_policy(spec, sc)
         every = max(1, sc.n_steps // TRACE_POINTS)
         res = rollout(sc, policy, seeds=[task["seed"]], record_every=every)

@@ -75,7 +75,12 @@ def markdown(suite, aggregates: list[dict], info: dict, command: str) -> str:
              "over seeds. max V/c2 = max_ftb_ratio, the peak of V/c2 over [0, T] (< 1 inside the bound); "
              "settling time to 0.1 in the max-norm ('never' when it never settles, counted in brackets); "
              "tail RMS over the last 20 % of the horizon; energy = int ||u||^2 dt; chattering = total variation "
-             "of u.", ""]
+             "of u.", "",
+             "Reproducibility: scripted entries compute in float64 with numpy and reproduce to 1e-9 relative (bit "
+             "for bit on one machine). Learned entries (model files) run torch's float32 kernels with one thread; "
+             "those kernels differ between CPUs, so their numbers reproduce to float32 precision (checked to 1e-4 "
+             "relative over a whole episode), not to the bit. Each row of episodes.csv says which "
+             "(`arithmetic`).", ""]
     by_scenario: dict[str, list[dict]] = {}
     for a in aggregates:
         by_scenario.setdefault(a["scenario"], []).append(a)

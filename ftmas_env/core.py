@@ -17,7 +17,7 @@ import numpy as np
 from ftmas_env.errors import ActionError, OptionError
 from ftmas_env.observations import ObservationBuilder
 from ftmas_env.scenario import Scenario
-from ftmas_env.simulator import LinearSimulator
+from ftmas_env.simulator import LinearSimulator, rowwise_matmul
 from ftmas_env.validation import check_keys, check_memory, integer
 
 INITIAL_CONDITION_KEYS = ("leader_state", "follower_states", "disturbance_states")
@@ -232,7 +232,7 @@ class BatchedFTMAS:
         self.messages[...] = a[..., self.m:]
         self.sim.step(self.rows, self.leader_rows)
         e = self.x - self._x0_bcast
-        cost = np.vecdot(e, e) if self._R is None else np.vecdot(e @ self._R, e)
+        cost = np.vecdot(e, e) if self._R is None else np.vecdot(rowwise_matmul(e, self._R), e)
         V = cost.sum(axis=1)
         reward = cost * self._reward_scale[0]
         reward += np.vecdot(u, u) * self._reward_scale[1]

@@ -35,7 +35,7 @@ class DesignInfeasibleError(FTMASError):
 
 def suggest(name: str, choices) -> str:
     """' (did you mean 'a' or 'b'?)' for the choices closest to ``name``, '' if none is close."""
-    close = difflib.get_close_matches(str(name), [str(c) for c in choices], n=3, cutoff=0.6)
+    close = difflib.get_close_matches(str(name), [str(c) for c in choices], n=3, cutoff=0.5)
     if not close:
         return ""
     return " (did you mean " + " or ".join(repr(c) for c in close) + "?)"

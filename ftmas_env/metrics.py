@@ -53,13 +53,20 @@ def settling_time(times: np.ndarray, err: np.ndarray, eps: float = SETTLING_EPS)
     return out
 
 
+def time_sum(x: np.ndarray) -> np.ndarray:
+    """Sum over time of a trace (K, B) -> (B,), NaN skipped, in an order that does not depend on B: each env's
+    column is summed on its own (a reduction over axis 0 of a (K, B) array would add in another order for
+    B = 1 than for B > 1, and change the last bits of an env's metrics with the batch it ran in)."""
+    return np.nansum(np.ascontiguousarray(x.T), axis=-1)
+
+
 def tail_rms(times: np.ndarray, V: np.ndarray, n_agents: int, horizon: float,
              fraction: float = TAIL_FRACTION) -> np.ndarray:
     """sqrt(mean of V / N over t >= (1 - fraction) horizon); NaN where the episode ended before."""
     tail = times >= (1.0 - fraction) * horizon - 1e-12
     Vt = V[tail]
     count = np.sum(np.isfinite(Vt), axis=0)
-    total = np.nansum(Vt, axis=0)
+    total = time_sum(Vt)
     return np.where(count > 0, np.sqrt(total / np.maximum(count, 1) / n_agents), np.nan)
 
 
@@ -73,15 +80,16 @@ def episode_metrics(times: np.ndarray, err_inf: np.ndarray, V: np.ndarray, u: np
     peak = np.nanmax(np.where(within_T[:, None], V, np.nan), axis=0) / sc.ftb.c2
     du = np.abs(np.diff(np.nan_to_num(u), axis=0)).sum(axis=(2, 3))
     valid_du = np.arange(1, len(times))[:, None] < length[None, :]
-    chatter = np.where(valid_du, du, 0.0).sum(axis=0)
-    energy = np.nansum((u**2).sum(axis=(2, 3)), axis=0) * sc.dt
+    chatter = time_sum(np.where(valid_du, du, 0.0))
+    energy = time_sum((u**2).sum(axis=(2, 3))) * sc.dt
+    returns = time_sum(reward)
     settle = settling_time(times, np.nan_to_num(err_inf, nan=np.inf))
     rms = tail_rms(times, V, sc.n_agents, sc.horizon)
     obs_settle = None if est_err_inf is None else settling_time(times, np.nan_to_num(est_err_inf, nan=np.inf))
     out = []
     for b in range(V.shape[1]):
         out.append({
-            "return": float(np.nansum(reward[:, b])),
+            "return": float(returns[b]),
             "ftb_satisfied": bool(peak[b] < 1.0 and not terminated[b]),
             "max_ftb_ratio": float(peak[b]),
             "settling_time": float(settle[b]),

@@ -25,6 +25,14 @@ from ftmas_env.errors import OptionError
 from ftmas_env.systems import AgentModel, Leader
 
 
+def rowwise_matmul(X: np.ndarray, M: np.ndarray) -> np.ndarray:
+    """X (..., j) @ M (j, k), each row computed on its own: the result of a row does not depend on how many
+    rows there are. A plain ``X @ M`` hands all rows to one BLAS call, whose blocking makes a row's last
+    bits depend on the batch size; a stack of one-row products does not. This is what makes an env's
+    trajectory bit-identical whether it runs alone or in a batch."""
+    return (X[..., None, :] @ M)[..., 0, :]
+
+
 def discretize(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
     """ZOH pair (Ad, Bd) = (e^{A dt}, int_0^dt e^{A s} ds B) from expm([[A, B], [0, 0]] dt)."""
     n, m = B.shape
@@ -83,17 +91,17 @@ class LinearSimulator:
     def step(self, rows: np.ndarray, leader_rows: np.ndarray) -> None:
         """Advance in place by dt, the inputs u held constant: rows (B, N, n+r+m+p), leader_rows (B, ...)."""
         nz_m = self.n + self.r + self.m
-        rows[...] = rows[..., :nz_m] @ self.follower_map_T
-        leader_rows[...] = leader_rows[..., : self.n + self.s + 2] @ self.leader_map_T
+        rows[...] = rowwise_matmul(rows[..., :nz_m], self.follower_map_T)
+        leader_rows[...] = rowwise_matmul(leader_rows[..., : self.n + self.s + 2], self.leader_map_T)
 
     def refresh_outputs(self, rows: np.ndarray, leader_rows: np.ndarray) -> None:
         """Recompute y, y_0, Gamma0^T and t from the states (after a reset writes the states)."""
         n, s, m, p = self.n, self.s, self.m, self.p
         C, G = self.leader_outputs
         nz_m = n + self.r + m
-        rows[..., nz_m:] = rows[..., :n] @ C.T
+        rows[..., nz_m:] = rowwise_matmul(rows[..., :n], C.T)
         n0 = n + s
         leader_rows[..., n0 + 1] = 1.0
-        leader_rows[..., n0 + 2:n0 + 2 + p] = leader_rows[..., :n] @ C.T
-        leader_rows[..., n0 + 2 + p:-1] = leader_rows[..., n:n0] @ G.T
+        leader_rows[..., n0 + 2:n0 + 2 + p] = rowwise_matmul(leader_rows[..., :n], C.T)
+        leader_rows[..., n0 + 2 + p:-1] = rowwise_matmul(leader_rows[..., n:n0], G.T)
         leader_rows[..., -1] = leader_rows[..., n0] * self.dt

@@ -31,10 +31,14 @@ def test_quick_run_reproduces_the_checked_in_leaderboard(tmp_path):
     mine = _episodes(rows)
     assert set(mine) <= set(checked)
     for key, row in mine.items():
+        # Scripted entries run numpy in float64 and reproduce to 1e-9; a learned entry runs torch's float32
+        # kernels, which differ between CPUs, so its numbers reproduce to float32 precision (run through
+        # the closed loop of a whole episode).
+        rel = 1e-4 if row["arithmetic"] == "float32" else 1e-9
         for name, value in row.items():
             ref = checked[key][name]
             if isinstance(value, float):
-                assert value == pytest.approx(ref, rel=1e-9, abs=1e-12) or (np.isnan(value) and np.isnan(ref)), \
+                assert value == pytest.approx(ref, rel=rel, abs=1e-12) or (np.isnan(value) and np.isnan(ref)), \
                     (key, name)
             else:
                 assert value == ref, (key, name)
