@@ -8,101 +8,90 @@
 **Submitting an entry.** An entry is anything that satisfies ``ftmas_env.policy.Policy``: give it as
 ``module:factory`` (``factory(scenario) -> Policy``; the module must be importable) or as a model path
 (a stable-baselines3 ``.zip`` or its run folder, which records the scenario it was trained on and is
-evaluated there only). An entry is code that runs with your rights, and a model file is unpickled on
-load: nothing is loaded that you did not name on the command line.
+evaluated there only). **What runs with your rights**: the module of a ``module:factory`` entry you name
+(imported, and its factory and policy called), and the pickles of a model you name (``model.zip``,
+``vecnormalize.pkl``; unpickling can run any code). The default entries are the project's baselines and
+the models shipped with the project; nothing is looked up in the working directory unless you name it.
 
-Each episode is one cell (policy, scenario, seed), run on its own and cached in ``OUT/.cache`` so a
-rerun skips finished cells (the key includes the entry's files and the project's source, so a changed
-model or code re-runs them); a policy that raises, produces NaN or exceeds the per-episode time limit
-gives a failure row and the rest goes on. Results do not depend on the number of workers.
+Each episode is one cell (policy, scenario, seed). It runs in a worker process that the runner kills at
+the per-episode time limit, so no entry can hang the run, and a cell whose entry raises, exits, crashes,
+returns NaN or times out is a failure row that counts as an FTB failure. Finished cells are cached in
+``OUT/.cache`` under a key that covers everything their result depends on (``benchmarks.cache``), so a
+rerun, or a run resumed after SIGINT/SIGTERM, only runs what is missing. Results do not depend on the
+number of workers.
 """
 
 from __future__ import annotations
 
 import argparse
-import functools
-import hashlib
-import json
-import signal
+import shlex
 import sys
-import threading
 import time
 import traceback
 from pathlib import Path
 
 import numpy as np
 
+from benchmarks.cache import PROJECT_ROOT, CellCache, NotFingerprintable, cell_key, scenario_digest
+from benchmarks.executors import Stopped, run_local, run_ray
 from benchmarks.report import write_outputs
 from benchmarks.suite import get_suite
-from ftmas_env.errors import OptionError
+from ftmas_env.errors import OptionError, suggest
+from ftmas_env.validation import integer, real_number
 
 TRACE_POINTS = 400
-PROJECT_ROOT = Path(__file__).resolve().parents[1]  # where the shipped models/ live in a checkout
 
 
-def resolve_entry(spec: str) -> str:
-    """A model path relative to the working directory, else to the project (the suite's shipped models)."""
-    if ":" in spec or not ("/" in spec or spec.endswith(".zip")) or Path(spec).exists():
-        return spec
-    candidate = PROJECT_ROOT / spec
-    return str(candidate) if candidate.exists() else spec
-
-
-class EpisodeTimeout(Exception):
-    """The episode exceeded the suite's per-episode time limit."""
-
-
-def is_model_entry(spec: str) -> bool:
+def is_model_entry(path: str | None) -> bool:
     """A learned model (a .zip or a run folder): its numbers are reproducible to float32 precision only."""
-    path = Path(spec)
-    return ":" not in spec and (path.suffix == ".zip" or path.is_dir())
+    return path is not None
 
 
-def _model_scenario(spec: str) -> str | None:
-    """The scenario a model path was trained on (None for baselines, module:factory and unknown files)."""
-    from training.sb3_policy import model_files
+def resolve_entry(spec: str, shipped: bool = False) -> str | None:
+    """The file path an entry loads (None for a baseline or ``module:factory``).
 
-    if not is_model_entry(spec):
+    A shipped default entry resolves only to the project's own files; an entry the user names is a path
+    relative to the working directory, and must exist.
+    """
+    from baselines import POLICIES
+
+    if spec in POLICIES or ":" in spec:
         return None
-    try:
-        return model_files(spec)[2].get("scenario")
-    except OptionError:
-        return None  # load_policy reports the missing model as the cell's failure
+    path = PROJECT_ROOT / spec if shipped else Path(spec)
+    if not path.exists() and not shipped:  # a missing shipped model gives failure rows naming it
+        raise OptionError(f"entry {spec!r} is not a baseline{suggest(spec, POLICIES)}, not module:factory, and "
+                          f"{path} does not exist: give a baseline name ({', '.join(sorted(POLICIES))}), "
+                          "package.module:factory, or a model .zip or run folder")
+    return str(path)
 
 
 def run_cell(task: dict) -> dict:
     """One episode of one policy; never raises (a failure is a row with its error)."""
     from ftmas_env import get_scenario
-    from ftmas_env.policy import rollout
+    from ftmas_env.policy import rollout, uses_global_state
     from training.evaluate import load_policy
 
-    spec = resolve_entry(task["policy"])
-    trained_on = _model_scenario(spec)
     row = {"policy": task["policy"], "scenario": task["scenario"], "seed": task["seed"],
-           "arithmetic": "float32" if is_model_entry(spec) else "float64"}
-    if trained_on is not None and trained_on != task["scenario"]:
-        return dict(row, status="n/a", error=f"trained on {trained_on}")
-
-    def alarm(signum, frame):
-        raise EpisodeTimeout(f"exceeded the per-episode time limit of {task['time_limit_s']:g} s")
-
-    timed = threading.current_thread() is threading.main_thread()  # signals work in the main thread only
-    if timed:
-        previous = signal.signal(signal.SIGALRM, alarm)
-        signal.setitimer(signal.ITIMER_REAL, task["time_limit_s"])
+           "arithmetic": "float32" if is_model_entry(task["path"]) else "float64", "centralized": False}
     start = time.perf_counter()
     try:
-        sc = get_scenario(task["scenario"], **task["overrides"])
-        if is_model_entry(spec):
+        if task["path"] is not None:
+            from training.sb3_policy import model_config
+
+            trained_on = model_config(task["path"]).get("scenario")
+            if trained_on is not None and trained_on != task["scenario"]:
+                return dict(row, status="n/a", error=f"trained on {trained_on}")
             import torch
 
             torch.set_num_threads(1)  # the same kernels on every run: numbers depend on the CPU only
-        policy = load_policy(spec, sc)
+        sc = get_scenario(task["scenario"], **task["overrides"])
+        policy = load_policy(task["path"] or task["policy"], sc)
+        row["centralized"] = uses_global_state(policy)
         every = max(1, sc.n_steps // TRACE_POINTS)
         res = rollout(sc, policy, seeds=[task["seed"]], record_every=every)
         metrics = res.metrics[0]
         if not np.isfinite(metrics["return"]):
-            raise FloatingPointError("the episode return is not finite")
+            raise FloatingPointError("the episode return is not finite (NaN or inf in the actions or the state)")
         row.update(metrics, status="ok", error="", seconds=time.perf_counter() - start)
         if task.get("trace"):
             err = np.sqrt(np.nanmean(np.sum((res.x - res.x0[:, :, None, :]) ** 2, axis=-1), axis=-1))[:, 0]
@@ -110,38 +99,7 @@ def run_cell(task: dict) -> dict:
     except Exception as exc:  # a failing entry must not stop the others
         row.update(status="failed", error=f"{type(exc).__name__}: {exc}", seconds=time.perf_counter() - start,
                    traceback=traceback.format_exc(limit=3))
-    finally:
-        if timed:
-            signal.setitimer(signal.ITIMER_REAL, 0)
-            signal.signal(signal.SIGALRM, previous)
     return row
-
-
-def _fingerprint(spec: str) -> str:
-    """Content hash of a model entry's files, so that a retrained model is not served from the cache."""
-    path = Path(spec)
-    files = sorted(path.glob("*")) if path.is_dir() else [path] if path.is_file() else []
-    h = hashlib.sha256()
-    for f in files:
-        if f.is_file() and f.suffix in (".zip", ".pkl", ".json"):
-            h.update(f.read_bytes())
-    return h.hexdigest()[:16]
-
-
-@functools.lru_cache(maxsize=1)
-def code_fingerprint() -> str:
-    """Hash of the project's source (ftmas_env, baselines, training, benchmarks): a code change re-runs cells."""
-    h = hashlib.sha256()
-    for package in ("ftmas_env", "baselines", "training", "benchmarks"):
-        for f in sorted((PROJECT_ROOT / package).rglob("*.py")):
-            h.update(f.read_bytes())
-    return h.hexdigest()[:16]
-
-
-def cell_key(task: dict) -> str:
-    blob = json.dumps({k: task[k] for k in ("suite", "policy", "scenario", "overrides", "seed", "trace")},
-                      sort_keys=True) + _fingerprint(resolve_entry(task["policy"])) + code_fingerprint()
-    return hashlib.sha256(blob.encode()).hexdigest()[:24]
 
 
 def _progress(total: int):
@@ -150,74 +108,93 @@ def _progress(total: int):
     return tqdm(total=total, desc="episodes", unit="ep", file=sys.stderr)
 
 
-def run_local(tasks: list[dict], workers: int, on_done) -> None:
-    if workers <= 1:
-        for task in tasks:
-            on_done(task, run_cell(task))
-        return
-    import multiprocessing as mp
+def regenerate_command(suite_id: str, entries: list[str] | None, out: Path, quick: bool) -> str:
+    """The command line that makes this table again."""
+    parts = ["ftmas", "leaderboard", "--suite", suite_id]
+    if quick:
+        parts.append("--quick")
+    for entry in entries or ():
+        parts += ["--policy", entry]
+    parts += ["--out", str(out)]
+    return shlex.join(parts)
 
-    with mp.get_context("fork").Pool(workers, maxtasksperchild=20) as pool:
-        for task, row in zip(tasks, pool.imap(run_cell, tasks)):
-            on_done(task, row)
 
-
-def run_ray(tasks: list[dict], address: str | None, on_done) -> None:
-    import ray
-
-    if not ray.is_initialized():
-        ray.init(address=address, include_dashboard=False, log_to_driver=False)
-    remote = ray.remote(run_cell)
-    pending = {remote.remote(task): task for task in tasks}
-    while pending:
-        done, _ = ray.wait(list(pending), num_returns=1)
-        for ref in done:
-            on_done(pending.pop(ref), ray.get(ref))
+def check_options(workers, time_limit_s, executor: str) -> tuple[int, float | None]:
+    """--workers a positive integer, --time-limit a positive finite number of seconds, a known executor."""
+    workers = integer(workers, "--workers", minimum=1, error=OptionError)
+    if time_limit_s is not None:
+        time_limit_s = real_number(time_limit_s, "--time-limit (seconds per episode)", positive=True,
+                                   error=OptionError)
+    if executor not in ("local", "ray"):
+        raise OptionError(f"executor must be 'local' or 'ray', got {executor!r}")
+    return workers, time_limit_s
 
 
 def run_leaderboard(suite_id: str = "suite-v0", policies: list[str] | None = None, out: str | Path = "leaderboard",
-                    quick: bool = False, workers: int = 1, executor: str = "local", address: str | None = None,
-                    time_limit_s: float | None = None, progress: bool = True, command: str = "ftmas leaderboard"):
-    """Run (or take from the cache) every cell and write the leaderboard files; returns (rows, aggregates)."""
+                    quick: bool = False, workers: int = 2, executor: str = "local", address: str | None = None,
+                    time_limit_s: float | None = None, progress: bool = True):
+    """Run (or take from the cache) every cell and write the leaderboard files; returns (rows, aggregates).
+
+    Raises Stopped if SIGINT or SIGTERM ends the run (the finished cells are cached: rerun to resume).
+    """
+    from ftmas_env import get_scenario
+
+    workers, time_limit_s = check_options(workers, time_limit_s, executor)
     suite = get_suite(suite_id)
     out = Path(out)
-    cache = out / ".cache"
-    cache.mkdir(parents=True, exist_ok=True)
-    entries = list(policies or suite.policies)
+    shipped = policies is None
+    entries = list(suite.policies if shipped else policies)
+    paths = {entry: resolve_entry(entry, shipped) for entry in entries}
     limit = suite.time_limit_s if time_limit_s is None else time_limit_s
+    cache = CellCache(out / ".cache")
+    cells = suite.cells(quick)
+    digests = {}
+    for scenario, overrides, _ in cells:
+        if scenario not in digests:
+            digests[scenario] = scenario_digest(get_scenario(scenario, **overrides))
     tasks = []
-    for scenario, overrides, seed in suite.cells(quick):
-        for policy in entries:
-            tasks.append({"suite": suite.id, "policy": policy, "scenario": scenario, "overrides": overrides,
-                          "seed": seed, "trace": seed == suite.seeds[0], "time_limit_s": limit})
-    rows: dict[str, dict] = {}
+    for scenario, overrides, seed in cells:
+        for entry in entries:
+            tasks.append({"suite": suite.id, "policy": entry, "path": paths[entry], "scenario": scenario,
+                          "overrides": overrides, "seed": seed, "trace": seed == cells[0][2], "time_limit_s": limit,
+                          "scenario_digest": digests[scenario]})
+    rows: dict[int, dict] = {}
+    keys: dict[int, str | None] = {}
     todo = []
-    for task in tasks:
-        path = cache / f"{cell_key(task)}.json"
-        if path.is_file():
-            rows[cell_key(task)] = json.loads(path.read_text())
+    for i, task in enumerate(tasks):
+        try:
+            keys[i] = cell_key(task)
+        except NotFingerprintable as exc:
+            keys[i] = None
+            cache.problems.append(f"{task['policy']} is not cached: {exc}")
+        row = cache.get(keys[i], task) if keys[i] else None
+        if row is None:
+            todo.append(i)
         else:
-            todo.append(task)
+            rows[i] = row
     bar = _progress(len(todo)) if progress and todo else None
+    index = {id(tasks[i]): i for i in todo}
 
     def on_done(task, row):
-        key = cell_key(task)
-        rows[key] = row
-        if row["status"] != "failed":  # failures are retried on the next run
-            (cache / f"{key}.json").write_text(json.dumps(row))
+        i = index[id(task)]
+        rows[i] = row
+        if row["status"] != "failed" and keys[i]:  # failures are retried on the next run
+            cache.put(keys[i], task, row)
         if bar is not None:
             bar.update(1)
 
-    if executor == "local":
-        run_local(todo, workers, on_done)
-    elif executor == "ray":
-        run_ray(todo, address, on_done)
-    else:
-        raise OptionError(f"executor must be 'local' or 'ray', got {executor!r}")
-    if bar is not None:
-        bar.close()
-    ordered = sorted((rows[cell_key(t)] for t in tasks), key=lambda r: (r["scenario"], r["policy"], r["seed"]))
-    aggregates = write_outputs(out, suite, ordered, command + (" --quick" if quick else ""))
+    try:
+        if executor == "local":
+            run_local([tasks[i] for i in todo], workers, on_done, run_cell)
+        else:
+            run_ray([tasks[i] for i in todo], address, on_done, run_cell)
+    finally:
+        if bar is not None:
+            bar.close()
+    ordered = sorted(rows.values(), key=lambda r: (r["scenario"], r["policy"], r["seed"]))
+    seeds = sorted({seed for _, _, seed in cells})
+    command = regenerate_command(suite.id, None if shipped else entries, out, quick)
+    aggregates = write_outputs(out, suite, ordered, command, seeds, cache.problems)
     return ordered, aggregates
 
 
@@ -233,14 +210,16 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--address", help="Ray cluster address (default: start a local Ray runtime)")
     p.add_argument("--time-limit", type=float, help="seconds per episode (default: the suite's)")
     args = p.parse_args(argv)
-    rows, _ = run_leaderboard(args.suite, args.policy, args.out, args.quick, args.workers, args.executor,
-                              args.address, args.time_limit)
+    try:
+        rows, _ = run_leaderboard(args.suite, args.policy, args.out, args.quick, args.workers, args.executor,
+                                  args.address, args.time_limit)
+    except Stopped as exc:
+        print(f"ftmas leaderboard: {exc}; the finished episodes are cached in {Path(args.out) / '.cache'}: run the "
+              "same command again to resume", file=sys.stderr)
+        return 130
     failed = [r for r in rows if r["status"] == "failed"]
     print(f"{len(rows)} episodes, {len(failed)} failed; wrote {Path(args.out) / 'LEADERBOARD.md'}")
     for r in failed[:10]:
         print(f"  failed: {r['policy']} on {r['scenario']} seed {r['seed']}: {r['error']}")
     return 0
 
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -1,5 +1,7 @@
 """External leaderboard entries used by the tests (given to the leaderboard as module:factory)."""
 
+import os
+import signal
 import time
 
 import numpy as np
@@ -37,3 +39,85 @@ def slow(scenario):
 
 def zero(scenario):
     return ZeroPolicy(scenario)
+
+
+# ----- hostile entries: each must give failure rows and leave the rest of the table intact -------------
+class _CatchesEverything(ZeroPolicy):
+    """Swallows every exception (an alarm's included) and never returns."""
+
+    def act(self, obs, episode_start, state=None):
+        while True:
+            try:
+                time.sleep(10)
+            except BaseException:  # noqa: BLE001 - hostile on purpose
+                pass
+
+
+class _Exits(ZeroPolicy):
+    def act(self, obs, episode_start, state=None):
+        raise SystemExit(3)
+
+
+class _KillsItself(ZeroPolicy):
+    def act(self, obs, episode_start, state=None):
+        os.kill(os.getpid(), signal.SIGKILL)
+
+
+class _HardExit(ZeroPolicy):
+    def act(self, obs, episode_start, state=None):
+        os._exit(7)
+
+
+class _Segfaults(ZeroPolicy):
+    def act(self, obs, episode_start, state=None):
+        import ctypes
+
+        ctypes.string_at(0)
+
+
+class _FailsOnSeed(ZeroPolicy):
+    """A zero policy that raises on the episodes it is 'about to fail': seed 20001."""
+
+    def reset(self, seeds):
+        self.seeds = list(seeds)
+
+    def act(self, obs, episode_start, state=None):
+        if 20001 in self.seeds:
+            raise RuntimeError("not this seed")
+        return super().act(obs, episode_start)
+
+
+class _ReadsGlobalState(ZeroPolicy):
+    uses_global_state = True
+
+    def act(self, obs, episode_start, state=None):
+        assert state is not None
+        return super().act(obs, episode_start)
+
+
+def catches_everything(scenario):
+    return _CatchesEverything(scenario)
+
+
+def exits(scenario):
+    return _Exits(scenario)
+
+
+def kills_itself(scenario):
+    return _KillsItself(scenario)
+
+
+def hard_exit(scenario):
+    return _HardExit(scenario)
+
+
+def segfaults(scenario):
+    return _Segfaults(scenario)
+
+
+def fails_on_seed(scenario):
+    return _FailsOnSeed(scenario)
+
+
+def reads_global_state(scenario):
+    return _ReadsGlobalState(scenario)

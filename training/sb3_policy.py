@@ -6,6 +6,7 @@ Loading a model unpickles it: load only files you trust.
 from __future__ import annotations
 
 import json
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -14,16 +15,43 @@ from ftmas_env import get_scenario
 from ftmas_env.errors import OptionError
 
 
-def model_files(path: str | Path) -> tuple[Path, Path | None, dict]:
-    """(model.zip, vecnormalize.pkl or None, recorded config) for a model file or its run folder."""
+def model_files(path: str | Path) -> tuple[Path, Path | None, Path | None]:
+    """(model.zip, vecnormalize.pkl or None, config.json or None): every file a model entry loads."""
     p = Path(path)
     model = p / "model.zip" if p.is_dir() else p
     if not model.is_file():
         raise OptionError(f"no model at {model}: give a .zip saved by SB3 or a training run folder")
     folder = model.parent
-    stats = folder / "vecnormalize.pkl"
-    config = folder / "config.json"
-    return model, stats if stats.is_file() else None, json.loads(config.read_text()) if config.is_file() else {}
+    stats, config = folder / "vecnormalize.pkl", folder / "config.json"
+    return model, stats if stats.is_file() else None, config if config.is_file() else None
+
+
+def model_config(path: str | Path) -> dict:
+    """The training configuration recorded beside a model ({} if there is none); OptionError if malformed."""
+    config = model_files(path)[2]
+    if config is None:
+        return {}
+    try:
+        data = json.loads(config.read_text())
+    except (OSError, ValueError) as exc:
+        raise OptionError(f"{config} is not a readable training config ({exc}): retrain the model or fix the "
+                          "file") from None
+    if not isinstance(data, dict) or not isinstance(data.get("scenario", ""), str) \
+            or not isinstance(data.get("overrides", {}), dict):
+        raise OptionError(f"{config} does not hold a training config (a mapping with 'scenario' and 'overrides')")
+    return data
+
+
+_WARNED: set[str] = set()
+
+
+def warn_unpickle(files) -> None:
+    """Say once per file that loading it unpickles it, which runs code with the user's rights."""
+    new = [str(f) for f in files if f is not None and str(f) not in _WARNED]
+    if new:
+        _WARNED.update(new)
+        warnings.warn(f"loading {', '.join(new)} unpickles it: a pickle can run any code with your rights, so load "
+                      "only model files you trust", UserWarning, stacklevel=3)
 
 
 class SB3Policy:
@@ -36,12 +64,14 @@ class SB3Policy:
     def __init__(self, path: str | Path, scenario=None, deterministic: bool = True, device: str = "cpu"):
         from stable_baselines3 import PPO
 
-        model_path, stats, config = model_files(path)
+        model_path, stats, _ = model_files(path)
+        config = model_config(path)
         if scenario is None:
             if "scenario" not in config:
                 raise OptionError(f"{model_path} has no config.json beside it: pass the scenario explicitly")
             scenario = get_scenario(config["scenario"], **config.get("overrides", {}))
         self.scenario = get_scenario(scenario)
+        warn_unpickle([model_path, stats])
         self.model = PPO.load(model_path, device=device)
         self._check()
         self.normalizer = None

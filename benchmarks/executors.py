@@ -1,0 +1,187 @@
+"""Where the leaderboard's cells run: isolated local worker processes, or a Ray cluster.
+
+Every cell runs outside the process that writes the table, which ends it from outside when its hard
+deadline passes: nothing an entry does (catching every exception, ``SystemExit``, ``os._exit``, a
+segfault, the OOM killer) can hang the run or lose the other cells. A dead or killed worker is replaced
+and its cell becomes a failure row naming the cause. SIGINT and SIGTERM stop the run: the workers are
+killed and joined (no orphans), and every cell finished so far is already in the cache.
+
+A cell's deadline is its ``time_limit_s``, counted from the moment it is handed to a worker (loading the
+entry included).
+"""
+
+from __future__ import annotations
+
+import math
+import multiprocessing as mp
+import signal
+import time
+from collections.abc import Callable
+from multiprocessing.connection import wait
+
+
+class Stopped(Exception):
+    """The run was stopped by SIGINT or SIGTERM; the cells finished so far are cached."""
+
+
+def describe_exit(exitcode: int | None) -> str:
+    """The cause of a worker's death from its exit code (negative: the signal that killed it)."""
+    if exitcode is None:
+        return "WorkerDied: the worker vanished"
+    if exitcode < 0:
+        sig = signal.Signals(-exitcode)
+        why = {signal.SIGKILL: " (killed from outside, for example by the out-of-memory killer)",
+               signal.SIGSEGV: " (a segmentation fault)"}.get(sig, "")
+        return f"WorkerDied: the worker was killed by {sig.name}{why}"
+    return f"WorkerDied: the entry ended its worker process with exit code {exitcode}"
+
+
+def failure_row(task: dict, error: str, seconds: float = math.nan) -> dict:
+    """The row of a cell that did not finish."""
+    return {"policy": task["policy"], "scenario": task["scenario"], "seed": task["seed"], "status": "failed",
+            "error": error, "seconds": seconds}
+
+
+def timeout_error(task: dict, what: str) -> str:
+    return f"EpisodeTimeout: exceeded the per-episode time limit of {task['time_limit_s']:g} s ({what})"
+
+
+def _die_with_parent() -> None:
+    """Linux: the kernel kills this worker when the parent dies, even by SIGKILL (best effort elsewhere)."""
+    try:
+        import ctypes
+
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+
+def _worker(conn, run_cell) -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides when the run stops
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    _die_with_parent()
+    while True:
+        try:
+            task = conn.recv()
+        except EOFError:
+            return
+        if task is None:
+            return
+        try:
+            row = run_cell(task)
+        except BaseException as exc:  # SystemExit or KeyboardInterrupt raised by an entry: a failure, not a stop
+            row = failure_row(task, f"{type(exc).__name__}: {exc}")
+        conn.send(row)
+
+
+class _Slot:
+    """One worker process and the cell it runs."""
+
+    def __init__(self, ctx, run_cell):
+        self.conn, child = ctx.Pipe()
+        self.process = ctx.Process(target=_worker, args=(child, run_cell), daemon=True)
+        self.process.start()
+        child.close()
+        self.task: dict | None = None
+        self.started = self.deadline = 0.0
+
+    def give(self, task: dict) -> None:
+        self.task = task
+        self.started = time.monotonic()
+        self.deadline = self.started + task["time_limit_s"]
+        self.conn.send(task)
+
+    def collect(self, ready: set) -> tuple[dict | None, bool]:
+        """(row, whether the worker must be replaced) once the cell has ended, else (None, False)."""
+        elapsed = time.monotonic() - self.started
+        if self.conn in ready:
+            try:
+                return self.conn.recv(), False
+            except (EOFError, OSError):
+                pass
+        if self.conn in ready or self.process.sentinel in ready or not self.process.is_alive():
+            self.process.join(timeout=5)
+            return failure_row(self.task, describe_exit(self.process.exitcode), elapsed), True
+        if time.monotonic() > self.deadline:
+            return failure_row(self.task, timeout_error(self.task, "the worker was killed"), elapsed), True
+        return None, False
+
+    def kill(self) -> None:
+        if self.process.is_alive():
+            self.process.kill()
+        self.process.join()
+        self.conn.close()
+
+
+def run_local(tasks: list[dict], workers: int, on_done: Callable[[dict, dict], None], run_cell) -> None:
+    """Run ``tasks`` on ``workers`` isolated processes; ``on_done(task, row)`` for each, in completion order.
+
+    Raises Stopped after SIGINT or SIGTERM, with every worker killed and joined.
+    """
+    ctx = mp.get_context("fork")
+    pending = list(reversed(tasks))
+    slots: list[_Slot] = []
+    stop = {"signal": None}
+
+    def request_stop(signum, frame):
+        stop["signal"] = signal.Signals(signum).name
+
+    previous = {s: signal.signal(s, request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        slots = [_Slot(ctx, run_cell) for _ in range(min(workers, len(tasks)))]
+        while True:
+            if stop["signal"]:
+                raise Stopped(f"stopped by {stop['signal']}")
+            for slot in slots:
+                if slot.task is None and pending:
+                    slot.give(pending.pop())
+            busy = [s for s in slots if s.task is not None]
+            if not busy:
+                return
+            timeout = max(0.0, min(s.deadline for s in busy) - time.monotonic()) + 0.01
+            ready = set(wait([s.conn for s in busy] + [s.process.sentinel for s in busy], timeout=timeout))
+            for i, slot in enumerate(slots):
+                if slot.task is None:
+                    continue
+                row, replace = slot.collect(ready)
+                if row is None:
+                    continue
+                task, slot.task = slot.task, None
+                if replace:
+                    slot.kill()
+                    slots[i] = _Slot(ctx, run_cell)  # a fresh worker replaces the dead or killed one
+                on_done(task, row)
+    finally:
+        for slot in slots:
+            slot.kill()
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+
+
+def run_ray(tasks: list[dict], address: str | None, on_done: Callable[[dict, dict], None], run_cell) -> None:
+    """Run ``tasks`` as Ray tasks; a task past its deadline is cancelled (its worker killed) and fails."""
+    import ray
+
+    if not ray.is_initialized():
+        ray.init(address=address, include_dashboard=False, log_to_driver=False)
+    remote = ray.remote(max_retries=0)(run_cell)
+    pending = {remote.remote(task): (task, time.monotonic() + task["time_limit_s"]) for task in tasks}
+    try:
+        while pending:
+            done, _ = ray.wait(list(pending), num_returns=1, timeout=1.0)
+            for ref in done:
+                task, _ = pending.pop(ref)
+                try:
+                    row = ray.get(ref)
+                except Exception as exc:  # a crashed worker, or SystemExit and the like raised by an entry
+                    row = failure_row(task, f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}")
+                on_done(task, row)
+            now = time.monotonic()
+            for ref, (task, deadline) in list(pending.items()):
+                if now > deadline:
+                    ray.cancel(ref, force=True)
+                    pending.pop(ref)
+                    on_done(task, failure_row(task, timeout_error(task, "the Ray task was cancelled")))
+    finally:
+        for ref in pending:
+            ray.cancel(ref, force=True)

@@ -1,0 +1,265 @@
+"""A leaderboard nothing can game: hostile entries, honest aggregates, cache keys, robust files, clean stops."""
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+import benchmarks.cache as cache_mod
+import benchmarks.leaderboard as lb
+from benchmarks.report import aggregate
+from benchmarks.suite import SUITES, Suite
+from ftmas_env.errors import OptionError
+
+ROOT = Path(__file__).resolve().parents[1]
+HOSTILE = {"tests.lb_entries:catches_everything": "EpisodeTimeout", "tests.lb_entries:exits": "SystemExit: 3",
+           "tests.lb_entries:kills_itself": "killed by SIGKILL", "tests.lb_entries:hard_exit": "exit code 7",
+           "tests.lb_entries:segfaults": "SIGSEGV"}
+
+
+def _by_policy(rows):
+    out = {}
+    for r in rows:
+        out.setdefault(r["policy"], []).append(r)
+    return out
+
+
+def test_hostile_entries_give_failure_rows_and_the_rest_of_the_table_completes(tmp_path):
+    entries = list(HOSTILE) + ["tests.lb_entries:fails_on_seed", "tests.lb_entries:reads_global_state", "zero"]
+    start = time.monotonic()
+    rows, aggs = lb.run_leaderboard(policies=entries, out=tmp_path, quick=True, workers=2, time_limit_s=8.0,
+                                    progress=False)
+    assert time.monotonic() - start < 120
+    by = _by_policy(rows)
+    for entry, cause in HOSTILE.items():
+        assert len(by[entry]) == 4 and all(r["status"] == "failed" and cause in r["error"] for r in by[entry]), \
+            (entry, [r["error"] for r in by[entry]])
+    assert all(r["status"] == "ok" for r in by["zero"] + by["tests.lb_entries:reads_global_state"])
+    seeds = {r["seed"]: r["status"] for r in by["tests.lb_entries:fails_on_seed"] if r["scenario"] == "paper-rl-v0"}
+    assert seeds == {20000: "ok", 20001: "failed"}
+    agg = {(a["scenario"], a["policy"]): a for a in aggs}
+    zero = agg[("paper-rl-v0", "zero")]
+    cheat = agg[("paper-rl-v0", "tests.lb_entries:fails_on_seed")]
+    assert zero["ftb_success_rate"] == 1.0 and cheat["ftb_success_rate"] == 0.5 and cheat["failed"] == 1
+    assert agg[("paper-rl-v0", "tests.lb_entries:reads_global_state")]["centralized"]
+    md = (tmp_path / "LEADERBOARD.md").read_text()
+    section = md.split("## paper-rl-v0")[1].split("##")[0]
+    lines = [line for line in section.splitlines() if line.startswith("| ") and "policy" not in line]
+    names = [line.split("|")[1].strip() for line in lines]
+    assert names.index("zero") < names.index("tests.lb_entries:fails_on_seed")
+    assert names[-1] == "tests.lb_entries:reads_global_state [centralized]"  # ranked after every local entry
+    assert "50% (1)" in section
+
+
+def test_failures_count_against_the_rate():
+    base = {"scenario": "s", "policy": "p", "max_ftb_ratio": 0.5, "tail_rms": 0.1, "settling_time": 1.0,
+            "observer_settling_time": None, "control_energy": 1.0, "chattering": 0.0, "episode_length": 10,
+            "return": -1.0}
+    rows = [dict(base, seed=0, status="ok", ftb_satisfied=True), dict(base, seed=1, status="failed", error="x"),
+            dict(base, seed=2, status="failed", error="y")]
+    (agg,) = aggregate(rows)
+    assert agg["ftb_success_rate"] == pytest.approx(1 / 3) and agg["failed"] == 2 and agg["settling_time_never"] == 2
+
+
+# ----- the cache ---------------------------------------------------------------------------------------
+
+
+def _counting(monkeypatch, tmp_path):
+    """Replace run_cell by one that records each cell it runs in a file (workers are other processes)."""
+    log = tmp_path / "ran.log"
+    real = lb.run_cell
+
+    def counted(task):
+        with log.open("a") as f:
+            f.write(f"{task['policy']} {task['scenario']} {task['seed']}\n")
+        return real(task)
+
+    monkeypatch.setattr(lb, "run_cell", counted)
+
+    def ran():
+        text = log.read_text() if log.exists() else ""
+        log.unlink(missing_ok=True)
+        return len(text.splitlines())
+
+    return ran
+
+
+@pytest.fixture
+def tiny_suite(monkeypatch, tmp_path):
+    """A one-scenario, one-seed suite over a scenario file that the tests may edit."""
+    scenario = tmp_path / "task.json"
+    data = json.loads(subprocess.run([sys.executable, "-m", "ftmas_env.cli", "show", "paper-rl-v0"],
+                                     capture_output=True, text=True, check=True).stdout)
+    data["horizon"] = 1.0
+    scenario.write_text(json.dumps(data))
+    suite = Suite(id="tiny-v0", scenarios=((str(scenario), ()),), seeds=(20_000,), quick_scenarios=(str(scenario),),
+                  quick_seeds=(20_000,), policies=("zero",), time_limit_s=60.0)
+    monkeypatch.setitem(SUITES, "tiny-v0", suite)
+    return scenario
+
+
+def test_a_cache_hit_needs_every_input_unchanged(monkeypatch, tmp_path, tiny_suite):
+    ran = _counting(monkeypatch, tmp_path)
+    pkg = tmp_path / "entrypkg"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text("")
+    (pkg / "helper.py").write_text("SCALE = 0.0\n")
+    (pkg / "entry.py").write_text(
+        "import numpy as np\nfrom baselines import ZeroPolicy\nfrom entrypkg import helper\n\n"
+        "class P(ZeroPolicy):\n    def act(self, obs, episode_start, state=None):\n"
+        "        a = super().act(obs, episode_start)\n        a[..., 0] = helper.SCALE\n        return a\n\n"
+        "def make(scenario):\n    return P(scenario)\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    model = tmp_path / "model"
+    shutil.copytree(ROOT / "models" / "paper-rl-v0", model, ignore=shutil.ignore_patterns("tb", "checkpoints"))
+    config = json.loads((model / "config.json").read_text())
+    config["scenario"] = str(tiny_suite)
+    (model / "config.json").write_text(json.dumps(config))
+    entries = ["zero", "entrypkg.entry:make", str(model)]
+    out = tmp_path / "board"
+
+    def run():
+        rows, _ = lb.run_leaderboard("tiny-v0", policies=entries, out=out, workers=1, progress=False)
+        return {r["policy"]: r for r in rows}
+
+    first = run()
+    assert ran() == 3 and all(r["status"] == "ok" for r in first.values()), first
+    assert run() == first and ran() == 0  # everything from the cache
+    (pkg / "helper.py").write_text("SCALE = 0.5\n")  # a module the entry imports
+    assert run()["entrypkg.entry:make"]["return"] != first["entrypkg.entry:make"]["return"] and ran() == 1
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    import ftmas_env
+
+    stats = VecNormalize.load(str(model / "vecnormalize.pkl"), ftmas_env.make_vec_env(str(tiny_suite), 1))
+    stats.obs_rms.mean = stats.obs_rms.mean + 0.3
+    stats.save(str(model / "vecnormalize.pkl"))  # a file the model entry loads
+    assert run()[str(model)]["tail_rms"] != first[str(model)]["tail_rms"] and ran() == 1
+    data = json.loads(tiny_suite.read_text())
+    data["init"]["leader_halfwidth"] = 0.5
+    tiny_suite.write_text(json.dumps(data))  # the scenario's definition
+    run()
+    assert ran() == 3
+    monkeypatch.setattr(cache_mod, "library_versions", lambda: {"numpy": "0.0"})  # a library version
+    run()
+    assert ran() == 3
+    monkeypatch.setattr(cache_mod, "code_fingerprint", lambda: "changed")  # the project's code
+    run()
+    assert ran() == 3
+    base = {"suite": "tiny-v0", "policy": "zero", "path": None, "scenario": "s", "overrides": {}, "seed": 1,
+            "trace": False, "scenario_digest": "d"}
+    keys = {cache_mod.cell_key(dict(base, **change)) for change in ({}, {"seed": 2}, {"suite": "other-v0"},
+                                                                  {"overrides": {"dt": 0.1}}, {"trace": True})}
+    assert len(keys) == 5
+
+
+def test_an_entry_whose_code_cannot_be_fingerprinted_is_run_every_time_and_said_so(monkeypatch, tmp_path, tiny_suite):
+    ran = _counting(monkeypatch, tmp_path)
+    entries = ["math:sqrt"]  # a module with no Python source
+    for _ in range(2):
+        rows, _ = lb.run_leaderboard("tiny-v0", policies=entries, out=tmp_path / "b", workers=1, progress=False)
+        assert ran() == 1
+    assert "not cached" in (tmp_path / "b" / "LEADERBOARD.md").read_text()
+
+
+def test_corrupt_and_foreign_cache_files_are_named_moved_aside_and_recomputed(monkeypatch, tmp_path, tiny_suite):
+    out = tmp_path / "board"
+    entries = ["zero", "random"]
+    lb.run_leaderboard("tiny-v0", policies=entries, out=out, workers=1, progress=False)
+    files = sorted((out / ".cache").glob("*.json"))
+    assert len(files) == 2
+    files[0].write_text(files[0].read_text()[:20])  # truncated
+    files[1].write_text(json.dumps({"key": "x", "cell": ["a", "b", 1], "row": {"status": "ok"}}))  # foreign
+    ran = _counting(monkeypatch, tmp_path)
+    with pytest.warns(UserWarning, match="unusable"):
+        rows, _ = lb.run_leaderboard("tiny-v0", policies=entries, out=out, workers=1, progress=False)
+    assert ran() == 2 and all(r["status"] == "ok" for r in rows)
+    assert len(list((out / ".cache").glob("*.bad-*"))) == 2
+    md = (out / "LEADERBOARD.md").read_text()
+    assert files[0].name in md and files[1].name in md
+    assert not list((out / ".cache").glob(".*.tmp"))  # atomic writes leave no partial files
+
+
+def test_a_malformed_model_folder_gives_that_entrys_failure_rows(tmp_path, tiny_suite):
+    model = tmp_path / "model"
+    shutil.copytree(ROOT / "models" / "paper-rl-v0", model, ignore=shutil.ignore_patterns("tb", "checkpoints"))
+    (model / "config.json").write_text("{not json")
+    rows, _ = lb.run_leaderboard("tiny-v0", policies=[str(model), "zero"], out=tmp_path / "b", workers=1,
+                                 progress=False)
+    by = _by_policy(rows)
+    assert by[str(model)][0]["status"] == "failed" and "config.json" in by[str(model)][0]["error"]
+    assert by["zero"][0]["status"] == "ok"
+
+
+# ----- nothing implicit ------------------------------------------------------------------------------
+
+
+def test_default_entries_resolve_only_to_the_project_and_loading_a_model_warns(monkeypatch, tmp_path):
+    planted = tmp_path / "models" / "paper-rl-v0"
+    planted.mkdir(parents=True)
+    (planted / "model.zip").write_text("planted")
+    monkeypatch.chdir(tmp_path)
+    assert lb.resolve_entry("models/paper-rl-v0", shipped=True) == str(ROOT / "models" / "paper-rl-v0")
+    assert lb.resolve_entry("models/paper-rl-v0") == "models/paper-rl-v0"  # a path the user names
+    with pytest.raises(OptionError, match="does not exist"):
+        lb.resolve_entry("models/nothing-here")
+    from training import SB3Policy
+
+    with pytest.warns(UserWarning, match="unpickles"):
+        SB3Policy(ROOT / "models" / "paper-rl-v0")
+
+
+# ----- options, the regenerate line, clean stops -------------------------------------------------------
+
+
+@pytest.mark.parametrize("args, text", [
+    (["--time-limit", "0"], "--time-limit"), (["--time-limit", "-1"], "--time-limit"),
+    (["--time-limit", "nan"], "--time-limit"), (["--workers", "0"], "--workers"),
+    (["--policy", "obsrver-smc"], "did you mean 'observer-smc'")])
+def test_bad_options_are_clear_errors(args, text, tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "ftmas_env.cli", "leaderboard", "--quick", "--out", str(tmp_path),
+                           *args], capture_output=True, text=True, timeout=120, cwd=ROOT)
+    assert proc.returncode == 2 and text in proc.stderr and len(proc.stderr.strip().splitlines()) == 1, proc.stderr
+
+
+def test_the_tables_say_how_to_regenerate_them(tmp_path):
+    lb.run_leaderboard(policies=["zero"], out=tmp_path, quick=True, workers=1, progress=False)
+    md = (tmp_path / "LEADERBOARD.md").read_text()
+    assert f"`ftmas leaderboard --suite suite-v0 --quick --policy zero --out {tmp_path}`" in md
+    assert "seeds that ran: [20000, 20001]" in md
+    assert json.loads((tmp_path / "results.json").read_text())["seeds"] == [20000, 20001]
+
+
+def _children(pid: int) -> list[int]:
+    out = subprocess.run(["ps", "-o", "pid=", "--ppid", str(pid)], capture_output=True, text=True).stdout
+    return [int(p) for p in out.split()]
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_a_stopped_run_leaves_no_workers_and_resumes_from_its_cache(tmp_path, sig):
+    out = tmp_path / "board"
+    cmd = [sys.executable, "-m", "ftmas_env.cli", "leaderboard", "--quick", "--out", str(out), "--workers", "2",
+           "--policy", "zero", "--policy", "tests.lb_entries:slow"]
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and len(list((out / ".cache").glob("*.json"))) < 2:
+        time.sleep(0.2)
+    workers = _children(proc.pid)
+    assert workers, "the run should have worker processes"
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and "resume" in err
+    time.sleep(0.5)
+    for pid in workers:
+        with pytest.raises(ProcessLookupError):
+            os.kill(pid, 0)
+    cached = len(list((out / ".cache").glob("*.json")))
+    assert cached >= 2
+    rows, _ = lb.run_leaderboard(policies=["zero"], out=out, quick=True, workers=1, progress=False)
+    assert all(r["status"] == "ok" for r in rows)
