@@ -45,9 +45,9 @@ def _sha(*parts: bytes) -> str:
 
 @functools.lru_cache(maxsize=1)
 def code_fingerprint() -> str:
-    """Hash of the project's source and data files (every package's .py and .json files)."""
-    files = sorted(f for package in PROJECT_PACKAGES for pattern in ("*.py", "*.json")
-                   for f in (PROJECT_ROOT / package).rglob(pattern))
+    """Hash of the project's source (every package's .py files) and of the scenario data files it ships."""
+    files = sorted([f for package in PROJECT_PACKAGES for f in (PROJECT_ROOT / package).rglob("*.py")]
+                   + list((PROJECT_ROOT / "ftmas_env" / "scenarios" / "data").glob("*.json")))
     return _sha(*(str(f.relative_to(PROJECT_ROOT)).encode() + f.read_bytes() for f in files))[:16]
 
 

@@ -166,7 +166,9 @@ def run_leaderboard(suite_id: str = "suite-v0", policies: list[str] | None = Non
             keys[i] = cell_key(task)
         except NotFingerprintable as exc:
             keys[i] = None
-            cache.problems.append(f"{task['policy']} is not cached: {exc}")
+            note = f"{task['policy']} is not cached (its cells run every time): {exc}"
+            if note not in cache.problems:
+                cache.problems.append(note)
         row = cache.get(keys[i], task) if keys[i] else None
         if row is None:
             todo.append(i)

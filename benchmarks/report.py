@@ -154,6 +154,8 @@ def plot(folder: Path, suite, rows: list[dict], aggregates: list[dict]) -> None:
     import matplotlib.pyplot as plt
 
     folder.mkdir(parents=True, exist_ok=True)
+    for old in folder.glob("*.png"):  # plots of an earlier run must not pass for this run's
+        old.unlink()
     for scenario in {a["scenario"] for a in aggregates}:
         aggs = [a for a in aggregates if a["scenario"] == scenario and a["ok"] and a["tail_rms_mean"] > 0
                 and math.isfinite(a["tail_rms_mean"])]

@@ -12,11 +12,16 @@ One step, from time t_k = k dt to t_{k+1}:
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from ftmas_env.errors import ActionError, OptionError
+from ftmas_env.buffer import BufferLayout, ChannelState
 from ftmas_env.observations import ObservationBuilder
+from ftmas_env.perturbations import STAGES, build_perturbations
 from ftmas_env.scenario import Scenario
+from ftmas_env.seeding import counter_normal, counter_uniform, perturbation_keys
 from ftmas_env.simulator import LinearSimulator, rowwise_matmul
 from ftmas_env.validation import check_keys, check_memory, integer
 
@@ -45,6 +50,17 @@ def engine_bytes(scenario: Scenario, batch_size: int) -> int:
     return 8 * (batch_size * source + N * obs_dim) + 12 * batch_size * N * obs_dim
 
 
+@dataclass
+class Link:
+    """What the channel stage decides for one step, per env: the current graph (B,), the delay in steps of
+    every neighbour slot (B, N, D) and of the leader information (B, N), and which slots deliver (B, N, D)."""
+
+    graph: np.ndarray
+    delay: np.ndarray
+    delivered: np.ndarray
+    leader_delay: np.ndarray
+
+
 class BatchedFTMAS:
     """B copies of ``scenario``. Each env's state lives in one flat buffer row: the N follower rows
     [x_i, w_i, u_i, y_i] and the leader row [x_0, v, k, 1, y_0, Gamma0^T, t] of ``LinearSimulator``,
@@ -63,7 +79,8 @@ class BatchedFTMAS:
         check_memory(engine_bytes(sc, B), f"{B} env(s) of {sc.id} with {N} followers",
                      "use a smaller batch_size or fewer followers", error=OptionError)
         self.sim = sim = LinearSimulator(a, sc.leader, sc.dt, u_scale=sc.u_max)
-        self.observer = ObservationBuilder(sc, sim)
+        self.layout = BufferLayout(sc, sim)
+        self.observer = ObservationBuilder(sc, self.layout)
         self.obs_dim = self.observer.layout.dim
         self.act_dim = sc.action_dim
         self.T_steps = int(np.floor(sc.ftb.T / sc.dt + 1e-9))
@@ -72,12 +89,12 @@ class BatchedFTMAS:
         self._reward_scale = (-sc.dt * N / sc.ftb.c2, -sc.dt * sc.reward.effort_weight)
         self._c2, self._n_steps, self._u_max = sc.ftb.c2, sc.n_steps, sc.u_max
         self._action_bound = sc.info.action_bound
-        self.buffer = np.zeros((B, self.observer.source_dim))
-        src = self.observer.source_layout
+        self.buffer = np.zeros((B, self.layout.dim))
+        src = self.layout.slices
         self.rows = self.buffer[:, src["rows"]].reshape(B, N, sim.follower_width)
         self.leader_rows = self.buffer[:, src["leader"]]
         self.messages = self.buffer[:, src["msg"]].reshape(B, N, k)
-        self.buffer[:, src["const"]] = self.observer.constants
+        self.buffer[:, src["const"]] = self.layout.constants
         f, ld = sim.follower_fields, sim.leader_fields
         self.x = self.rows[..., f["x"]:f["x"] + n]
         self.w = self.rows[..., f["w"]:f["w"] + r]
@@ -89,20 +106,56 @@ class BatchedFTMAS:
         self._k = self.leader_rows[:, ld["k"]]
         self._t = self.leader_rows[:, ld["t"]]
         self._gamma = self.leader_rows[:, ld["gamma"]:ld["t"]]
-        src_idx = np.arange(self.observer.source_dim)
+        src_idx = np.arange(self.layout.dim)
         rows_idx = src_idx[src["rows"]].reshape(N, -1)
         self._state_index = np.r_[src_idx[src["leader"]][: n + sc.leader.s], rows_idx[:, :n].ravel(),
                                   rows_idx[:, n:n + r].ravel(), src_idx[src["msg"]], src["leader"].start + ld["t"]]
         self.z0[:, n:] = sc.leader.v0
         sim.refresh_outputs(self.rows, self.leader_rows)
+        self._init_perturbations()
+
+    def _init_perturbations(self) -> None:
+        """The perturbation pipeline: the kinds by stage, their per-env state, the channel state."""
+        sc, B, N, D = self.scenario, self.B, self.N, self.layout.D
+        self.perturbations = build_perturbations(sc)
+        self._stages = {stage: [p for p in self.perturbations if p.stage == stage] for stage in STAGES}
+        self._keys = np.zeros(B, dtype=np.uint64)  # per-env key of the counter-based streams
+        self.graph = np.zeros(B, dtype=np.int64)  # the current communication graph of each env
+        self.link = Link(graph=np.zeros(B, dtype=np.int64), delay=np.zeros((B, N, D), dtype=np.int64),
+                         delivered=np.ones((B, N, D), dtype=bool), leader_delay=np.zeros((B, N), dtype=np.int64))
+        self._senders = np.stack([np.where(mask, nbr, -1) for nbr, _, mask in self.layout.neighbors])  # (G, N, D)
+        self.channel = None
+        if sc.uses_channel_state and D:
+            a = sc.agent
+            width, lead = a.p + self.k, a.n if sc.info.leader == "state" else a.p
+            max_delay = max(p.max_delay for p in self.perturbations)
+            check_memory(ChannelState.nbytes(B, N, D, width, lead, max_delay), f"the delay buffer of {B} env(s)",
+                         "use a shorter delay, a smaller batch or fewer followers", error=OptionError)
+            self.channel = ChannelState(B, N, D, width, lead, max_delay)
+        for pert in self.perturbations:
+            pert.allocate(self)
 
     # ----- copies and pickles: the views are rebuilt over the copied buffer ----------------------------
+    def _dynamic_arrays(self) -> dict[str, np.ndarray]:
+        """Every array of the perturbation pipeline that changes during an episode, by a stable name."""
+        out = {"keys": self._keys, "graph": self.graph}
+        out.update({f"link.{k}": v for k, v in vars(self.link).items()})
+        if self.channel is not None:
+            out.update({f"channel.{k}": v for k, v in vars(self.channel).items() if isinstance(v, np.ndarray)})
+        for i, pert in enumerate(self.perturbations):
+            out.update({f"{i}.{k}": v for k, v in vars(pert).items() if isinstance(v, np.ndarray)})
+        return out
+
     def __getstate__(self) -> dict:
-        return {"scenario": self.scenario, "batch_size": self.B, "buffer": self.buffer}
+        return {"scenario": self.scenario, "batch_size": self.B, "buffer": self.buffer,
+                "dynamic": self._dynamic_arrays()}
 
     def __setstate__(self, state: dict) -> None:
         self.__init__(state["scenario"], state["batch_size"])
         self.buffer[...] = state["buffer"]
+        mine = self._dynamic_arrays()
+        for name, value in state["dynamic"].items():
+            mine[name][...] = value
 
     # ----- views of the state -------------------------------------------------------------------
     @property
@@ -128,8 +181,62 @@ class BatchedFTMAS:
         return self._gamma.reshape(self.B, self.m, -1)
 
     def observe(self) -> np.ndarray:
-        """Local observations (B, N, obs_dim)."""
-        return self.observer.build(self.buffer)
+        """Local observations (B, N, obs_dim), float64: what each follower receives and measures now.
+
+        The gather of the current graph, then the channel's receiver slots (with a delay or packet loss),
+        then the sensing perturbations. Calling it twice at the same step gives the same array.
+        """
+        obs = self.observer.build(self.buffer, self.graph if self.layout.G > 1 else None)
+        if self.channel is not None:
+            self._write_channel(obs)
+        for pert in self._stages["sensing"]:
+            pert.sensing(self, obs)
+        return obs
+
+    def _write_channel(self, obs: np.ndarray) -> None:
+        sl, ch, B, N = self.observer.layout.slices, self.channel, self.B, self.N
+        p = self.scenario.agent.p
+        obs[..., sl["neighbor_output"]] = ch.hold[..., :p].reshape(B, N, -1)
+        if "neighbor_message" in sl:
+            obs[..., sl["neighbor_message"]] = ch.hold[..., p:].reshape(B, N, -1)
+        obs[..., sl["neighbor_age"]] = np.where(self._senders[self.graph] >= 0, ch.age, 0.0)
+        obs[..., sl["neighbor_delivered"]] = ch.delivered
+        if np.any(self.link.leader_delay):
+            pinned = obs[..., sl["pinning_weight"]] > 0
+            obs[..., sl["leader"]] = np.where(pinned, ch.receive_leader(self.steps, self.link.leader_delay), 0.0)
+
+    def _channel_values(self) -> tuple[np.ndarray, np.ndarray]:
+        """What followers send this step, [y_j, m_j] (B, N, p + k), and the leader information (B, n_leader)."""
+        f, a = self.sim.follower_fields, self.scenario.agent
+        y = self.rows[..., f["y"]:f["y"] + a.p]
+        lead = self.x0 if self.scenario.info.leader == "state" else self.leader_rows[
+            :, self.sim.leader_fields["y0"]:self.sim.leader_fields["y0"] + a.p]
+        return np.concatenate([y, self.messages], axis=-1), lead
+
+    def _advance_channel(self) -> None:
+        """The channel stage of a step: each kind sets its part of the link, then the receivers update."""
+        link = self.link
+        link.delivered[...] = True
+        link.delay[...] = 0
+        link.leader_delay[...] = 0
+        for pert in self._stages["channel"]:
+            pert.channel(self, link)
+        self.graph[...] = link.graph
+        if self.channel is not None:
+            values, lead = self._channel_values()
+            step = self.steps
+            self.channel.record(step, values, lead)
+            self.channel.receive(step, self._senders[self.graph], link.delay, link.delivered)
+
+    def uniform(self, stream: int, shape: tuple[int, ...], env_ids=None) -> np.ndarray:
+        """Per-env uniform numbers in [0, 1), (B, *shape) (or (len(env_ids), *shape)), for this step."""
+        ids = slice(None) if env_ids is None else env_ids
+        return counter_uniform(self._keys[ids], self.steps[ids], stream, shape)
+
+    def normal(self, stream: int, shape: tuple[int, ...], env_ids=None) -> np.ndarray:
+        """Per-env standard normal numbers, (B, *shape), for this step."""
+        ids = slice(None) if env_ids is None else env_ids
+        return counter_normal(self._keys[ids], self.steps[ids], stream, shape)
 
     def state(self) -> np.ndarray:
         """Global state (B, state_dim) = [x_0, v, x_1..x_N, w_1..w_N, messages, t]."""
@@ -164,6 +271,21 @@ class BatchedFTMAS:
         self.x[ids] = x
         self.w[ids] = w
         self.sim.refresh_outputs(self.rows, self.leader_rows)
+        if self.perturbations:
+            self._reset_perturbations(ids, rng)
+
+    def _reset_perturbations(self, ids: np.ndarray, rng: np.random.Generator) -> None:
+        self._keys[ids] = perturbation_keys(rng, len(ids))
+        self.graph[ids] = 0
+        self.link.graph[ids] = 0
+        self.link.delay[ids] = 0
+        self.link.leader_delay[ids] = 0
+        self.link.delivered[ids] = True
+        for pert in self.perturbations:
+            pert.reset(self, ids)
+        if self.channel is not None:
+            values, lead = self._channel_values()
+            self.channel.reset(ids, values[ids], lead[ids], self._senders[0])
 
     def _env_ids(self, env_ids) -> np.ndarray:
         if env_ids is None:
@@ -229,8 +351,12 @@ class BatchedFTMAS:
         u = self.u_normalized
         np.maximum(a[..., : self.m], -1.0, out=u)
         np.minimum(u, 1.0, out=u)
+        for pert in self._stages["action"]:
+            pert.action(self, u)
         self.messages[...] = a[..., self.m:]
         self.sim.step(self.rows, self.leader_rows)
+        for pert in self._stages["dynamics"]:
+            pert.dynamics(self)
         e = self.x - self._x0_bcast
         cost = np.vecdot(e, e) if self._R is None else np.vecdot(rowwise_matmul(e, self._R), e)
         V = cost.sum(axis=1)
@@ -246,4 +372,6 @@ class BatchedFTMAS:
             sc = self.scenario
             reward[terminated] -= sc.reward.penalty(sc.horizon, self._t[terminated])[:, None]
         info = {"error": e, "ftb_value": V, "u": u * self._u_max, "time": self._t.copy()}
+        if self.perturbations:
+            self._advance_channel()
         return self.observe(), reward, terminated, truncated, info

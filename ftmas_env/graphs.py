@@ -7,7 +7,7 @@ the follower graph contains a pinned follower). Stored sparse (CSR), so N = 10,0
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
@@ -30,6 +30,7 @@ class Topology:
     adjacency: sp.csr_array
     pinning: np.ndarray
     positions: np.ndarray | None = None
+    check_reachable: bool = field(default=True, repr=False)  # False: one graph of a switching list
 
     def __post_init__(self):
         W = _as_sparse(self.adjacency)
@@ -55,7 +56,7 @@ class Topology:
         W.eliminate_zeros()
         n_comp, labels = connected_components(W, directed=False)
         pinned_comps = np.unique(labels[g > 0])
-        if pinned_comps.size < n_comp:
+        if self.check_reachable and pinned_comps.size < n_comp:
             orphan = np.setdiff1d(np.arange(n_comp), pinned_comps)[0]
             members = np.flatnonzero(labels == orphan)
             raise TopologyError(
@@ -100,7 +101,13 @@ class Topology:
 
         Padding slots point at the follower itself with weight 0 and mask False.
         """
-        N, D = self.n_agents, self.max_degree
+        return self.neighbors_padded(self.max_degree)
+
+    def neighbors_padded(self, D: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``neighbors`` padded to D >= max degree slots (the largest degree of a list of graphs)."""
+        N = self.n_agents
+        if D < self.max_degree:
+            raise TopologyError(f"cannot pad {self.max_degree} neighbours into {D} slots")
         W = self.adjacency
         slot = np.arange(W.nnz) - np.repeat(W.indptr[:-1], self.degree)
         rows = np.repeat(np.arange(N), self.degree)

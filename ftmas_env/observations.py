@@ -13,6 +13,12 @@ size is 0 are absent):
     neighbor_weight     w_ij (D)
     neighbor_output     y_j (D * p), neighbour slot-major
     neighbor_message    the message m_j sent in the previous step (D * k)
+    neighbor_age        steps since the value in each slot was sent (D), only with a delay or packet loss
+    neighbor_delivered  1 if the slot received a packet this step (D), only with a delay or packet loss
+
+Under a switching topology D is the largest degree of any of the graphs, and the mask, weights and
+g_i are those of the current graph. With a delay or packet loss, a slot shows the last value delivered to
+it (see ``ftmas_env.buffer``).
 
 Nothing global (x_0 of unpinned followers, theta0, non-neighbours, the spectrum of H) ever enters.
 """
@@ -22,15 +28,17 @@ from __future__ import annotations
 import numpy as np
 from gymnasium import spaces
 
+from ftmas_env.buffer import BufferLayout
 from ftmas_env.scenario import Scenario
-from ftmas_env.simulator import LinearSimulator
 
 
 class ObservationLayout:
     """Named slices of the flat observation; ``unpack`` gives (..., *shape) views per name."""
 
     def __init__(self, scenario: Scenario):
-        a, info, D = scenario.agent, scenario.info, scenario.topology.max_degree
+        a, info = scenario.agent, scenario.info
+        D = max(g.max_degree for g in scenario.communication_graphs)
+        channel = D > 0 and scenario.uses_channel_state
         own = a.n if info.own == "state" else a.p
         lead = a.n if info.leader == "state" else a.p
         self.shapes: dict[str, tuple[int, ...]] = {}
@@ -45,6 +53,8 @@ class ObservationLayout:
             ("neighbor_weight", (D,)),
             ("neighbor_output", (D, a.p)),
             ("neighbor_message", (D, info.message_size)),
+            ("neighbor_age", (D if channel else 0,)),
+            ("neighbor_delivered", (D if channel else 0,)),
         ):
             if int(np.prod(shape)) > 0:
                 self.shapes[name] = shape
@@ -66,11 +76,13 @@ class ObservationLayout:
         unbounded; ``dtype`` is the scenario's ``info.observation_dtype``."""
         low = np.full(self.dim, -np.inf)
         high = np.full(self.dim, np.inf)
-        for name in ("pinning_weight", "neighbor_mask", "neighbor_weight", "time"):
+        for name in ("pinning_weight", "neighbor_mask", "neighbor_weight", "time", "neighbor_age",
+                     "neighbor_delivered"):
             if name in self.slices:
                 low[self.slices[name]] = 0.0
-        if "neighbor_mask" in self.slices:
-            high[self.slices["neighbor_mask"]] = 1.0
+        for name in ("neighbor_mask", "neighbor_delivered"):
+            if name in self.slices:
+                high[self.slices[name]] = 1.0
         high[self.slices["time"]] = horizon
         return spaces.Box(np.tile(low, copies).astype(dtype), np.tile(high, copies).astype(dtype), dtype=dtype)
 
@@ -78,55 +90,49 @@ class ObservationLayout:
 class ObservationBuilder:
     """Observations of all followers of a batch as one gather from the engine's source buffer.
 
-    The engine keeps, per env, one flat source vector: the N follower rows and the leader row of
-    ``LinearSimulator``, the messages (N k), then a block of constants (the g_i, neighbour masks and
-    weights of every follower, and a 0). Every observation entry is one source entry:
-    obs[b, i, j] = src[b, index[i, j]]; padding and unpinned leader slots read the 0.
+    Every observation entry is one source entry (``ftmas_env.buffer.BufferLayout``): obs[b, i, j] =
+    src[b, index[g_b, i, j]] with g_b the current graph of env b; padding and unpinned leader slots read
+    the 0. The channel blocks (age, delivered) and channel values are written afterwards by the engine.
     """
 
-    def __init__(self, scenario: Scenario, sim: LinearSimulator):
+    def __init__(self, scenario: Scenario, buffer: BufferLayout):
         self.layout = layout = ObservationLayout(scenario)
-        a, info, topo = scenario.agent, scenario.info, scenario.topology
-        N, n, r, p, k = topo.n_agents, a.n, a.r, a.p, info.message_size
-        fw, lw = sim.follower_width, sim.leader_width
-        nbr, weight, mask = topo.neighbors
-        D = nbr.shape[1]
-        const_values = np.concatenate([topo.pinning[:, None], mask, weight], axis=1).ravel()
-        msg0 = N * fw + lw
-        const0 = msg0 + N * k
-        self.source_layout = {"rows": slice(0, N * fw), "leader": slice(N * fw, msg0),
-                              "msg": slice(msg0, const0), "const": slice(const0, const0 + const_values.size + 1)}
-        self.source_dim = const0 + const_values.size + 1
-        self.constants = np.r_[const_values, 0.0]
-        zero = self.source_dim - 1
-        row = sim.follower_fields
-        lead = {name: N * fw + off for name, off in sim.leader_fields.items()}
-        const = const0 + np.arange(N)[:, None] * (1 + 2 * D)
+        a, info = scenario.agent, scenario.info
+        N, n, r, p, k = scenario.n_agents, a.n, a.r, a.p, info.message_size
+        fw, row, lead, zero = buffer.follower_width, buffer.row_fields, buffer.leader_fields, buffer.zero
+        D = buffer.D
         base = np.arange(N)[:, None] * fw
-        index = np.full((N, layout.dim), zero, dtype=np.intp)
         sl = layout.slices
+        self.index = np.full((buffer.G, N, layout.dim), zero, dtype=np.intp)
+        for g, ((nbr, _, mask), pinning) in enumerate(zip(buffer.neighbors, buffer.pinning)):
+            index = self.index[g]
+            const = buffer.const_index(g)
 
-        def put(name, idx, keep=True):
-            index[:, sl[name]] = np.where(keep, idx, zero)
+            def put(name, idx, keep=True, index=index):
+                index[:, sl[name]] = np.where(keep, idx, zero)
 
-        put("own", base + row["x"] + np.arange(n) if info.own == "state" else base + row["y"] + np.arange(p))
-        if "disturbance" in sl:
-            put("disturbance", base + row["w"] + np.arange(r))
-        put("pinning_weight", const)
-        pinned = (topo.pinning > 0)[:, None]
-        put("leader", lead["x0"] + np.arange(n) if info.leader == "state" else lead["y0"] + np.arange(p), pinned)
-        put("gamma", lead["gamma"] + np.arange(a.m * scenario.leader.q))
-        put("time", lead["t"])
-        if D:
-            put("neighbor_mask", const + 1 + np.arange(D))
-            put("neighbor_weight", const + 1 + D + np.arange(D))
-            put("neighbor_output", (nbr[..., None] * fw + row["y"] + np.arange(p)).reshape(N, -1),
-                np.repeat(mask, p, axis=1))
-            if k:
-                put("neighbor_message", (msg0 + nbr[..., None] * k + np.arange(k)).reshape(N, -1),
-                    np.repeat(mask, k, axis=1))
-        self.index = index
+            put("own", base + row["x"] + np.arange(n) if info.own == "state" else base + row["y"] + np.arange(p))
+            if "disturbance" in sl:
+                put("disturbance", base + row["w"] + np.arange(r))
+            put("pinning_weight", const)
+            pinned = (pinning > 0)[:, None]
+            put("leader", lead["x0"] + np.arange(n) if info.leader == "state" else lead["y0"] + np.arange(p),
+                pinned)
+            put("gamma", lead["gamma"] + np.arange(a.m * scenario.leader.q))
+            put("time", lead["t"])
+            if D:
+                put("neighbor_mask", const + 1 + np.arange(D))
+                put("neighbor_weight", const + 1 + D + np.arange(D))
+                put("neighbor_output", (nbr[..., None] * fw + row["y"] + np.arange(p)).reshape(N, -1),
+                    np.repeat(mask, p, axis=1))
+                if k:
+                    put("neighbor_message", (buffer.msg0 + nbr[..., None] * k + np.arange(k)).reshape(N, -1),
+                        np.repeat(mask, k, axis=1))
+        self.index.setflags(write=False)
 
-    def build(self, source: np.ndarray) -> np.ndarray:
-        """Observations (B, N, dim) from the source buffer (B, source_dim)."""
-        return source[:, self.index]
+    def build(self, source: np.ndarray, graph: np.ndarray | None = None) -> np.ndarray:
+        """Observations (B, N, dim) from the source buffer (B, source_dim) and each env's graph (B,)."""
+        if graph is None:
+            return source[:, self.index[0]]
+        return np.take_along_axis(source[:, None, :], self.index[graph].reshape(len(graph), 1, -1),
+                                  axis=-1).reshape(len(graph), *self.index.shape[1:])

@@ -5,12 +5,14 @@ from __future__ import annotations
 import dataclasses
 import json
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
 
 from ftmas_env import graphs
 from ftmas_env.errors import FTMASError, ScenarioError, suggest
+from ftmas_env.perturbations import build_perturbations, check_perturbations
 from ftmas_env.rewards import FTBSpec, RewardWeights
 from ftmas_env.systems import AgentModel, Leader
 from ftmas_env.validation import check_finite_tree, check_keys, check_memory, integer, real_number
@@ -86,7 +88,9 @@ class Scenario:
     """A complete, frozen task definition.
 
     dt: control period (s); horizon: episode length (s); u_max: input bound (each u_i entry is
-    saturated to [-u_max, u_max]); ftb: the FTB spec, whose c1 must cover the initial distribution.
+    saturated to [-u_max, u_max]); ftb: the FTB spec, whose c1 must cover the initial distribution;
+    perturbations: specs ``{kind, params}`` of ``ftmas_env.perturbations`` (empty: the paper's ideal
+    conditions).
     """
 
     id: str
@@ -101,6 +105,7 @@ class Scenario:
     init: InitialDistribution = field(default_factory=InitialDistribution)
     reward: RewardWeights = field(default_factory=RewardWeights)
     description: str = ""
+    perturbations: tuple = ()
 
     def __post_init__(self):
         a, ldr = self.agent, self.leader
@@ -130,6 +135,21 @@ class Scenario:
         if self.ftb.delta < w_sup * (1 - 1e-9):
             raise ScenarioError(f"FTB delta = {self.ftb.delta} is below sum_i |w_i(0)|^2 <= {w_sup:.4g} "
                                 "of the initial distribution: raise delta")
+        object.__setattr__(self, "perturbations", check_perturbations(self.perturbations, self))
+
+    @cached_property
+    def communication_graphs(self) -> tuple[graphs.Topology, ...]:
+        """The graphs the followers may communicate on: a switching list, else the scenario's topology."""
+        for pert in build_perturbations(self):
+            listed = pert.graphs()
+            if listed:
+                return tuple(listed)
+        return (self.topology,)
+
+    @cached_property
+    def uses_channel_state(self) -> bool:
+        """Whether a perturbation needs the history ring and receiver slots (a delay or packet loss)."""
+        return any(p.uses_channel_state for p in build_perturbations(self))
 
     @property
     def n_agents(self) -> int:
@@ -179,6 +199,7 @@ class Scenario:
             "dt": self.dt, "horizon": self.horizon, "u_max": self.u_max,
             "info": dataclasses.asdict(self.info), "init": dataclasses.asdict(self.init),
             "reward": dataclasses.asdict(self.reward),
+            "perturbations": [spec.to_dict() for spec in self.perturbations],
         }
 
 
@@ -248,7 +269,7 @@ def scenario_from_dict(d: dict) -> Scenario:
         agent=AgentModel(**d["agent"]), leader=Leader(**d["leader"]), topology=topology,
         ftb=FTBSpec(**d["ftb"]), dt=d["dt"], horizon=d["horizon"], u_max=d["u_max"],
         info=InformationModel(**d.get("info", {})), init=InitialDistribution(**d.get("init", {})),
-        reward=RewardWeights(**d.get("reward", {})),
+        reward=RewardWeights(**d.get("reward", {})), perturbations=d.get("perturbations", ()),
     )
 
 

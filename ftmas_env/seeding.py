@@ -61,3 +61,50 @@ def streams_for_batch(streams: list[np.random.Generator] | None, batch: int) -> 
         raise OptionError(f"reset(seeds) was given {len(streams)} seeds, but act() got {batch} envs: pass one "
                           "seed per env")
     return streams
+
+
+# ----- counter-based streams for the perturbations ------------------------------------------------------
+PERTURBATION_STREAM = 3
+_GOLDEN = np.uint64(0x9E3779B97F4A7C15)
+_MIX1, _MIX2 = np.uint64(0xBF58476D1CE4E5B9), np.uint64(0x94D049BB133111EB)
+
+
+def perturbation_keys(rng: np.random.Generator, count: int) -> np.ndarray:
+    """64-bit keys (count,) for the perturbations of ``count`` episodes reset from ``rng``, derived without
+    drawing from it (so the initial state is the one of the unperturbed scenario). Each key comes from a
+    child of the generator's SeedSequence, keyed ``(child, PERTURBATION_STREAM)``: distinct from the
+    training and policy streams, and new for every episode of a generator that is not re-seeded."""
+    seq = rng.bit_generator.seed_seq
+    keys = []
+    for child in seq.spawn(count):
+        keyed = np.random.SeedSequence(child.entropy, spawn_key=(*child.spawn_key, PERTURBATION_STREAM))
+        keys.append(keyed.generate_state(1, np.uint64)[0])
+    return np.array(keys, dtype=np.uint64)
+
+
+def _mix(z: np.ndarray) -> np.ndarray:
+    """SplitMix64's finalizer on uint64 arrays (wrapping arithmetic)."""
+    z = (z ^ (z >> np.uint64(30))) * _MIX1
+    z = (z ^ (z >> np.uint64(27))) * _MIX2
+    return z ^ (z >> np.uint64(31))
+
+
+def counter_uniform(keys: np.ndarray, step: np.ndarray, stream: int, shape: tuple[int, ...]) -> np.ndarray:
+    """Uniform numbers in [0, 1), (B, *shape): entry e of env b at step k is a hash of (keys[b], k, stream, e).
+
+    Stateless and vectorized over envs: an env's numbers depend on its key, the step and the stream only,
+    never on the batch it runs in, and a copy of an env draws what the original draws.
+    """
+    count = int(np.prod(shape))
+    with np.errstate(over="ignore"):
+        base = _mix(np.asarray(keys, dtype=np.uint64) ^ _mix(np.asarray(step, dtype=np.uint64) * _GOLDEN
+                                                              + np.uint64(stream) * _MIX1))
+        z = _mix(base[:, None] + (np.arange(1, count + 1, dtype=np.uint64) * _GOLDEN)[None, :])
+    return ((z >> np.uint64(11)).astype(np.float64) * 2.0**-53).reshape((len(base), *shape))
+
+
+def counter_normal(keys: np.ndarray, step: np.ndarray, stream: int, shape: tuple[int, ...]) -> np.ndarray:
+    """Standard normal numbers (B, *shape) by Box-Muller from two counter-based uniform streams."""
+    u1 = 1.0 - counter_uniform(keys, step, 2 * stream, shape)  # in (0, 1]
+    u2 = counter_uniform(keys, step, 2 * stream + 1, shape)
+    return np.sqrt(-2.0 * np.log(u1)) * np.cos(2.0 * np.pi * u2)

@@ -34,7 +34,15 @@ def load_policy(spec: str, scenario):
         return SB3Policy(path, scenario)
     if ":" in spec:
         module, _, attr = spec.partition(":")
-        factory = getattr(importlib.import_module(module), attr)
+        try:
+            factory = getattr(importlib.import_module(module), attr)
+        except ModuleNotFoundError as exc:
+            raise OptionError(f"entry {spec!r}: module {exc.name!r} is not importable (is its folder on the "
+                              "Python path, and is it spelled right?)") from None
+        except AttributeError:
+            raise OptionError(f"entry {spec!r}: module {module!r} has no attribute {attr!r}") from None
+        if not callable(factory):
+            raise OptionError(f"entry {spec!r}: {attr!r} is not callable; give a factory(scenario) -> Policy")
         return factory(get_scenario(scenario))
     raise OptionError(f"unknown policy {spec!r}{suggest(spec, POLICIES)}: use a baseline name "
                       f"({', '.join(sorted(POLICIES))}), a model .zip "

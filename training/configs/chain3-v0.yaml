@@ -1,5 +1,5 @@
 # PPO on the open-loop unstable third-order chains. Reproduce the shipped model with:
-#   ftmas train ppo --config training/configs/chain3-v0.yaml --out models/chain3-v0
+#   ftmas train ppo --config training/configs/chain3-v0.yaml --out models/chain3-v0 --force
 scenario: chain3-v0
 timesteps: 1500000
 num_envs: 16

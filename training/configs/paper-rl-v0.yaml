@@ -1,5 +1,5 @@
 # PPO on the RL-friendly paper scenario. Reproduce the shipped model with:
-#   ftmas train ppo --config training/configs/paper-rl-v0.yaml --out models/paper-rl-v0
+#   ftmas train ppo --config training/configs/paper-rl-v0.yaml --out models/paper-rl-v0 --force
 scenario: paper-rl-v0
 timesteps: 1000000
 num_envs: 16

@@ -1,0 +1,35 @@
+"""Perturbations beyond the paper's ideal conditions, entering the engine through one seam.
+
+A perturbation is a serializable spec ``{"kind": ..., "params": {...}}`` in a scenario's ``perturbations``
+list (JSON/YAML, ``ftmas show``, ``get_scenario(id, perturbations=[...])``). Each kind is one module that
+registers a ``Perturbation`` subclass hooking one stage of the fixed step pipeline
+
+    action -> dynamics -> channel -> sensing -> score
+
+Built-in kinds (parameters and units in each class's docstring):
+
+  measurement_noise   sensing   Gaussian noise (and a constant bias) on the own measurement, the
+                                neighbours' outputs and, for pinned agents, the leader's state
+  delay               channel   neighbour outputs and messages (and optionally the leader's information)
+                                arrive d steps late: fixed, random per link, or time-varying
+  packet_loss         channel   Bernoulli or Gilbert-Elliott loss per link and step; the receiver keeps
+                                the last delivered value
+  switching_topology  channel   a list of graphs on the same agents, switching periodically or as a
+                                Markov chain with a minimum dwell time
+
+``docs/PERTURBATIONS.md`` shows how to add a kind.
+"""
+
+from ftmas_env.perturbations.base import (
+    STAGES,
+    Perturbation,
+    PerturbationSpec,
+    build_perturbations,
+    check_perturbations,
+    perturbation_kinds,
+    register_perturbation,
+)
+from ftmas_env.perturbations import delay, loss, noise, switching  # noqa: E402,F401  (register the kinds)
+
+__all__ = ["STAGES", "Perturbation", "PerturbationSpec", "build_perturbations", "check_perturbations",
+           "perturbation_kinds", "register_perturbation"]

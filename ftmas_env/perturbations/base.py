@@ -1,0 +1,140 @@
+"""The perturbation seam: specs, the registry of kinds, and the base class each kind implements."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from dataclasses import dataclass
+from types import MappingProxyType
+from typing import ClassVar
+
+from ftmas_env.errors import ScenarioError, suggest
+from ftmas_env.validation import check_finite_tree, check_keys
+
+#: The stages of one step, in the order the engine runs them.
+STAGES = ("action", "dynamics", "channel", "sensing")
+
+_KINDS: dict[str, type[Perturbation]] = {}
+
+
+@dataclass(frozen=True, eq=False)
+class PerturbationSpec:
+    """``kind`` (a registered name) and its ``params`` (validated by the kind, stored as given)."""
+
+    kind: str
+    params: Mapping = dataclasses.field(default_factory=dict)
+
+    def __post_init__(self):
+        object.__setattr__(self, "params", MappingProxyType(dict(self.params)))
+
+    def to_dict(self) -> dict:
+        return {"kind": self.kind, "params": dict(self.params)}
+
+    def __getstate__(self):
+        return {"kind": self.kind, "params": dict(self.params)}
+
+    def __setstate__(self, state):
+        object.__setattr__(self, "kind", state["kind"])
+        object.__setattr__(self, "params", MappingProxyType(dict(state["params"])))
+
+
+def register_perturbation(cls: type[Perturbation]) -> type[Perturbation]:
+    """Class decorator: make ``cls.kind`` usable in scenarios. Re-registering a kind is an error."""
+    if cls.stage not in STAGES:
+        raise ScenarioError(f"perturbation {cls.__name__} hooks unknown stage {cls.stage!r}; stages: {STAGES}")
+    if cls.kind in _KINDS:
+        raise ScenarioError(f"perturbation kind {cls.kind!r} is already registered")
+    _KINDS[cls.kind] = cls
+    return cls
+
+
+def perturbation_kinds() -> list[str]:
+    """The registered kinds, sorted."""
+    return sorted(_KINDS)
+
+
+def _kind(name) -> type[Perturbation]:
+    if name not in _KINDS:
+        raise ScenarioError(f"unknown perturbation kind {name!r}{suggest(name, _KINDS)}; known kinds: "
+                            f"{', '.join(perturbation_kinds())}")
+    return _KINDS[name]
+
+
+def check_perturbations(items, scenario) -> tuple[PerturbationSpec, ...]:
+    """Specs (dicts or PerturbationSpecs) checked against ``scenario``: known kinds, each kind at most once,
+    parameters valid (each kind's ``Params``). Nothing is applied before all of them pass."""
+    if isinstance(items, (str, bytes, Mapping)) or not hasattr(items, "__iter__"):
+        raise ScenarioError(f"perturbations must be a list of {{kind, params}} mappings, got {items!r}")
+    specs = []
+    for i, item in enumerate(items):
+        where = f"perturbations[{i}]"
+        if isinstance(item, PerturbationSpec):
+            item = item.to_dict()
+        check_keys(item, ("kind", "params"), where)
+        if "kind" not in item:
+            raise ScenarioError(f"{where} lacks 'kind'; known kinds: {', '.join(perturbation_kinds())}")
+        cls = _kind(item["kind"])
+        params = item.get("params", {})
+        check_keys(params, [f.name for f in dataclasses.fields(cls.Params)], f"{where} ({cls.kind}) params")
+        check_finite_tree(params, f"{where}.params")
+        cls.check(cls.Params(**params), scenario, where)
+        specs.append(PerturbationSpec(cls.kind, params))
+    kinds = [s.kind for s in specs]
+    twice = sorted({k for k in kinds if kinds.count(k) > 1})
+    if twice:
+        raise ScenarioError(f"perturbation kind {twice[0]!r} appears more than once; give it once with all its "
+                            "parameters")
+    return tuple(specs)
+
+
+def build_perturbations(scenario) -> list[Perturbation]:
+    """The runtime perturbations of a scenario, in stage order (then registration order)."""
+    built = [_KINDS[s.kind](_KINDS[s.kind].Params(**s.params), scenario, stream=i + 1)
+             for i, s in enumerate(scenario.perturbations)]
+    return sorted(built, key=lambda p: (STAGES.index(p.stage), p.order))
+
+
+class Perturbation:
+    """One kind of perturbation, batched over envs. Subclasses set ``kind``, ``stage``, ``Params`` (a frozen
+    dataclass validating its fields) and implement the hook of their stage:
+
+    - ``action(engine, u)``: change the saturated input u (B, N, m) in place;
+    - ``dynamics(engine)``: change the state after the exact step;
+    - ``channel(engine, link)``: set fields of ``link`` (``ftmas_env.channel.Link``): the current graph,
+      the per-link delays, the delivered mask;
+    - ``sensing(engine, obs)``: change the observations (B, N, obs_dim) in place.
+
+    ``allocate(engine)`` makes per-env state arrays, ``reset(engine, env_ids)`` resets them; random numbers
+    come from ``engine.normal(stream, shape)`` / ``engine.uniform(...)``, per-env counter-based streams.
+    """
+
+    kind: ClassVar[str]
+    stage: ClassVar[str]
+    order: ClassVar[int] = 0
+    Params: ClassVar[type]
+    #: Whether the kind needs the history ring and per-link channel state (delay, loss).
+    uses_channel_state: ClassVar[bool] = False
+
+    def __init__(self, params, scenario, stream: int):
+        self.params = params
+        self.scenario = scenario
+        self.stream = stream
+
+    @classmethod
+    def check(cls, params, scenario, where: str) -> None:
+        """Checks of ``params`` that need the scenario (shapes, sizes); ScenarioError naming ``where``."""
+
+    @property
+    def max_delay(self) -> int:
+        """The longest delay in steps this kind can ask for (sizes the history ring)."""
+        return 0
+
+    def graphs(self) -> list | None:
+        """The graphs this kind switches between (None: the scenario's own topology only)."""
+        return None
+
+    def allocate(self, engine) -> None:
+        pass
+
+    def reset(self, engine, env_ids) -> None:
+        pass

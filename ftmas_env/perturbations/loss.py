@@ -1,0 +1,71 @@
+"""``packet_loss``: neighbour links drop packets (channel stage); the receiver keeps the last delivered value.
+
+Params:
+  model          "bernoulli" (each link and step lost with probability ``p``) or "gilbert_elliott" (a
+                 two-state Markov chain per link: good -> bad with p_good_to_bad, bad -> good with
+                 p_bad_to_good each step; a packet is lost with probability loss_good in the good state and
+                 loss_bad in the bad state; links start in the good state)
+  p, p_good_to_bad, p_bad_to_good, loss_good, loss_bad   probabilities in [0, 1]
+Each neighbour slot carries a delivered flag (``neighbor_delivered``) and the age of the value it holds.
+The mean burst length of the bad state is 1 / p_bad_to_good steps.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from ftmas_env.errors import ScenarioError
+from ftmas_env.perturbations.base import Perturbation, register_perturbation
+from ftmas_env.validation import real_number
+
+MODELS = ("bernoulli", "gilbert_elliott")
+
+
+@dataclass(frozen=True)
+class LossParams:
+    model: str = "bernoulli"
+    p: float = 0.0
+    p_good_to_bad: float = 0.0
+    p_bad_to_good: float = 1.0
+    loss_good: float = 0.0
+    loss_bad: float = 1.0
+
+    def __post_init__(self):
+        if self.model not in MODELS:
+            raise ScenarioError(f"packet_loss.model must be one of {MODELS}, got {self.model!r}")
+        for f in fields(self):
+            if f.name == "model":
+                continue
+            value = real_number(getattr(self, f.name), f"packet_loss.{f.name}", minimum=0.0)
+            if value > 1.0:
+                raise ScenarioError(f"packet_loss.{f.name} = {value} is a probability: give a number in [0, 1]")
+            object.__setattr__(self, f.name, value)
+
+
+@register_perturbation
+class PacketLoss(Perturbation):
+    __doc__ = __doc__
+    kind = "packet_loss"
+    stage = "channel"
+    order = 2
+    Params = LossParams
+    uses_channel_state = True
+
+    def allocate(self, engine) -> None:
+        self.bad = np.zeros((engine.B, engine.N, engine.layout.D), dtype=bool)
+
+    def reset(self, engine, env_ids) -> None:
+        self.bad[env_ids] = False
+
+    def channel(self, engine, link) -> None:
+        p = self.params
+        shape = (engine.N, engine.layout.D)
+        u = engine.uniform(self.stream * 8, shape)
+        if p.model == "bernoulli":
+            link.delivered &= u >= p.p
+            return
+        flip = engine.uniform(self.stream * 8 + 1, shape)
+        self.bad = np.where(self.bad, flip >= p.p_bad_to_good, flip < p.p_good_to_bad)
+        link.delivered &= u >= np.where(self.bad, p.loss_bad, p.loss_good)

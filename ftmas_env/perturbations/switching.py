@@ -1,0 +1,125 @@
+"""``switching_topology``: the communication graph switches among a list of graphs (channel stage).
+
+Params:
+  graphs       a list of graphs on the scenario's N followers, each ``{"edges": [[i, j, w_ij], ...],
+               "pinning": [g_1, ..., g_N]}`` (the pinning set may switch too). A graph may be disconnected
+               or unpinned alone; the union of all graphs (with the union of the pinnings) must let every
+               follower be reached from the leader.
+  mode         "periodic": graph floor(t / period_s) mod G; "markov": from the current graph g, after at
+               least dwell_s seconds in it, the next step moves to graph h with probability transition[g][h]
+  period_s     seconds per graph of the periodic mode (> 0)
+  transition   G x G row-stochastic matrix of the Markov mode
+  dwell_s      minimum time in a graph before the Markov chain may leave it (>= 0)
+Every episode starts in graph 0. Neighbour slots are padded to the largest degree of any graph, and
+show the current graph's mask and weights.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+
+from ftmas_env import graphs as graph_lib
+from ftmas_env.errors import FTMASError, ScenarioError
+from ftmas_env.perturbations.base import Perturbation, register_perturbation
+from ftmas_env.validation import real_number
+
+MODES = ("periodic", "markov")
+
+
+@dataclass(frozen=True)
+class SwitchingParams:
+    graphs: tuple = ()
+    mode: str = "periodic"
+    period_s: float = 1.0
+    transition: tuple = ()
+    dwell_s: float = 0.0
+
+    def __post_init__(self):
+        if self.mode not in MODES:
+            raise ScenarioError(f"switching_topology.mode must be one of {MODES}, got {self.mode!r}")
+        if not isinstance(self.graphs, (list, tuple)) or len(self.graphs) < 1:
+            raise ScenarioError("switching_topology.graphs must be a list of at least one graph "
+                                "{edges, pinning}")
+        object.__setattr__(self, "period_s", real_number(self.period_s, "switching_topology.period_s",
+                                                         positive=True))
+        object.__setattr__(self, "dwell_s", real_number(self.dwell_s, "switching_topology.dwell_s", minimum=0.0))
+        if self.mode == "markov":
+            P = np.asarray(self.transition, dtype=float) if len(self.transition) else np.zeros((0, 0))
+            G = len(self.graphs)
+            if P.shape != (G, G) or np.any(P < 0) or not np.allclose(P.sum(axis=1), 1.0):
+                raise ScenarioError(f"switching_topology.transition must be a {G} x {G} matrix of probabilities "
+                                    f"whose rows sum to 1, got shape {P.shape}")
+
+
+def _topologies(params: SwitchingParams, n_agents: int, where: str) -> list[graph_lib.Topology]:
+    out = []
+    for g, item in enumerate(params.graphs):
+        if not isinstance(item, dict) or set(item) - {"edges", "pinning"} or "edges" not in item:
+            raise ScenarioError(f"{where}.params.graphs[{g}] must be {{'edges': [[i, j, w_ij], ...], "
+                                f"'pinning': [g_1, ..., g_N]}}, got {item!r}")
+        pinning = item.get("pinning", [0.0] * n_agents)
+        try:
+            W = graph_lib.edge_adjacency(n_agents, item["edges"])
+            out.append(graph_lib.Topology(W, pinning, check_reachable=False))
+        except FTMASError as exc:
+            raise ScenarioError(f"{where}.params.graphs[{g}] (graphs must have the scenario's N = {n_agents} "
+                                f"followers): {exc}") from None
+    return out
+
+
+@register_perturbation
+class SwitchingTopology(Perturbation):
+    __doc__ = __doc__
+    kind = "switching_topology"
+    stage = "channel"
+    order = 0
+    Params = SwitchingParams
+
+    def __init__(self, params, scenario, stream: int):
+        super().__init__(params, scenario, stream)
+        self._graphs = _topologies(params, scenario.n_agents, "switching_topology")
+        self._steps_per_graph = max(1, int(round(params.period_s / scenario.dt)))
+        self._dwell_steps = int(np.ceil(params.dwell_s / scenario.dt - 1e-9))
+        self._cumulative = np.cumsum(np.asarray(params.transition, dtype=float), axis=1) if params.mode == "markov" \
+            else None
+
+    @classmethod
+    def check(cls, params, scenario, where: str) -> None:
+        tops = _topologies(params, scenario.n_agents, where)
+        union = sum((t.adjacency for t in tops), sp.csr_array((scenario.n_agents,) * 2))
+        pinned = np.any([t.pinning > 0 for t in tops], axis=0)
+        n_comp, labels = connected_components(union, directed=False)
+        orphans = np.setdiff1d(np.arange(n_comp), np.unique(labels[pinned]))
+        if orphans.size:
+            members = np.flatnonzero(labels == orphans[0])
+            raise ScenarioError(f"{where}: followers {members[:10].tolist()} cannot be reached from the leader in "
+                                "the union of the switching graphs: pin one of them in some graph or connect it")
+
+    def graphs(self) -> list[graph_lib.Topology]:
+        return self._graphs
+
+    def allocate(self, engine) -> None:
+        self.current = np.zeros(engine.B, dtype=np.int64)
+        self.since = np.zeros(engine.B, dtype=np.int64)  # steps in the current graph
+
+    def reset(self, engine, env_ids) -> None:
+        self.current[env_ids] = 0
+        self.since[env_ids] = 0
+
+    def channel(self, engine, link) -> None:
+        k = engine.steps  # steps taken (the observation is at t_k)
+        if self._cumulative is None:
+            self.current = (k // self._steps_per_graph) % len(self._graphs)
+        else:
+            self.since += 1
+            may = self.since >= max(self._dwell_steps, 1)
+            u = engine.uniform(self.stream * 8, (1,))[:, 0]
+            nxt = np.minimum((u[:, None] >= self._cumulative[self.current]).sum(axis=1), len(self._graphs) - 1)
+            move = may & (nxt != self.current)
+            self.current = np.where(move, nxt, self.current)
+            self.since = np.where(move, 0, self.since)
+        link.graph[...] = self.current
