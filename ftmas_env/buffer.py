@@ -33,9 +33,8 @@ class BufferLayout:
     """Offsets of the source buffer of one env, and the constants block for every communication graph."""
 
     def __init__(self, scenario, sim):
-        a, info = scenario.agent, scenario.info
         graphs = scenario.communication_graphs
-        N, k = scenario.n_agents, info.message_size
+        N, k = scenario.n_agents, scenario.info.message_size
         self.D = D = max(g.max_degree for g in graphs)
         self.G = len(graphs)
         fw, lw = sim.follower_width, sim.leader_width

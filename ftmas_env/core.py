@@ -16,8 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ftmas_env.errors import ActionError, OptionError
 from ftmas_env.buffer import BufferLayout, ChannelState
+from ftmas_env.errors import ActionError, OptionError
 from ftmas_env.observations import ObservationBuilder
 from ftmas_env.perturbations import STAGES, build_perturbations
 from ftmas_env.scenario import Scenario

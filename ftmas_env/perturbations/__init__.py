@@ -20,6 +20,7 @@ Built-in kinds (parameters and units in each class's docstring):
 ``docs/PERTURBATIONS.md`` shows how to add a kind.
 """
 
+from ftmas_env.perturbations import delay, loss, noise, switching  # noqa: E402,F401  (register the kinds)
 from ftmas_env.perturbations.base import (
     STAGES,
     Perturbation,
@@ -29,7 +30,6 @@ from ftmas_env.perturbations.base import (
     perturbation_kinds,
     register_perturbation,
 )
-from ftmas_env.perturbations import delay, loss, noise, switching  # noqa: E402,F401  (register the kinds)
 
 __all__ = ["STAGES", "Perturbation", "PerturbationSpec", "build_perturbations", "check_perturbations",
            "perturbation_kinds", "register_perturbation"]
