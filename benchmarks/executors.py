@@ -12,6 +12,7 @@ entry included).
 
 from __future__ import annotations
 
+import faulthandler
 import math
 import multiprocessing as mp
 import signal
@@ -57,6 +58,7 @@ def _die_with_parent() -> None:
 
 
 def _worker(conn, run_cell) -> None:
+    faulthandler.disable()  # a crashing entry is reported by its failure row, not by a dump on stderr
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides when the run stops
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     _die_with_parent()

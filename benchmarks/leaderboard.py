@@ -24,6 +24,7 @@ number of workers.
 from __future__ import annotations
 
 import argparse
+import json
 import shlex
 import sys
 import time
@@ -130,34 +131,19 @@ def check_options(workers, time_limit_s, executor: str) -> tuple[int, float | No
     return workers, time_limit_s
 
 
-def run_leaderboard(suite_id: str = "suite-v0", policies: list[str] | None = None, out: str | Path = "leaderboard",
-                    quick: bool = False, workers: int = 2, executor: str = "local", address: str | None = None,
-                    time_limit_s: float | None = None, progress: bool = True):
-    """Run (or take from the cache) every cell and write the leaderboard files; returns (rows, aggregates).
+def make_task(suite_id: str, entry: str, path: str | None, scenario: str, overrides: dict, seed: int, trace: bool,
+              time_limit_s: float, digest: str) -> dict:
+    """One cell: everything a worker needs to run it, and everything its cache key covers."""
+    return {"suite": suite_id, "policy": entry, "path": path, "scenario": scenario, "overrides": overrides,
+            "seed": seed, "trace": trace, "time_limit_s": time_limit_s, "scenario_digest": digest}
+
+
+def run_tasks(tasks: list[dict], cache: CellCache, workers: int, executor: str, address: str | None,
+              progress: bool) -> list[dict]:
+    """The row of every task, from the cache or run on the executor (rows in the order of ``tasks``).
 
     Raises Stopped if SIGINT or SIGTERM ends the run (the finished cells are cached: rerun to resume).
     """
-    from ftmas_env import get_scenario
-
-    workers, time_limit_s = check_options(workers, time_limit_s, executor)
-    suite = get_suite(suite_id)
-    out = Path(out)
-    shipped = policies is None
-    entries = list(suite.policies if shipped else policies)
-    paths = {entry: resolve_entry(entry, shipped) for entry in entries}
-    limit = suite.time_limit_s if time_limit_s is None else time_limit_s
-    cache = CellCache(out / ".cache")
-    cells = suite.cells(quick)
-    digests = {}
-    for scenario, overrides, _ in cells:
-        if scenario not in digests:
-            digests[scenario] = scenario_digest(get_scenario(scenario, **overrides))
-    tasks = []
-    for scenario, overrides, seed in cells:
-        for entry in entries:
-            tasks.append({"suite": suite.id, "policy": entry, "path": paths[entry], "scenario": scenario,
-                          "overrides": overrides, "seed": seed, "trace": seed == cells[0][2], "time_limit_s": limit,
-                          "scenario_digest": digests[scenario]})
     rows: dict[int, dict] = {}
     keys: dict[int, str | None] = {}
     todo = []
@@ -193,7 +179,43 @@ def run_leaderboard(suite_id: str = "suite-v0", policies: list[str] | None = Non
     finally:
         if bar is not None:
             bar.close()
-    ordered = sorted(rows.values(), key=lambda r: (r["scenario"], r["policy"], r["seed"]))
+    return [rows[i] for i in range(len(tasks))]
+
+
+def scenario_digests(cells) -> dict:
+    """The digest of every (scenario, overrides) of ``cells``, keyed by their JSON."""
+    from ftmas_env import get_scenario
+
+    out = {}
+    for scenario, overrides, *_ in cells:
+        key = json.dumps([scenario, overrides], sort_keys=True)
+        if key not in out:
+            out[key] = scenario_digest(get_scenario(scenario, **overrides))
+    return out
+
+
+def run_leaderboard(suite_id: str = "suite-v0", policies: list[str] | None = None, out: str | Path = "leaderboard",
+                    quick: bool = False, workers: int = 2, executor: str = "local", address: str | None = None,
+                    time_limit_s: float | None = None, progress: bool = True):
+    """Run (or take from the cache) every cell and write the leaderboard files; returns (rows, aggregates).
+
+    Raises Stopped if SIGINT or SIGTERM ends the run (the finished cells are cached: rerun to resume).
+    """
+    workers, time_limit_s = check_options(workers, time_limit_s, executor)
+    suite = get_suite(suite_id)
+    out = Path(out)
+    shipped = policies is None
+    entries = list(suite.policies if shipped else policies)
+    paths = {entry: resolve_entry(entry, shipped) for entry in entries}
+    limit = suite.time_limit_s if time_limit_s is None else time_limit_s
+    cache = CellCache(out / ".cache")
+    cells = suite.cells(quick)
+    digests = scenario_digests(cells)
+    tasks = [make_task(suite.id, entry, paths[entry], scenario, overrides, seed, seed == cells[0][2], limit,
+                       digests[json.dumps([scenario, overrides], sort_keys=True)])
+             for scenario, overrides, seed in cells for entry in entries]
+    rows = run_tasks(tasks, cache, workers, executor, address, progress)
+    ordered = sorted(rows, key=lambda r: (r["scenario"], r["policy"], r["seed"]))
     seeds = sorted({seed for _, _, seed in cells})
     command = regenerate_command(suite.id, None if shipped else entries, out, quick)
     aggregates = write_outputs(out, suite, ordered, command, seeds, cache.problems)

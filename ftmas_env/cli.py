@@ -84,6 +84,7 @@ DELEGATED = {
     "train": ("training.train", "train a learned policy: ftmas train ppo --scenario ... --out DIR"),
     "evaluate": ("training.evaluate", "metrics (and plots) of a trained model or any baseline"),
     "leaderboard": ("benchmarks.leaderboard", "policies x benchmark suite x seeds -> LEADERBOARD.md"),
+    "sweep": ("benchmarks.sweep", "policies over a perturbation intensity grid -> SWEEP.md, plot"),
 }
 
 

@@ -1,0 +1,270 @@
+"""``ftmas sweep``: policies over an intensity grid of one perturbation parameter, on the leaderboard's
+executors and cache, with a table and a plot of where each controller breaks.
+
+    ftmas sweep --scenario chain3-delay-v0 --perturbation delay --param steps --values 0 1 2 5 10 \\
+                --policy observer-smc --policy static-consensus --policy oracle --out runs/delay-sweep
+    ftmas sweep --shipped          # regenerate every sweep of leaderboard/sweeps/ (one per family)
+
+Each value v gives the scenario with ``params[NAME] = v`` in its perturbation of kind KIND (the kind is
+added with its defaults if the scenario has none). Every (value, policy, seed) is one cell of the
+leaderboard runner: isolated, cached, failures counted as FTB failures. Seeds default to the suite's.
+Writes ``SWEEP.md``, ``sweep.csv`` (one row per value and policy), ``sweep.json`` (with every episode) and
+``sweep.png`` (FTB success rate and tail RMS against the value, 95 % bootstrap CIs).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import json
+import math
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from benchmarks.cache import CellCache, write_atomic
+from benchmarks.executors import Stopped
+from benchmarks.leaderboard import check_options, make_task, resolve_entry, run_tasks, scenario_digests
+from benchmarks.report import aggregate, bootstrap_ci, machine_info
+from benchmarks.suite import get_suite
+from ftmas_env.errors import OptionError
+from ftmas_env.metrics import format_metric
+
+SWEEP_SUITE = "sweep-v0"
+BASELINES = ("observer-smc", "static-consensus", "oracle")
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    """One sweep: a scenario, the perturbation parameter it varies, and the values."""
+
+    name: str
+    scenario: str
+    kind: str
+    param: str
+    values: tuple
+    unit: str = ""
+
+
+#: The sweeps shipped in leaderboard/sweeps/, one per perturbation family (``ftmas sweep --shipped``).
+SHIPPED = (
+    SweepSpec("noise", "chain3-v0", "measurement_noise", "std_own", (0.0, 0.01, 0.03, 0.1, 0.3, 1.0),
+              "std of the own-state noise"),
+    SweepSpec("delay", "chain3-delay-v0", "delay", "steps", (0, 1, 2, 5, 10, 20), "steps of 0.01 s"),
+    SweepSpec("loss", "chain3-v0", "packet_loss", "p", (0.0, 0.2, 0.4, 0.6, 0.8, 0.95), "loss probability"),
+    SweepSpec("switching", "paper-switching-v0", "switching_topology", "period_s", (0.05, 0.2, 0.5, 1.0, 2.0, 5.0),
+              "seconds per graph"),
+)
+
+
+def perturbed_overrides(scenario: str, kind: str, param: str, value) -> dict:
+    """The ``perturbations`` override that sets ``params[param] = value`` in the scenario's ``kind``."""
+    from ftmas_env import get_scenario
+    from ftmas_env.perturbations import perturbation_kinds
+
+    if kind not in perturbation_kinds():
+        from ftmas_env.errors import suggest
+
+        raise OptionError(f"unknown perturbation kind {kind!r}{suggest(kind, perturbation_kinds())}; known kinds: "
+                          f"{', '.join(perturbation_kinds())}")
+    specs = [s.to_dict() for s in get_scenario(scenario).perturbations]
+    if not any(s["kind"] == kind for s in specs):
+        specs.append({"kind": kind, "params": {}})
+    for s in specs:
+        if s["kind"] == kind:
+            s["params"][param] = value
+    overrides = {"perturbations": specs}
+    get_scenario(scenario, **overrides)  # a bad name or value fails here, before anything runs
+    return overrides
+
+
+def run_sweep(scenario: str, kind: str, param: str, values, policies=BASELINES, seeds=None,
+              out: str | Path = "sweep", workers: int = 2, executor: str = "local", address: str | None = None,
+              time_limit_s: float | None = None, progress: bool = True, unit: str = ""):
+    """Run every (value, policy, seed) and write the sweep files into ``out``; returns (rows, per-value rows)."""
+    workers, time_limit_s = check_options(workers, time_limit_s, executor)
+    values = list(values)
+    if not values:
+        raise OptionError("--values needs at least one value")
+    suite = get_suite("suite-v0")
+    seeds = list(suite.seeds if seeds is None else seeds)
+    limit = suite.time_limit_s if time_limit_s is None else time_limit_s
+    entries = list(policies)
+    paths = {entry: resolve_entry(entry) for entry in entries}
+    cells = [(scenario, perturbed_overrides(scenario, kind, param, v), seed) for v in values for seed in seeds]
+    digests = scenario_digests(cells)
+    tasks = [make_task(SWEEP_SUITE, entry, paths[entry], sc, overrides, seed, False, limit,
+                       digests[json.dumps([sc, overrides], sort_keys=True)])
+             for sc, overrides, seed in cells for entry in entries]
+    out = Path(out)
+    cache = CellCache(out / ".cache")
+    rows = run_tasks(tasks, cache, workers, executor, address, progress)
+    per_value = len(seeds) * len(entries)
+    for i, row in enumerate(rows):
+        row["value"] = values[i // per_value]
+    table = summarize(rows, values, entries)
+    command = " ".join(["ftmas", "sweep", "--scenario", scenario, "--perturbation", kind, "--param", param,
+                        "--values", *map(str, values), *[f"--policy {e}" for e in entries], "--seeds",
+                        *map(str, seeds), "--out", str(out)])
+    write_sweep(out, rows, table, dict(scenario=scenario, kind=kind, param=param, unit=unit, seeds=seeds,
+                                       command=command, problems=cache.problems))
+    return rows, table
+
+
+def summarize(rows: list[dict], values: list, entries: list[str]) -> list[dict]:
+    """One row per (value, policy): the leaderboard's aggregate, plus a bootstrap CI of the FTB success rate
+    (a failed episode counts as a failure)."""
+    out = []
+    for value in values:
+        group = [dict(r, scenario=json.dumps(value)) for r in rows if r["value"] == value]
+        for agg in aggregate(group):
+            counted = [r for r in group if r["policy"] == agg["policy"] and r["status"] in ("ok", "failed")]
+            success = np.array([r["status"] == "ok" and bool(r["ftb_satisfied"]) for r in counted], dtype=float)
+            lo, hi = bootstrap_ci(success)
+            agg.update(value=value, ftb_success_ci_low=lo, ftb_success_ci_high=hi)
+            del agg["scenario"]
+            out.append(agg)
+    order = {e: i for i, e in enumerate(entries)}
+    return sorted(out, key=lambda a: (order.get(a["policy"], 0), values.index(a["value"])))
+
+
+def breaking_points(table: list[dict]) -> dict[str, object]:
+    """Per policy, the first value at which it loses FTB in some episode (None: never in the grid)."""
+    out = {}
+    for a in table:
+        out.setdefault(a["policy"], None)
+        if out[a["policy"]] is None and not a["ftb_success_rate"] >= 1.0:
+            out[a["policy"]] = a["value"]
+    return out
+
+
+def write_sweep(out: Path, rows: list[dict], table: list[dict], meta: dict) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    breaks = breaking_points(table)
+    info = machine_info()
+    write_atomic(out / "sweep.json", json.dumps({**meta, "machine": info, "breaking_points": breaks,
+                                                 "table": table, "episodes": rows}, indent=1, default=str))
+    keys = ["value", "policy", "episodes", "failed", "ftb_success_rate", "ftb_success_ci_low", "ftb_success_ci_high",
+            "tail_rms_mean", "tail_rms_ci_low", "tail_rms_ci_high", "max_ftb_ratio_mean", "centralized"]
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=keys, extrasaction="ignore")
+    writer.writeheader()
+    writer.writerows(table)
+    write_atomic(out / "sweep.csv", buffer.getvalue())
+    unit = f" ({meta['unit']})" if meta["unit"] else ""
+    lines = [f"# Sweep: {meta['kind']}.{meta['param']} on {meta['scenario']}", "",
+             f"Regenerate with `{meta['command']}`. Episode seeds: {meta['seeds']}.",
+             f"Machine: Python {info['python']}, {info['platform']}; "
+             + ", ".join(f"{k} {v}" for k, v in info["versions"].items()) + ".", "",
+             "FTB success counts a failed episode as a failure; tail RMS averages the episodes that finished "
+             "(mean [95 % bootstrap CI]).", ""]
+    if meta["problems"]:
+        lines += ["Notes of this run:", ""] + [f"- {p}" for p in meta["problems"]] + [""]
+    first = [f"{p}: {'never in this grid' if v is None else str(meta['param']) + ' = ' + str(v)}"
+             for p, v in breaks.items()]
+    lines += ["Where each controller first loses FTB: " + "; ".join(first), "",
+              f"| {meta['param']}{unit} | policy | FTB success [CI] (failed) | tail RMS [CI] | max V/c2 |",
+              "|---|---|---|---|---|"]
+    for a in sorted(table, key=lambda a: (str(type(a["value"])), a["value"], a["policy"])):
+        lines.append(f"| {a['value']} | {a['policy']}{' [centralized]' if a['centralized'] else ''} | "
+                     f"{format_metric(a['ftb_success_rate'], '.0%')} [{format_metric(a['ftb_success_ci_low'], '.0%')}, "
+                     f"{format_metric(a['ftb_success_ci_high'], '.0%')}] ({a['failed']}) | "
+                     f"{format_metric(a['tail_rms_mean'], '.4g')} [{format_metric(a['tail_rms_ci_low'], '.4g')}, "
+                     f"{format_metric(a['tail_rms_ci_high'], '.4g')}] | {format_metric(a['max_ftb_ratio_mean'])} |")
+    write_atomic(out / "SWEEP.md", "\n".join(lines) + "\n")
+    plot_sweep(out / "sweep.png", table, meta)
+
+
+def plot_sweep(path: Path, table: list[dict], meta: dict) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax_f, ax_r) = plt.subplots(1, 2, figsize=(10, 3.8))
+    for policy in dict.fromkeys(a["policy"] for a in table):
+        aggs = [a for a in table if a["policy"] == policy]
+        x = np.array([float(a["value"]) for a in aggs])
+        label = policy + (" [centralized]" if aggs[0]["centralized"] else "")
+        rate = np.array([a["ftb_success_rate"] for a in aggs])
+        lo = np.array([a["ftb_success_ci_low"] for a in aggs])
+        hi = np.array([a["ftb_success_ci_high"] for a in aggs])
+        ax_f.errorbar(x, rate, yerr=[np.nan_to_num(rate - lo), np.nan_to_num(hi - rate)], marker="o", capsize=3,
+                      label=label)
+        rms = np.array([a["tail_rms_mean"] for a in aggs])
+        rlo = np.array([a["tail_rms_ci_low"] for a in aggs])
+        rhi = np.array([a["tail_rms_ci_high"] for a in aggs])
+        finite = np.isfinite(rms)
+        ax_r.errorbar(x[finite], rms[finite], yerr=[np.nan_to_num(rms - rlo)[finite], np.nan_to_num(rhi - rms)[finite]],
+                      marker="o", capsize=3, label=label)
+    xlabel = f"{meta['kind']}.{meta['param']}" + (f" ({meta['unit']})" if meta["unit"] else "")
+    for ax in (ax_f, ax_r):
+        ax.set_xlabel(xlabel)
+        ax.grid(alpha=0.3)
+        if all(float(a["value"]) > 0 for a in table):
+            ax.set_xscale("log")
+        elif len({float(a["value"]) for a in table}) > 2:
+            ax.set_xscale("symlog", linthresh=min(float(a["value"]) for a in table if float(a["value"]) > 0))
+    ax_f.set_ylim(-0.05, 1.05)
+    ax_f.set_ylabel("FTB success rate")
+    ax_r.set_ylabel("tail RMS tracking error")
+    ax_r.set_yscale("log")
+    ax_f.legend(fontsize=7)
+    fig.suptitle(f"{meta['scenario']}: {meta['kind']}.{meta['param']}")
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def _value(text: str):
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError:
+        return text
+    if isinstance(value, float) and not math.isfinite(value):
+        raise OptionError(f"--values: {text} is not a finite number")
+    return value
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="ftmas sweep", description=__doc__.splitlines()[0])
+    p.add_argument("--shipped", action="store_true", help="regenerate every shipped sweep into leaderboard/sweeps/")
+    p.add_argument("--scenario")
+    p.add_argument("--perturbation", help="the perturbation kind whose parameter is swept")
+    p.add_argument("--param", help="the parameter of that kind")
+    p.add_argument("--values", nargs="+", help="the values (numbers, or JSON)")
+    p.add_argument("--policy", action="append", help="an entry (repeatable; default: the three baselines)")
+    p.add_argument("--seeds", type=int, nargs="+", help="episode seeds (default: the suite's)")
+    p.add_argument("--out", help="output folder (default: sweep; --shipped: leaderboard/sweeps)")
+    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--executor", choices=("local", "ray"), default="local")
+    p.add_argument("--address")
+    p.add_argument("--time-limit", type=float)
+    args = p.parse_args(argv)
+    options = dict(workers=args.workers, executor=args.executor, address=args.address, time_limit_s=args.time_limit)
+    try:
+        if args.shipped:
+            root = Path(args.out or "leaderboard/sweeps")
+            for spec in SHIPPED:
+                _, table = run_sweep(spec.scenario, spec.kind, spec.param, spec.values, out=root / spec.name,
+                                     unit=spec.unit, **options)
+                print(f"{spec.name}: first FTB loss {breaking_points(table)}; wrote {root / spec.name / 'SWEEP.md'}")
+            return 0
+        missing = [f"--{n}" for n in ("scenario", "perturbation", "param", "values") if not getattr(args, n)]
+        if missing:
+            raise OptionError(f"ftmas sweep needs {', '.join(missing)} (or --shipped)")
+        _, table = run_sweep(args.scenario, args.perturbation, args.param, [_value(v) for v in args.values],
+                             policies=args.policy or BASELINES, seeds=args.seeds, out=args.out or "sweep", **options)
+    except Stopped as exc:
+        print(f"ftmas sweep: {exc}; the finished episodes are cached: run the same command again to resume",
+              file=sys.stderr)
+        return 130
+    print(f"first FTB loss per policy: {breaking_points(table)}; wrote {Path(args.out or 'sweep') / 'SWEEP.md'}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

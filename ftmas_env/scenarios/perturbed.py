@@ -1,0 +1,69 @@
+"""Perturbed variants of the paper example and of chain3: where the paper's ideal conditions break.
+
+The paper variants are Section 4 with only follower 1 pinned (the distributed observer matters), at
+dt = 0.01 s over 10 s; each adds one perturbation family (``ftmas_env.perturbations``):
+
+  paper-noise-v0      measurement noise, std 0.01 on the own state, the neighbours' outputs and the leader
+  paper-delay-v0      every neighbour link and the leader's information 5 steps (0.05 s) late
+  paper-loss-v0       Bernoulli packet loss, p = 0.3 per link and step
+  paper-switching-v0  the cycle split into two graphs {1-2, 3-4} (follower 1 pinned) and {1-3, 2-4}
+                      (follower 2 pinned), switching every 0.5 s: neither graph alone reaches everyone
+  chain3-delay-v0     chain3-v0 with every neighbour link and the leader's information 2 steps (0.02 s) late
+
+Any intensity can be changed by override, e.g. ``get_scenario("paper-delay-v0",
+perturbations=[{"kind": "delay", "params": {"steps": 10, "leader": True}}])``, or swept with ``ftmas sweep``.
+"""
+
+from __future__ import annotations
+
+from ftmas_env.registry import register_scenario
+from ftmas_env.scenario import Scenario
+from ftmas_env.scenarios.integrator_chain import chain3_v0
+from ftmas_env.scenarios.paper import paper_scenario
+
+PAPER_NOISE = {"std_own": 0.01, "std_neighbor": 0.01, "std_leader": 0.01}
+PAPER_DELAY_STEPS = 5
+PAPER_LOSS = 0.3
+PAPER_SWITCHING = {
+    "graphs": [{"edges": [[0, 1], [2, 3]], "pinning": [1.0, 0.0, 0.0, 0.0]},
+               {"edges": [[0, 2], [1, 3]], "pinning": [0.0, 1.0, 0.0, 0.0]}],
+    "mode": "periodic", "period_s": 0.5}
+CHAIN3_DELAY_STEPS = 2
+
+
+def _paper(scenario_id: str, kind: str, params: dict, description: str) -> Scenario:
+    base = paper_scenario(scenario_id, pinning=[1.0, 0.0, 0.0, 0.0], dt=0.01, horizon=10.0,
+                          description=description)
+    return base.replace(perturbations=[{"kind": kind, "params": params}])
+
+
+@register_scenario("paper-noise-v0")
+def paper_noise_v0() -> Scenario:
+    """Section 4, follower 1 pinned, dt = 0.01 s, 10 s, with measurement noise of std 0.01 on every channel."""
+    return _paper("paper-noise-v0", "measurement_noise", PAPER_NOISE, paper_noise_v0.__doc__)
+
+
+@register_scenario("paper-delay-v0")
+def paper_delay_v0() -> Scenario:
+    """Section 4, follower 1 pinned, dt = 0.01 s, 10 s, every link and the leader information 5 steps late."""
+    return _paper("paper-delay-v0", "delay", {"mode": "fixed", "steps": PAPER_DELAY_STEPS, "leader": True},
+                  paper_delay_v0.__doc__)
+
+
+@register_scenario("paper-loss-v0")
+def paper_loss_v0() -> Scenario:
+    """Section 4, follower 1 pinned, dt = 0.01 s, 10 s, with Bernoulli packet loss p = 0.3 per link and step."""
+    return _paper("paper-loss-v0", "packet_loss", {"model": "bernoulli", "p": PAPER_LOSS}, paper_loss_v0.__doc__)
+
+
+@register_scenario("paper-switching-v0")
+def paper_switching_v0() -> Scenario:
+    """Section 4, dt = 0.01 s, 10 s, the cycle split into two graphs (and two pinnings) switching every 0.5 s."""
+    return _paper("paper-switching-v0", "switching_topology", PAPER_SWITCHING, paper_switching_v0.__doc__)
+
+
+@register_scenario("chain3-delay-v0")
+def chain3_delay_v0() -> Scenario:
+    """chain3-v0 with every neighbour link and the leader's information 2 steps (0.02 s) late."""
+    return chain3_v0().replace(id="chain3-delay-v0", description=chain3_delay_v0.__doc__, perturbations=[
+        {"kind": "delay", "params": {"mode": "fixed", "steps": CHAIN3_DELAY_STEPS, "leader": True}}])
