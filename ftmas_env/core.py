@@ -21,7 +21,7 @@ from ftmas_env.errors import ActionError, OptionError
 from ftmas_env.observations import ObservationBuilder
 from ftmas_env.perturbations import STAGES, build_perturbations
 from ftmas_env.scenario import Scenario
-from ftmas_env.seeding import counter_normal, counter_uniform, perturbation_keys
+from ftmas_env.seeding import counter_normal, counter_uniform, perturbation_keys, step_hash
 from ftmas_env.simulator import LinearSimulator, rowwise_matmul
 from ftmas_env.validation import check_keys, check_memory, integer
 
@@ -120,6 +120,7 @@ class BatchedFTMAS:
         self.perturbations = build_perturbations(sc)
         self._stages = {stage: [p for p in self.perturbations if p.stage == stage] for stage in STAGES}
         self._keys = np.zeros(B, dtype=np.uint64)  # per-env key of the counter-based streams
+        self._hash = np.zeros(B, dtype=np.uint64)  # the hash of each env's key and current step
         self.graph = np.zeros(B, dtype=np.int64)  # the current communication graph of each env
         self.link = Link(graph=np.zeros(B, dtype=np.int64), delay=np.zeros((B, N, D), dtype=np.int64),
                          delivered=np.ones((B, N, D), dtype=bool), leader_delay=np.zeros((B, N), dtype=np.int64))
@@ -138,7 +139,7 @@ class BatchedFTMAS:
     # ----- copies and pickles: the views are rebuilt over the copied buffer ----------------------------
     def _dynamic_arrays(self) -> dict[str, np.ndarray]:
         """Every array of the perturbation pipeline that changes during an episode, by a stable name."""
-        out = {"keys": self._keys, "graph": self.graph}
+        out = {"keys": self._keys, "hash": self._hash, "graph": self.graph}
         out.update({f"link.{k}": v for k, v in vars(self.link).items()})
         if self.channel is not None:
             out.update({f"channel.{k}": v for k, v in vars(self.channel).items() if isinstance(v, np.ndarray)})
@@ -216,9 +217,7 @@ class BatchedFTMAS:
     def _advance_channel(self) -> None:
         """The channel stage of a step: each kind sets its part of the link, then the receivers update."""
         link = self.link
-        link.delivered[...] = True
-        link.delay[...] = 0
-        link.leader_delay[...] = 0
+        self._hash = step_hash(self._keys, self.steps)
         for pert in self._stages["channel"]:
             pert.channel(self, link)
         self.graph[...] = link.graph
@@ -230,13 +229,11 @@ class BatchedFTMAS:
 
     def uniform(self, stream: int, shape: tuple[int, ...], env_ids=None) -> np.ndarray:
         """Per-env uniform numbers in [0, 1), (B, *shape) (or (len(env_ids), *shape)), for this step."""
-        ids = slice(None) if env_ids is None else env_ids
-        return counter_uniform(self._keys[ids], self.steps[ids], stream, shape)
+        return counter_uniform(self._hash if env_ids is None else self._hash[env_ids], stream, shape)
 
     def normal(self, stream: int, shape: tuple[int, ...], env_ids=None) -> np.ndarray:
         """Per-env standard normal numbers, (B, *shape), for this step."""
-        ids = slice(None) if env_ids is None else env_ids
-        return counter_normal(self._keys[ids], self.steps[ids], stream, shape)
+        return counter_normal(self._hash if env_ids is None else self._hash[env_ids], stream, shape)
 
     def state(self) -> np.ndarray:
         """Global state (B, state_dim) = [x_0, v, x_1..x_N, w_1..w_N, messages, t]."""
@@ -276,6 +273,7 @@ class BatchedFTMAS:
 
     def _reset_perturbations(self, ids: np.ndarray, rng: np.random.Generator) -> None:
         self._keys[ids] = perturbation_keys(rng, len(ids))
+        self._hash[ids] = step_hash(self._keys[ids], 0)
         self.graph[ids] = 0
         self.link.graph[ids] = 0
         self.link.delay[ids] = 0

@@ -129,10 +129,15 @@ class ObservationBuilder:
                     put("neighbor_message", (buffer.msg0 + nbr[..., None] * k + np.arange(k)).reshape(N, -1),
                         np.repeat(mask, k, axis=1))
         self.index.setflags(write=False)
+        self._differs = [np.nonzero(self.index[g] != self.index[0]) for g in range(1, buffer.G)]
 
     def build(self, source: np.ndarray, graph: np.ndarray | None = None) -> np.ndarray:
         """Observations (B, N, dim) from the source buffer (B, source_dim) and each env's graph (B,)."""
         if graph is None:
             return source[:, self.index[0]]
-        return np.take_along_axis(source[:, None, :], self.index[graph].reshape(len(graph), 1, -1),
-                                  axis=-1).reshape(len(graph), *self.index.shape[1:])
+        obs = source[:, self.index[0]]
+        for g, (agents, cols) in enumerate(self._differs, start=1):  # only the entries graph g changes
+            envs = np.flatnonzero(graph == g)
+            if envs.size:
+                obs[envs[:, None], agents, cols] = source[envs[:, None], self.index[g][agents, cols]]
+        return obs

@@ -16,6 +16,8 @@ Each episode's result therefore depends only on its own seed, wherever it sits i
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from ftmas_env.errors import OptionError
@@ -89,22 +91,44 @@ def _mix(z: np.ndarray) -> np.ndarray:
     return z ^ (z >> np.uint64(31))
 
 
-def counter_uniform(keys: np.ndarray, step: np.ndarray, stream: int, shape: tuple[int, ...]) -> np.ndarray:
-    """Uniform numbers in [0, 1), (B, *shape): entry e of env b at step k is a hash of (keys[b], k, stream, e).
+def step_hash(keys: np.ndarray, step: np.ndarray) -> np.ndarray:
+    """(B,) uint64: the hash of each env's perturbation key and step, from which that step's numbers come."""
+    with np.errstate(over="ignore"):
+        return _mix(np.asarray(keys, dtype=np.uint64) ^ _mix(np.asarray(step, dtype=np.uint64) * _GOLDEN))
+
+
+@functools.lru_cache(maxsize=256)
+def _offsets(stream: int, count: int) -> np.ndarray:
+    with np.errstate(over="ignore"):
+        out = _mix(np.uint64(stream) * _MIX1 + np.arange(1, count + 1, dtype=np.uint64) * _GOLDEN)
+    out.setflags(write=False)
+    return out
+
+
+def _hashed(step_hashes: np.ndarray, stream: int, count: int) -> np.ndarray:
+    with np.errstate(over="ignore"):
+        return _mix(step_hashes[:, None] ^ _offsets(stream, count)[None, :])
+
+
+def counter_uniform(step_hashes: np.ndarray, stream: int, shape: tuple[int, ...]) -> np.ndarray:
+    """Uniform numbers in [0, 1), (B, *shape): entry e of env b is a hash of (step_hashes[b], stream, e).
 
     Stateless and vectorized over envs: an env's numbers depend on its key, the step and the stream only,
     never on the batch it runs in, and a copy of an env draws what the original draws.
     """
+    z = _hashed(step_hashes, stream, int(np.prod(shape)))
+    return ((z >> np.uint64(11)).astype(np.float64) * 2.0**-53).reshape((len(step_hashes), *shape))
+
+
+def counter_normal(step_hashes: np.ndarray, stream: int, shape: tuple[int, ...]) -> np.ndarray:
+    """Standard normal numbers (B, *shape) by Box-Muller: each 64-bit hash gives two 32-bit uniforms and
+    two independent normals."""
     count = int(np.prod(shape))
-    with np.errstate(over="ignore"):
-        base = _mix(np.asarray(keys, dtype=np.uint64) ^ _mix(np.asarray(step, dtype=np.uint64) * _GOLDEN
-                                                              + np.uint64(stream) * _MIX1))
-        z = _mix(base[:, None] + (np.arange(1, count + 1, dtype=np.uint64) * _GOLDEN)[None, :])
-    return ((z >> np.uint64(11)).astype(np.float64) * 2.0**-53).reshape((len(base), *shape))
-
-
-def counter_normal(keys: np.ndarray, step: np.ndarray, stream: int, shape: tuple[int, ...]) -> np.ndarray:
-    """Standard normal numbers (B, *shape) by Box-Muller from two counter-based uniform streams."""
-    u1 = 1.0 - counter_uniform(keys, step, 2 * stream, shape)  # in (0, 1]
-    u2 = counter_uniform(keys, step, 2 * stream + 1, shape)
-    return np.sqrt(-2.0 * np.log(u1)) * np.cos(2.0 * np.pi * u2)
+    z = _hashed(step_hashes, stream, (count + 1) // 2)
+    u1 = ((z >> np.uint64(32)).astype(np.float64) + 1.0) * 2.0**-32  # in (0, 1]
+    angle = (z & np.uint64(0xFFFFFFFF)).astype(np.float64) * (2.0 * np.pi * 2.0**-32)
+    radius = np.sqrt(-2.0 * np.log(u1))
+    both = np.empty((len(step_hashes), 2 * z.shape[1]))
+    np.multiply(radius, np.cos(angle), out=both[:, : z.shape[1]])
+    np.multiply(radius, np.sin(angle), out=both[:, z.shape[1]:])
+    return both[:, :count].reshape((len(step_hashes), *shape))

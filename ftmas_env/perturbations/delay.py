@@ -70,7 +70,7 @@ class Delay(Perturbation):
 
     def _draw(self, engine, env_ids=None) -> np.ndarray:
         p = self.params
-        u = engine.uniform(self.stream * 8, (engine.N, engine.layout.D), env_ids)
+        u = engine.uniform(self.stream, (engine.N, engine.layout.D), env_ids)
         return p.min_steps + np.minimum((u * (p.max_steps - p.min_steps + 1)).astype(np.int64),
                                         p.max_steps - p.min_steps)
 

@@ -62,10 +62,9 @@ class PacketLoss(Perturbation):
     def channel(self, engine, link) -> None:
         p = self.params
         shape = (engine.N, engine.layout.D)
-        u = engine.uniform(self.stream * 8, shape)
         if p.model == "bernoulli":
-            link.delivered &= u >= p.p
+            np.greater_equal(engine.uniform(self.stream, shape), p.p, out=link.delivered)
             return
-        flip = engine.uniform(self.stream * 8 + 1, shape)
-        self.bad = np.where(self.bad, flip >= p.p_bad_to_good, flip < p.p_good_to_bad)
-        link.delivered &= u >= np.where(self.bad, p.loss_bad, p.loss_good)
+        u = engine.uniform(self.stream, (2, *shape))  # [whether a packet is lost, whether the state flips]
+        self.bad = np.where(self.bad, u[:, 1] >= p.p_bad_to_good, u[:, 1] < p.p_good_to_bad)
+        np.greater_equal(u[:, 0], np.where(self.bad, p.loss_bad, p.loss_good), out=link.delivered)

@@ -41,18 +41,30 @@ class MeasurementNoise(Perturbation):
     stage = "sensing"
     Params = NoiseParams
 
+    def allocate(self, engine) -> None:
+        """The noisy observation blocks with their std and bias, and where each is drawn from one draw."""
+        p, sl = self.params, engine.observer.layout.slices
+        self._blocks, width = [], 0
+        for name, std, bias in (("own", p.std_own, p.bias_own), ("leader", p.std_leader, p.bias_leader),
+                                ("neighbor_output", p.std_neighbor, p.bias_neighbor)):
+            if name in sl and (std != 0.0 or bias != 0.0):
+                size = sl[name].stop - sl[name].start
+                self._blocks.append((name, sl[name], slice(width, width + size), std, bias))
+                width += size
+        self._width = width
+        self._draw = any(std != 0.0 for *_, std, _ in self._blocks)
+
     def sensing(self, engine, obs: np.ndarray) -> None:
-        p, layout = self.params, engine.observer.layout
-        sl, view = layout.slices, layout.unpack(obs)
-        pinned = view["pinning_weight"] > 0  # (B, N, 1): the leader block is seen by pinned agents only
-        targets = [("own", p.std_own, p.bias_own, None), ("leader", p.std_leader, p.bias_leader, pinned)]
-        if "neighbor_output" in sl:  # real neighbour slots only
-            real = np.repeat(view["neighbor_mask"] > 0, layout.shapes["neighbor_output"][1], axis=-1)
-            targets.append(("neighbor_output", p.std_neighbor, p.bias_neighbor, real))
-        for j, (name, std, bias, mask) in enumerate(targets):
-            if std == 0.0 and bias == 0.0:
-                continue
-            width = sl[name].stop - sl[name].start
-            noise = bias + std * engine.normal(self.stream * 8 + j, (engine.N, width)) if std \
-                else np.full((engine.B, engine.N, width), bias)
-            obs[..., sl[name]] += noise if mask is None else np.where(mask, noise, 0.0)
+        if not self._blocks:
+            return
+        normal = engine.normal(self.stream, (engine.N, self._width)) if self._draw else None
+        sl, shapes = engine.observer.layout.slices, engine.observer.layout.shapes
+        for name, target, part, std, bias in self._blocks:
+            noise = bias + std * normal[..., part] if std != 0.0 else np.full(obs[..., target].shape, bias)
+            if name == "leader":  # unpinned followers see no leader: no noise there
+                noise *= obs[..., sl["pinning_weight"]] > 0
+            elif name == "neighbor_output":  # padding slots stay 0
+                D, p = shapes["neighbor_output"]
+                noise = (noise.reshape(*noise.shape[:2], D, p) * (obs[..., sl["neighbor_mask"], None] > 0)
+                         ).reshape(noise.shape)
+            obs[..., target] += noise

@@ -117,7 +117,7 @@ class SwitchingTopology(Perturbation):
         else:
             self.since += 1
             may = self.since >= max(self._dwell_steps, 1)
-            u = engine.uniform(self.stream * 8, (1,))[:, 0]
+            u = engine.uniform(self.stream, (1,))[:, 0]
             nxt = np.minimum((u[:, None] >= self._cumulative[self.current]).sum(axis=1), len(self._graphs) - 1)
             move = may & (nxt != self.current)
             self.current = np.where(move, nxt, self.current)

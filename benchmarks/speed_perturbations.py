@@ -1,0 +1,79 @@
+"""Speed of the perturbation pipeline (README, speed table). Writes benchmarks/results/speed_perturbations.json.
+
+With all four families active at moderate intensity (noise std 0.01 on every channel, a delay varying in
+0-5 steps per link and step on neighbours and leader, Gilbert-Elliott packet loss, a Markov switching
+topology) against the same scenario without perturbations, side by side in one run:
+
+1. the ParallelEnv step on paper-rl-v0 (N = 4);
+2. the batched engine step at batch x agents = 1e5 (paper-rl-v0, 25,000 envs);
+each also with one family at a time (cost ratio = unperturbed steps/s over perturbed steps/s).
+
+Also the memory of the delay buffer (O(batch * links * max delay)) at the batched size.
+
+Run: ``python benchmarks/speed_perturbations.py``
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+
+import ftmas_env
+from benchmarks.speed_env import best_rate
+from benchmarks.speed_results import write_results
+from ftmas_env.buffer import ChannelState
+from ftmas_env.core import BatchedFTMAS
+
+SPLIT = [{"edges": [[0, 1], [2, 3]], "pinning": [1.0, 0.0, 0.0, 0.0]},
+         {"edges": [[0, 2], [1, 3]], "pinning": [0.0, 1.0, 0.0, 0.0]}]
+MODERATE = [
+    {"kind": "measurement_noise", "params": {"std_own": 0.01, "std_neighbor": 0.01, "std_leader": 0.01}},
+    {"kind": "delay", "params": {"mode": "time_varying", "min_steps": 0, "max_steps": 5, "leader": True}},
+    {"kind": "packet_loss", "params": {"model": "gilbert_elliott", "p_good_to_bad": 0.05, "p_bad_to_good": 0.3}},
+    {"kind": "switching_topology", "params": {"graphs": SPLIT, "mode": "markov", "dwell_s": 0.5,
+                                              "transition": [[0.9, 0.1], [0.1, 0.9]]}},
+]
+
+
+CONFIGS = (("unperturbed", []), ("all_four", MODERATE)) + tuple((spec["kind"], [spec]) for spec in MODERATE)
+
+
+def _ratios(rates: dict) -> dict:
+    return {name: rates["unperturbed"] / rate for name, rate in rates.items() if name != "unperturbed"}
+
+
+def parallel_env_step() -> dict:
+    rates = {}
+    for name, perts in CONFIGS:
+        env = ftmas_env.parallel_env("paper-rl-v0", horizon=1e6, perturbations=perts)
+        env.reset(seed=0)
+        act = {a: np.zeros(env.action_space(a).shape, np.float32) for a in env.agents}
+        rates[name] = best_rate(lambda env=env, act=act: env.step(act), 5_000)
+    return {"steps_per_s": rates, "cost_ratio": _ratios(rates), "target_at_most": 1.5}
+
+
+def batched_step(slots: int = 100_000) -> dict:
+    rates, channel_bytes = {}, 0
+    for name, perts in CONFIGS:
+        sc = ftmas_env.get_scenario("paper-rl-v0", horizon=1e6, perturbations=perts)
+        B = slots // sc.n_agents
+        core = BatchedFTMAS(sc, batch_size=B)
+        core.reset(np.random.default_rng(0))
+        a = np.zeros((B, sc.n_agents, sc.action_dim))
+        rates[name] = best_rate(lambda core=core, a=a: core.step(a), 10)
+        if name == "all_four":
+            channel_bytes = ChannelState.nbytes(B, sc.n_agents, core.layout.D, sc.agent.p + sc.info.message_size,
+                                                sc.agent.n, 5)
+    return {"slots": slots, "steps_per_s": rates, "cost_ratio": _ratios(rates),
+            "target_at_most": 2.0, "delay_buffer_bytes": channel_bytes,
+            "delay_buffer_formula": "8 B (H N (p + k) + H n_leader + N D (p + k + 2)) + B N D, H = max delay + 1"}
+
+
+def main() -> None:
+    warnings.filterwarnings("ignore")
+    write_results("speed_perturbations", {"parallel_env": parallel_env_step(), "batched": batched_step()})
+
+
+if __name__ == "__main__":
+    main()

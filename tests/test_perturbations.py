@@ -1,0 +1,290 @@
+"""The perturbation pipeline: specs, each family against its definition, identities, invariance, baselines."""
+
+import copy
+import hashlib
+import json
+import pickle
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import ftmas_env
+from baselines import make_policy
+from ftmas_env.errors import ScenarioError
+from ftmas_env.policy import rollout
+from ftmas_env.scenario import load_scenario, scenario_from_dict
+from ftmas_env.seeding import episode_rng
+
+PERTURBED = ["paper-noise-v0", "paper-delay-v0", "paper-loss-v0", "paper-switching-v0", "chain3-delay-v0"]
+SPLIT = [{"edges": [[0, 1], [2, 3]], "pinning": [1.0, 0.0, 0.0, 0.0]},
+         {"edges": [[0, 2], [1, 3]], "pinning": [0.0, 1.0, 0.0, 0.0]}]
+ALL_FOUR = [{"kind": "measurement_noise", "params": {"std_own": 0.05, "std_neighbor": 0.05, "std_leader": 0.05}},
+            {"kind": "delay", "params": {"mode": "time_varying", "min_steps": 0, "max_steps": 4, "leader": True}},
+            {"kind": "packet_loss", "params": {"model": "gilbert_elliott", "p_good_to_bad": 0.1,
+                                               "p_bad_to_good": 0.5}},
+            {"kind": "switching_topology", "params": {"graphs": SPLIT, "mode": "markov", "dwell_s": 0.2,
+                                                      "transition": [[0.5, 0.5], [0.5, 0.5]]}}]
+
+
+def _engine(scenario, batch=1, seeds=None, **overrides):
+    sc = ftmas_env.get_scenario(scenario, **overrides)
+    core = ftmas_env.BatchedFTMAS(sc, batch)
+    for b, seed in enumerate(seeds or range(batch)):
+        core.reset(episode_rng(seed), env_ids=[b])
+    return sc, core
+
+
+def _drive(core, steps, seed=0):
+    """Random actions; returns observations (K + 1, B, N, dim), rewards (K, B, N), follower rows (K + 1, ...)."""
+    rng = np.random.default_rng(seed)
+    obs, rewards, rows = [core.observe()], [], [core.rows.copy()]
+    for _ in range(steps):
+        o, r, *_ = core.step(rng.uniform(-1, 1, (core.B, core.N, core.act_dim)))
+        obs.append(o)
+        rewards.append(r)
+        rows.append(core.rows.copy())
+    return np.array(obs), np.array(rewards), np.array(rows)
+
+
+# ----- specs ---------------------------------------------------------------------------------------------
+
+
+def test_specs_round_trip_through_json_yaml_show_and_overrides(tmp_path):
+    import yaml
+
+    sc = ftmas_env.get_scenario("paper-rl-v0", perturbations=ALL_FOUR)
+    d = sc.to_dict()
+    assert [p["kind"] for p in d["perturbations"]] == [p["kind"] for p in ALL_FOUR]
+    back = scenario_from_dict(json.loads(json.dumps(d)))
+    assert back.to_dict() == d
+    path = tmp_path / "s.yaml"
+    path.write_text(yaml.safe_dump(d))
+    assert load_scenario(path).to_dict() == d
+    shown = subprocess.run([sys.executable, "-m", "ftmas_env.cli", "show", "paper-delay-v0"], capture_output=True,
+                           text=True, check=True).stdout
+    assert json.loads(shown)["perturbations"] == [{"kind": "delay", "params": {"mode": "fixed", "steps": 5,
+                                                                                "leader": True}}]
+    assert pickle.loads(pickle.dumps(sc)).to_dict() == d
+
+
+@pytest.mark.parametrize("spec, match", [
+    ({"kind": "measurement_noise", "params": {"std_own": -0.1}}, "measurement_noise.std_own must be >= 0"),
+    ({"kind": "delay", "params": {"steps": 10**6}}, "longer than the history buffer"),
+    ({"kind": "delay", "params": {"min_steps": 3, "max_steps": 1, "mode": "random_per_link"}}, "swap them"),
+    ({"kind": "delay", "params": {"steps": 1.5}}, "delay.steps must be an integer"),
+    ({"kind": "packet_loss", "params": {"p": 1.5}}, r"probability: give a number in \[0, 1\]"),
+    ({"kind": "packet_loss", "params": {"p": float("nan")}}, "finite"),
+    ({"kind": "switching_topology", "params": {"graphs": [{"edges": [[0, 5]], "pinning": [1, 0, 0, 0]}]}},
+     "N = 4"),
+    ({"kind": "switching_topology", "params": {"graphs": [{"edges": [[0, 1]], "pinning": [1, 0, 0]}]}}, "N = 4"),
+    ({"kind": "switching_topology", "params": {"graphs": [{"edges": [[0, 1], [2, 3]], "pinning": [1, 0, 0, 0]}]}},
+     "cannot be reached"),
+    ({"kind": "switching_topology", "params": {"graphs": SPLIT, "mode": "markov", "transition": [[1.0]]}},
+     "2 x 2"),
+    ({"kind": "gust", "params": {}}, "unknown perturbation kind 'gust'.*known kinds: delay, measurement_noise"),
+    ({"kind": "delays", "params": {}}, "did you mean 'delay'"),
+    ({"kind": "delay", "params": {"stepz": 2}}, "did you mean 'steps'"),
+])
+def test_bad_perturbations_are_clear_errors_and_nothing_is_applied(spec, match):
+    base = ftmas_env.get_scenario("paper-rl-v0")
+    with pytest.raises(ScenarioError, match=match):
+        ftmas_env.get_scenario("paper-rl-v0", perturbations=[spec])
+    with pytest.raises(ScenarioError, match="more than once"):
+        ftmas_env.get_scenario("paper-rl-v0", perturbations=[ALL_FOUR[0], ALL_FOUR[0]])
+    assert base.perturbations == () and ftmas_env.get_scenario("paper-rl-v0").to_dict() == base.to_dict()
+
+
+# ----- each family against its definition ----------------------------------------------------------------
+
+
+def test_noise_has_the_specified_mean_and_variance_and_the_score_uses_the_truth():
+    std, bias = 0.2, 0.05
+    pert = [{"kind": "measurement_noise", "params": {"std_own": std, "bias_own": bias, "std_neighbor": std,
+                                                     "std_leader": std}}]
+    sc, core = _engine("paper-distributed-v0", batch=8, perturbations=pert)
+    _, clean = _engine("paper-distributed-v0", batch=8)
+    obs, rewards, rows = _drive(core, 300)
+    _, clean_rewards, clean_rows = _drive(clean, 300)
+    assert np.array_equal(rewards, clean_rewards) and np.array_equal(rows, clean_rows)  # reward on the true error
+    view = core.observer.layout.unpack(obs)
+    residual = (view["own"] - rows[..., :4]).ravel()
+    n = residual.size
+    assert abs(residual.mean() - bias) < 4 * std / np.sqrt(n)
+    assert abs(residual.var() - std**2) < 4 * std**2 * np.sqrt(2 / n)
+    assert np.all(view["leader"][:, :, 1:] == 0)  # unpinned followers see no leader, noisy or not
+    assert np.all(view["neighbor_output"][..., ~core.layout.neighbors[0][2], :] == 0)  # padding slots stay 0
+
+
+@pytest.mark.parametrize("d", [0, 1, 3, 7])
+def test_a_delay_of_d_steps_delivers_exactly_what_was_sent_d_steps_earlier(d):
+    pert = [{"kind": "delay", "params": {"mode": "fixed", "steps": d, "leader": True}}]
+    sc, core = _engine("paper-distributed-v0", perturbations=pert)
+    rng = np.random.default_rng(0)
+    sent, ys, leaders, obs = [], [core.rows[0, :, -2:].copy()], [core.x0[0].copy()], [core.observe()[0]]
+    for _ in range(30):
+        a = rng.uniform(-1, 1, (1, 4, 5))
+        sent.append(a[0, :, 1:])
+        obs.append(core.step(a)[0][0])
+        ys.append(core.rows[0, :, -2:].copy())
+        leaders.append(core.x0[0].copy())
+    lay = core.observer.layout
+    nbr, _, mask = core.layout.neighbors[0]
+    for k in range(31):
+        v = lay.unpack(obs[k])
+        src = max(k - d, 0)
+        assert np.array_equal(v["neighbor_output"][mask], ys[src][nbr[mask]])
+        message = sent[src - 1][nbr[mask]] if src >= 1 else np.zeros((mask.sum(), 4))
+        assert np.array_equal(v["neighbor_message"][mask], message)
+        assert np.all(v["neighbor_age"][mask] == min(d, k))
+        assert np.array_equal(v["leader"][0], leaders[src])  # follower 0 is pinned
+
+
+def test_random_and_time_varying_delays_stay_in_their_range():
+    for mode in ("random_per_link", "time_varying"):
+        pert = [{"kind": "delay", "params": {"mode": mode, "min_steps": 2, "max_steps": 5}}]
+        sc, core = _engine("chain3-v0", batch=4, perturbations=pert)
+        obs = _drive(core, 60)[0][10:]
+        age = core.observer.layout.unpack(obs)["neighbor_age"][..., core.layout.neighbors[0][2]]
+        assert age.min() == 2 and age.max() == 5
+        per_step = np.unique(age, axis=0)
+        assert (len(per_step) == 1) == (mode == "random_per_link")  # drawn once per episode, or every step
+
+
+def test_loss_rate_and_burst_lengths_match_their_parameters():
+    pert = [{"kind": "packet_loss", "params": {"p": 0.3}}]
+    sc, core = _engine("chain3-v0", batch=16, perturbations=pert)
+    obs = _drive(core, 400)[0][1:]
+    view = core.observer.layout.unpack(obs)
+    real = core.layout.neighbors[0][2]
+    delivered = view["neighbor_delivered"][..., real]
+    n = delivered.size
+    assert abs((1 - delivered.mean()) - 0.3) < 4 * np.sqrt(0.3 * 0.7 / n)
+    age = view["neighbor_age"][..., real]
+    assert np.all(age[delivered == 1] == 0) and np.all(age[delivered == 0] >= 1)
+    # the receiver keeps the last delivered value: an undelivered slot repeats its previous value
+    out = view["neighbor_output"][..., real, :]
+    kept = (delivered[1:] == 0)
+    assert np.array_equal(out[1:][kept], out[:-1][kept])
+    ge = [{"kind": "packet_loss", "params": {"model": "gilbert_elliott", "p_good_to_bad": 0.05,
+                                             "p_bad_to_good": 0.25}}]
+    sc, core = _engine("chain3-v0", batch=16, perturbations=ge)
+    lost = 1 - core.observer.layout.unpack(_drive(core, 1500)[0][1:])["neighbor_delivered"][..., real]
+    runs = []
+    for series in lost.reshape(lost.shape[0], -1).T:
+        edges = np.diff(np.r_[0, series, 0])
+        runs += list(np.flatnonzero(edges == -1) - np.flatnonzero(edges == 1))
+    assert abs(np.mean(runs) - 1 / 0.25) < 0.4  # mean burst 1 / p_bad_to_good
+    stationary = 0.05 / (0.05 + 0.25)
+    assert abs(lost.mean() - stationary) < 0.03
+
+
+def test_switching_happens_at_the_specified_times_and_respects_the_dwell():
+    periodic = [{"kind": "switching_topology", "params": {"graphs": SPLIT, "period_s": 0.15}}]
+    sc, core = _engine("paper-rl-v0", perturbations=periodic)
+    graphs = []
+    rng = np.random.default_rng(0)
+    for _ in range(30):
+        core.step(rng.uniform(-1, 1, (1, 4, 5)))
+        graphs.append(int(core.graph[0]))
+    assert graphs == [((k + 1) // 3) % 2 for k in range(30)]
+    markov = [{"kind": "switching_topology", "params": {"graphs": SPLIT, "mode": "markov", "dwell_s": 0.2,
+                                                        "transition": [[0.0, 1.0], [1.0, 0.0]]}}]
+    sc, core = _engine("paper-rl-v0", perturbations=markov)  # dt = 0.05: 4 steps of dwell, then it must move
+    seen = []
+    for _ in range(40):
+        core.step(np.zeros((1, 4, 5)))
+        seen.append(int(core.graph[0]))
+    assert seen[:8] == [0, 0, 0, 1, 1, 1, 1, 0]
+    random_chain = [{"kind": "switching_topology", "params": {"graphs": SPLIT, "mode": "markov", "dwell_s": 0.25,
+                                                              "transition": [[0.5, 0.5], [0.5, 0.5]]}}]
+    sc, core = _engine("paper-rl-v0", batch=8, perturbations=random_chain)
+    ids = [core.graph.copy()]  # the graph of the first observation, t = 0
+    for _ in range(300):
+        core.step(np.zeros((8, 4, 5)))
+        ids.append(core.graph.copy())
+    for series in np.array(ids).T:
+        change = np.flatnonzero(np.diff(series)) + 1
+        runs = np.diff(np.r_[0, change])
+        assert change.size > 5 and runs.min() >= 5  # 0.25 s = 5 steps
+
+
+def test_only_current_neighbours_are_visible_under_switching():
+    periodic = [{"kind": "switching_topology", "params": {"graphs": SPLIT, "period_s": 0.05}}]
+    sc, core = _engine("paper-rl-v0", perturbations=periodic)
+    lay = core.observer.layout
+    for step in range(4):
+        graph = int(core.graph[0])
+        neighbours = {0: [1], 1: [0], 2: [3], 3: [2]} if graph == 0 else {0: [2], 1: [3], 2: [0], 3: [1]}
+        for i in range(4):
+            strangers = [j for j in range(4) if j != i and j not in neighbours[i]]
+            before = core.observe()[0, i].copy()
+            saved = core.rows.copy()
+            core.rows[0, strangers] += 100.0
+            assert np.array_equal(core.observe()[0, i], before), (step, i)
+            core.rows[...] = saved
+        v = lay.unpack(core.observe()[0])
+        assert v["pinning_weight"][:, 0].tolist() == SPLIT[graph]["pinning"]
+        core.step(np.zeros((1, 4, 5)))
+
+
+# ----- identities and invariance --------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("zero", [
+    {"kind": "measurement_noise", "params": {}}, {"kind": "delay", "params": {"steps": 0}},
+    {"kind": "packet_loss", "params": {"p": 0.0}},
+    {"kind": "switching_topology", "params": {"graphs": [{"edges": [[0, 1], [0, 2], [1, 3], [2, 3]],
+                                                          "pinning": [1.0, 0.0, 0.0, 0.0]}]}}])
+def test_zero_intensity_is_bit_identical_to_the_unperturbed_scenario(zero):
+    _, clean = _engine("paper-distributed-v0", batch=3)
+    sc, pert = _engine("paper-distributed-v0", batch=3, perturbations=[zero])
+    o1, r1, x1 = _drive(clean, 200)
+    o2, r2, x2 = _drive(pert, 200)
+    assert np.array_equal(r1, r2) and np.array_equal(x1, x2)
+    assert np.array_equal(o1, o2[..., : o1.shape[-1]])  # the channel blocks (age, delivered) come last
+
+
+def test_all_four_families_are_bit_identical_alone_and_in_a_batch_of_64():
+    sc, alone = _engine("paper-rl-v0", seeds=[7], perturbations=ALL_FOUR)
+    _, batch = _engine("paper-rl-v0", batch=64, seeds=[100 + b if b != 21 else 7 for b in range(64)],
+                       perturbations=ALL_FOUR)
+    rng = np.random.default_rng(0)
+    for _ in range(500):
+        a = rng.uniform(-1, 1, (64, 4, 5))
+        one, many = alone.step(a[21:22]), batch.step(a)
+        assert np.array_equal(one[0][0], many[0][21]) and np.array_equal(one[1][0], many[1][21])
+
+
+def _digest(scenario_id, perturbations, steps):
+    _, core = _engine(scenario_id, batch=2, perturbations=perturbations)
+    obs, rewards, _ = _drive(core, steps)
+    return hashlib.sha256(obs.tobytes() + rewards.tobytes()).hexdigest()
+
+
+def test_perturbed_trajectories_are_the_same_in_another_process():
+    code = ("import json, sys; from tests.test_perturbations import _digest, ALL_FOUR; "
+            "print(_digest('paper-rl-v0', ALL_FOUR, 200))")
+    other = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip()
+    assert other == _digest("paper-rl-v0", ALL_FOUR, 200)
+
+
+def test_copies_of_a_perturbed_engine_go_on_exactly_like_the_original():
+    _, core = _engine("paper-rl-v0", batch=2, perturbations=ALL_FOUR)
+    _drive(core, 17)
+    for clone in (copy.deepcopy(core), pickle.loads(pickle.dumps(core))):
+        assert np.array_equal(_drive(copy.deepcopy(core), 30)[0], _drive(clone, 30)[0])
+
+
+# ----- baselines under every family -------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("scenario_id", PERTURBED)
+@pytest.mark.parametrize("policy", ["observer-smc", "static-consensus", "oracle"])
+def test_baselines_run_on_every_perturbed_scenario(scenario_id, policy):
+    sc = ftmas_env.get_scenario(scenario_id, horizon=2.0)
+    (m,) = rollout(sc, make_policy(policy, sc), seeds=[20_000]).metrics
+    assert np.isfinite(m["return"]) and m["episode_length"] > 0
+    if policy == "oracle":
+        assert m["ftb_satisfied"]  # the ceiling reads the true global state: no perturbation reaches it
