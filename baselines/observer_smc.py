@@ -13,11 +13,16 @@ Per follower i, from its own observation only (docs/MODEL.md sections 2-5):
 
 x^_i is sent to the neighbours as the message. Each step, every agent reads g_i, its neighbour mask and
 weights w_ij and the neighbours' last messages from its own observation, per env: nothing about the graph
-is cached, so a graph that changes between steps or envs is followed. The observer's linear part is integrated exactly
-over each step (zero-order hold); its other terms are held over the step. Before the switch time
-T1,i, u_i = 0 (or, with ``before_switch="feedforward"``, Gamma0^T theta_i + K e_i). Each follower
-switches on its own: when ||eps_i|| has stayed below ``switch_tol`` for ``dwell`` seconds
+is cached, so a graph that changes between steps or envs is followed. The observer's linear part is
+integrated exactly over each step (zero-order hold); its other terms are held over the step. Before the
+switch time T1,i, u_i = 0 (or, with ``before_switch="feedforward"``, Gamma0^T theta_i + K e_i). Each
+follower switches on its own: when ||eps_i|| has stayed below ``switch_tol`` for ``dwell`` seconds
 (``switch="dwell"``), or at the Theorem 1 bound (``switch="bound"``), or at a given time (a float).
+
+What it assumes (and what breaks under ``ftmas_env.perturbations``): exact measurements (with noise the
+sign terms chatter on the noise), instantaneous messages (with a delay or packet loss it uses the last
+delivered x^_j as if it were current; it does not read ``neighbor_age``), and the design of the scenario's
+``topology`` (under switching, the design of that graph; the adaptive gain m_i does the rest).
 """
 
 from __future__ import annotations

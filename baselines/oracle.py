@@ -7,7 +7,8 @@ K (e_i - X_i zeta_i), where X_i S_z = A X_i + B U_i + E (a Sylvester equation), 
 with A + B K and e_i -> X_i zeta_i(t). U_i minimizes the mean of e^T R e over the scenario's tail window
 [(1 - TAIL_FRACTION) horizon, horizon]: the minimum achievable tail RMS of any controller whose
 steady state is linear in the exosystem. With a matched disturbance the minimum is 0 (X = 0); with
-an unmatched one (paper-v0) it is not.
+an unmatched one (paper-v0) it is not. Under every perturbation it stays the ceiling: it reads the true
+global state, so no noise, delay, loss or switching reaches it.
 """
 
 from __future__ import annotations

@@ -8,6 +8,8 @@ The distributed observer with a fixed gain and no sign term, and a continuous fe
 Its stability needs c lambda_min(H) >= kappa (kappa the output weight of LMI (12)): c must be chosen
 from the *global* spectrum of H = L + D, which is exactly what the paper's adaptive law m_i avoids.
 It is ObserverSMCPolicy with m_i fixed at c (xi = 0), d1 = 0 and the sliding-mode switch never taken.
+Under perturbations it assumes what ObserverSMCPolicy assumes (the last delivered message is current),
+and its c comes from the spectrum of the scenario's ``topology``, not of the graph in force at a step.
 """
 
 from __future__ import annotations
