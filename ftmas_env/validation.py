@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 import numbers
 import os
+from collections.abc import Mapping
 
 import numpy as np
 
@@ -51,7 +52,7 @@ def integer(value, field: str, *, minimum: int | None = None, error: type[FTMASE
 
 def check_keys(mapping, valid, where: str, error: type[FTMASError] = ScenarioError) -> None:
     """Every key of ``mapping`` must be in ``valid``; the error names the key, a close match and the valid ones."""
-    if not isinstance(mapping, dict):
+    if not isinstance(mapping, Mapping):
         raise error(f"{where} must be a mapping of {sorted(valid)}, got {type(mapping).__name__}")
     for key in mapping:
         if key not in valid:

@@ -17,25 +17,43 @@ STAGES = ("action", "dynamics", "channel", "sensing")
 _KINDS: dict[str, type[Perturbation]] = {}
 
 
+def _freeze(value):
+    """Nested lists as tuples and mappings as read-only views: a validated spec cannot be edited afterwards."""
+    if isinstance(value, Mapping):
+        return MappingProxyType({k: _freeze(v) for k, v in value.items()})
+    if isinstance(value, (list, tuple)):
+        return tuple(_freeze(v) for v in value)
+    return value
+
+
+def plain(value):
+    """The JSON-ready copy of a frozen value (tuples as lists, views as dicts)."""
+    if isinstance(value, Mapping):
+        return {k: plain(v) for k, v in value.items()}
+    if isinstance(value, tuple):
+        return [plain(v) for v in value]
+    return value
+
+
 @dataclass(frozen=True, eq=False)
 class PerturbationSpec:
-    """``kind`` (a registered name) and its ``params`` (validated by the kind, stored as given)."""
+    """``kind`` (a registered name) and its ``params`` (validated by the kind, stored frozen)."""
 
     kind: str
     params: Mapping = dataclasses.field(default_factory=dict)
 
     def __post_init__(self):
-        object.__setattr__(self, "params", MappingProxyType(dict(self.params)))
+        object.__setattr__(self, "params", _freeze(self.params))
 
     def to_dict(self) -> dict:
-        return {"kind": self.kind, "params": dict(self.params)}
+        return {"kind": self.kind, "params": plain(self.params)}
 
     def __getstate__(self):
-        return {"kind": self.kind, "params": dict(self.params)}
+        return self.to_dict()
 
     def __setstate__(self, state):
         object.__setattr__(self, "kind", state["kind"])
-        object.__setattr__(self, "params", MappingProxyType(dict(state["params"])))
+        object.__setattr__(self, "params", _freeze(state["params"]))
 
 
 def register_perturbation(cls: type[Perturbation]) -> type[Perturbation]:
@@ -74,11 +92,11 @@ def check_perturbations(items, scenario) -> tuple[PerturbationSpec, ...]:
         if "kind" not in item:
             raise ScenarioError(f"{where} lacks 'kind'; known kinds: {', '.join(perturbation_kinds())}")
         cls = _kind(item["kind"])
-        params = item.get("params", {})
-        check_keys(params, [f.name for f in dataclasses.fields(cls.Params)], f"{where} ({cls.kind}) params")
-        check_finite_tree(params, f"{where}.params")
-        cls.check(cls.Params(**params), scenario, where)
-        specs.append(PerturbationSpec(cls.kind, params))
+        spec = PerturbationSpec(cls.kind, item.get("params", {}))  # frozen before it is checked
+        check_keys(spec.params, [f.name for f in dataclasses.fields(cls.Params)], f"{where} ({cls.kind}) params")
+        check_finite_tree(plain(spec.params), f"{where}.params")
+        cls.check(cls.Params(**spec.params), scenario, where)
+        specs.append(spec)
     kinds = [s.kind for s in specs]
     twice = sorted({k for k in kinds if kinds.count(k) > 1})
     if twice:

@@ -16,6 +16,7 @@ show the current graph's mask and weights.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -24,7 +25,7 @@ from scipy.sparse.csgraph import connected_components
 
 from ftmas_env import graphs as graph_lib
 from ftmas_env.errors import FTMASError, ScenarioError
-from ftmas_env.perturbations.base import Perturbation, register_perturbation
+from ftmas_env.perturbations.base import Perturbation, plain, register_perturbation
 from ftmas_env.validation import real_number
 
 MODES = ("periodic", "markov")
@@ -58,9 +59,9 @@ class SwitchingParams:
 def _topologies(params: SwitchingParams, n_agents: int, where: str) -> list[graph_lib.Topology]:
     out = []
     for g, item in enumerate(params.graphs):
-        if not isinstance(item, dict) or set(item) - {"edges", "pinning"} or "edges" not in item:
+        if not isinstance(item, Mapping) or set(item) - {"edges", "pinning"} or "edges" not in item:
             raise ScenarioError(f"{where}.params.graphs[{g}] must be {{'edges': [[i, j, w_ij], ...], "
-                                f"'pinning': [g_1, ..., g_N]}}, got {item!r}")
+                                f"'pinning': [g_1, ..., g_N]}}, got {plain(item)!r}")
         pinning = item.get("pinning", [0.0] * n_agents)
         try:
             W = graph_lib.edge_adjacency(n_agents, item["edges"])
