@@ -1,7 +1,8 @@
 """Versioned benchmark suites: frozen scenarios, episode seeds and default entries.
 
-Episode seeds are disjoint from every seed used in training: PPO seeds its env copies from the run
-seed (0 .. 9,999) and evaluates on 10,000 .. 10,099 during training; the suites use 20,000 and up.
+Episode seeds are disjoint from training by construction (``ftmas_env.seeding``): training draws from
+keyed streams that no episode seed produces, evaluation during training uses the held-out episode seeds
+10,000 .. 19,999, and the suites use 20,000 and up.
 """
 
 from __future__ import annotations
