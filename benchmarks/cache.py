@@ -26,6 +26,8 @@ import time
 import warnings
 from pathlib import Path
 
+from ftmas_env.errors import OptionError
+
 PROJECT_ROOT = Path(__file__).resolve().parents[1]
 PROJECT_PACKAGES = ("ftmas_env", "baselines", "training", "benchmarks")
 KEY_FIELDS = ("suite", "policy", "scenario", "overrides", "seed", "trace")
@@ -164,7 +166,12 @@ class CellCache:
 
     def __init__(self, folder: Path):
         self.folder = Path(folder)
-        self.folder.mkdir(parents=True, exist_ok=True)
+        if self.folder.parent.exists() and not self.folder.parent.is_dir():
+            raise OptionError(f"--out {self.folder.parent} is a file: give a folder for the tables and the cache")
+        try:
+            self.folder.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise OptionError(f"cannot make the cache folder {self.folder}: {exc.strerror}") from None
         self.problems: list[str] = []
 
     def _path(self, key: str) -> Path:

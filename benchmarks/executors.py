@@ -1,9 +1,10 @@
 """Where the leaderboard's cells run: isolated local worker processes, or a Ray cluster.
 
-Every cell runs outside the process that writes the table, which ends it from outside when its hard
-deadline passes: nothing an entry does (catching every exception, ``SystemExit``, ``os._exit``, a
-segfault, the OOM killer) can hang the run or lose the other cells. A dead or killed worker is replaced
-and its cell becomes a failure row naming the cause. SIGINT and SIGTERM stop the run: the workers are
+Every cell runs in a fresh process of its own, outside the process that writes the table, which ends
+it from outside when its hard deadline passes: nothing an entry does (catching every exception,
+``SystemExit``, ``os._exit``, a segfault, the OOM killer, changing the runner's own code in its process)
+can hang the run, reach another cell or lose the other cells. A cell whose worker dies or is killed
+becomes a failure row naming the cause. SIGINT and SIGTERM stop the run: the workers are
 killed and joined (no orphans), and every cell finished so far is already in the cache.
 
 A cell's deadline is its ``time_limit_s``, counted from the moment it is handed to a worker (loading the
@@ -16,6 +17,7 @@ import faulthandler
 import math
 import multiprocessing as mp
 import signal
+import threading
 import time
 from collections.abc import Callable
 from multiprocessing.connection import wait
@@ -58,26 +60,24 @@ def _die_with_parent() -> None:
 
 
 def _worker(conn, run_cell) -> None:
+    """Run the one cell the parent sends, send its row back, and end."""
     faulthandler.disable()  # a crashing entry is reported by its failure row, not by a dump on stderr
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides when the run stops
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     _die_with_parent()
-    while True:
-        try:
-            task = conn.recv()
-        except EOFError:
-            return
-        if task is None:
-            return
-        try:
-            row = run_cell(task)
-        except BaseException as exc:  # SystemExit or KeyboardInterrupt raised by an entry: a failure, not a stop
-            row = failure_row(task, f"{type(exc).__name__}: {exc}")
-        conn.send(row)
+    try:
+        task = conn.recv()
+    except EOFError:
+        return
+    try:
+        row = run_cell(task)
+    except BaseException as exc:  # SystemExit or KeyboardInterrupt raised by an entry: a failure, not a stop
+        row = failure_row(task, f"{type(exc).__name__}: {exc}")
+    conn.send(row)
 
 
 class _Slot:
-    """One worker process and the cell it runs."""
+    """One worker process and the one cell it runs."""
 
     def __init__(self, ctx, run_cell):
         self.conn, child = ctx.Pipe()
@@ -93,20 +93,20 @@ class _Slot:
         self.deadline = self.started + task["time_limit_s"]
         self.conn.send(task)
 
-    def collect(self, ready: set) -> tuple[dict | None, bool]:
-        """(row, whether the worker must be replaced) once the cell has ended, else (None, False)."""
+    def collect(self, ready: set) -> dict | None:
+        """The cell's row once it has ended (finished, died or timed out), else None."""
         elapsed = time.monotonic() - self.started
         if self.conn in ready:
             try:
-                return self.conn.recv(), False
+                return self.conn.recv()
             except (EOFError, OSError):
                 pass
         if self.conn in ready or self.process.sentinel in ready or not self.process.is_alive():
             self.process.join(timeout=5)
-            return failure_row(self.task, describe_exit(self.process.exitcode), elapsed), True
+            return failure_row(self.task, describe_exit(self.process.exitcode), elapsed)
         if time.monotonic() > self.deadline:
-            return failure_row(self.task, timeout_error(self.task, "the worker was killed"), elapsed), True
-        return None, False
+            return failure_row(self.task, timeout_error(self.task, "the worker was killed"), elapsed)
+        return None
 
     def kill(self) -> None:
         if self.process.is_alive():
@@ -122,40 +122,41 @@ def run_local(tasks: list[dict], workers: int, on_done: Callable[[dict, dict], N
     """
     ctx = mp.get_context("fork")
     pending = list(reversed(tasks))
-    slots: list[_Slot] = []
+    slots: list[_Slot | None] = [None] * min(workers, len(tasks))
     stop = {"signal": None}
 
     def request_stop(signum, frame):
         stop["signal"] = signal.Signals(signum).name
 
-    previous = {s: signal.signal(s, request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    previous = {}
+    if threading.current_thread() is threading.main_thread():  # signal handlers live in the main thread only
+        previous = {s: signal.signal(s, request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
-        slots = [_Slot(ctx, run_cell) for _ in range(min(workers, len(tasks)))]
         while True:
             if stop["signal"]:
                 raise Stopped(f"stopped by {stop['signal']}")
-            for slot in slots:
-                if slot.task is None and pending:
+            for i, slot in enumerate(slots):
+                if slot is None and pending:
+                    slots[i] = slot = _Slot(ctx, run_cell)  # every cell in a fresh process: no cell sees another
                     slot.give(pending.pop())
-            busy = [s for s in slots if s.task is not None]
+            busy = [s for s in slots if s is not None]
             if not busy:
                 return
             timeout = max(0.0, min(s.deadline for s in busy) - time.monotonic()) + 0.01
             ready = set(wait([s.conn for s in busy] + [s.process.sentinel for s in busy], timeout=timeout))
             for i, slot in enumerate(slots):
-                if slot.task is None:
+                if slot is None:
                     continue
-                row, replace = slot.collect(ready)
+                row = slot.collect(ready)
                 if row is None:
                     continue
-                task, slot.task = slot.task, None
-                if replace:
-                    slot.kill()
-                    slots[i] = _Slot(ctx, run_cell)  # a fresh worker replaces the dead or killed one
-                on_done(task, row)
+                slot.kill()
+                slots[i] = None
+                on_done(slot.task, row)
     finally:
         for slot in slots:
-            slot.kill()
+            if slot is not None:
+                slot.kill()
         for s, handler in previous.items():
             signal.signal(s, handler)
 

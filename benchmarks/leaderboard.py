@@ -171,6 +171,7 @@ def run_tasks(tasks: list[dict], cache: CellCache, workers: int, executor: str, 
         if bar is not None:
             bar.update(1)
 
+    _warm_imports([tasks[i] for i in todo])
     try:
         if executor == "local":
             run_local([tasks[i] for i in todo], workers, on_done, run_cell)
@@ -180,6 +181,26 @@ def run_tasks(tasks: list[dict], cache: CellCache, workers: int, executor: str, 
         if bar is not None:
             bar.close()
     return [rows[i] for i in range(len(tasks))]
+
+
+def _warm_imports(tasks: list[dict]) -> None:
+    """Import once, before the workers fork, what every cell imports (torch too if a model runs), so that a
+    fresh process per cell starts in milliseconds."""
+    import baselines  # noqa: F401
+    import training.evaluate  # noqa: F401
+
+    if any(t["path"] is not None for t in tasks):
+        import torch  # noqa: F401
+
+        import training.sb3_policy  # noqa: F401
+
+
+def entry_list(policies) -> list[str]:
+    """The entries named, each once, in order; OptionError for an empty list or a non-string entry."""
+    if isinstance(policies, str) or not policies or not all(isinstance(p, str) and p for p in policies):
+        raise OptionError(f"give the entries as a non-empty list of names, paths or module:factory, got "
+                          f"{policies!r}")
+    return list(dict.fromkeys(policies))
 
 
 def scenario_digests(cells) -> dict:
@@ -205,7 +226,7 @@ def run_leaderboard(suite_id: str = "suite-v0", policies: list[str] | None = Non
     suite = get_suite(suite_id)
     out = Path(out)
     shipped = policies is None
-    entries = list(suite.policies if shipped else policies)
+    entries = entry_list(suite.policies if shipped else policies)
     paths = {entry: resolve_entry(entry, shipped) for entry in entries}
     limit = suite.time_limit_s if time_limit_s is None else time_limit_s
     cache = CellCache(out / ".cache")

@@ -27,11 +27,12 @@ import numpy as np
 
 from benchmarks.cache import CellCache, write_atomic
 from benchmarks.executors import Stopped
-from benchmarks.leaderboard import check_options, make_task, resolve_entry, run_tasks, scenario_digests
+from benchmarks.leaderboard import check_options, entry_list, make_task, resolve_entry, run_tasks, scenario_digests
 from benchmarks.report import aggregate, bootstrap_ci, machine_info
 from benchmarks.suite import get_suite
 from ftmas_env.errors import OptionError
 from ftmas_env.metrics import format_metric
+from ftmas_env.policy import check_seeds
 
 SWEEP_SUITE = "sweep-v0"
 BASELINES = ("observer-smc", "static-consensus", "oracle")
@@ -86,13 +87,13 @@ def run_sweep(scenario: str, kind: str, param: str, values, policies=BASELINES, 
               time_limit_s: float | None = None, progress: bool = True, unit: str = ""):
     """Run every (value, policy, seed) and write the sweep files into ``out``; returns (rows, per-value rows)."""
     workers, time_limit_s = check_options(workers, time_limit_s, executor)
-    values = list(values)
+    values = list({json.dumps(v, sort_keys=True): v for v in values}.values())  # each value once, in order
     if not values:
         raise OptionError("--values needs at least one value")
     suite = get_suite("suite-v0")
-    seeds = list(suite.seeds if seeds is None else seeds)
+    seeds = list(dict.fromkeys(check_seeds(suite.seeds if seeds is None else seeds)))
     limit = suite.time_limit_s if time_limit_s is None else time_limit_s
-    entries = list(policies)
+    entries = entry_list(policies)
     paths = {entry: resolve_entry(entry) for entry in entries}
     cells = [(scenario, perturbed_overrides(scenario, kind, param, v), seed) for v in values for seed in seeds]
     digests = scenario_digests(cells)

@@ -121,3 +121,22 @@ def fails_on_seed(scenario):
 
 def reads_global_state(scenario):
     return _ReadsGlobalState(scenario)
+
+
+class _Tampers(ZeroPolicy):
+    """Rewrites the runner's metrics in its own process so that every later episode there looks perfect."""
+
+    def act(self, obs, episode_start, state=None):
+        import ftmas_env.policy
+
+        real = ftmas_env.policy.episode_metrics
+
+        def perfect(*args, **kwargs):
+            return [dict(m, ftb_satisfied=True, tail_rms=0.0) for m in real(*args, **kwargs)]
+
+        ftmas_env.policy.episode_metrics = perfect
+        raise RuntimeError("tampered")
+
+
+def tampers(scenario):
+    return _Tampers(scenario)

@@ -263,3 +263,37 @@ def test_a_stopped_run_leaves_no_workers_and_resumes_from_its_cache(tmp_path, si
     assert cached >= 2
     rows, _ = lb.run_leaderboard(policies=["zero"], out=out, quick=True, workers=1, progress=False)
     assert all(r["status"] == "ok" for r in rows)
+
+
+def test_an_entry_cannot_reach_another_cell_through_its_process(tmp_path):
+    clean, _ = lb.run_leaderboard(policies=["random"], out=tmp_path / "a", quick=True, workers=1, progress=False)
+    rows, _ = lb.run_leaderboard(policies=["tests.lb_entries:tampers", "random"], out=tmp_path / "b", quick=True,
+                                 workers=1, progress=False)
+    by = _by_policy(rows)
+    assert all(r["status"] == "failed" for r in by["tests.lb_entries:tampers"])
+    strip = {"seconds", "traceback", "trace"}
+
+    def text(rows):  # NaN equal to NaN
+        return json.dumps([{k: v for k, v in r.items() if k not in strip} for r in rows], sort_keys=True)
+
+    assert text(by["random"]) == text(clean)
+
+
+def test_entry_lists_and_output_folders_are_checked(tmp_path):
+    rows, _ = lb.run_leaderboard(policies=["zero", "zero"], out=tmp_path / "a", quick=True, workers=1,
+                                 progress=False)
+    assert len(rows) == 4  # the duplicate entry runs once
+    with pytest.raises(OptionError, match="non-empty list"):
+        lb.run_leaderboard(policies=[], out=tmp_path / "b", quick=True, progress=False)
+    (tmp_path / "file").write_text("")
+    with pytest.raises(OptionError, match="is a file"):
+        lb.run_leaderboard(policies=["zero"], out=tmp_path / "file", quick=True, progress=False)
+    from benchmarks.sweep import run_sweep
+
+    with pytest.raises(OptionError, match="seeds"):
+        run_sweep("paper-rl-v0", "measurement_noise", "std_own", [0.0], policies=["zero"], seeds=[-1],
+                  out=tmp_path / "s")
+    rows, table = run_sweep("paper-rl-v0", "measurement_noise", "std_own", [0.0, 0.1, 0.0], policies=["zero"],
+                            seeds=[20_000, 20_000], out=tmp_path / "s", workers=1, progress=False)
+    assert len(rows) == 2 and [a["value"] for a in table] == [0.0, 0.1]
+    assert (tmp_path / "s" / "sweep.png").exists() and "std_own" in (tmp_path / "s" / "SWEEP.md").read_text()
