@@ -92,25 +92,38 @@ class ChannelState:
         self.delivered[env_ids] = real
 
     def record(self, step: np.ndarray, values: np.ndarray, leader: np.ndarray) -> None:
-        """Write this step's values into ring slot step mod H of each env."""
+        """Write this step's values into ring slot step mod H of each env (nothing to keep when H = 1)."""
+        if self.H == 1:
+            return
         b = np.arange(len(step))
         self.ring[b, step % self.H] = values
         self.leader_ring[b, step % self.H] = leader
 
-    def receive(self, step: np.ndarray, senders: np.ndarray, delay: np.ndarray, delivered: np.ndarray) -> None:
+    def receive(self, step: np.ndarray, senders: np.ndarray, delay: np.ndarray, delivered: np.ndarray,
+                values: np.ndarray, switching: bool) -> None:
         """Update the receiver slots for this step: a delivered slot takes its sender's value of ``delay``
-        steps ago (age min(delay, step)); an undelivered slot keeps its value and ages by one step; a slot
-        whose sender changed (the graph switched) and got nothing holds 0 and no sender."""
+        steps ago (age min(delay, step)); an undelivered slot keeps its value and ages by one step; with
+        ``switching``, a slot whose sender changed and got nothing holds 0 and no sender (age steps + 1).
+        ``values`` (B, N, p + k) are this step's, used directly when there is no delay."""
         B = len(step)
-        delay = np.minimum(delay, step[:, None, None])
-        slot = (step[:, None, None] - delay) % self.H
         real = senders >= 0
         take = delivered & real
-        candidate = self.ring[np.arange(B)[:, None, None], slot, np.maximum(senders, 0)]
-        same = (self.sender == senders) & real
-        self.hold = np.where(take[..., None], candidate, np.where(same[..., None], self.hold, 0.0))
-        self.age = np.where(take, delay, np.where(same, self.age + 1.0, step[:, None, None] + 1.0))
-        self.sender = np.where(take | same, senders, -1)
+        rows = np.arange(B)[:, None, None]
+        if self.H == 1:
+            delay = np.zeros_like(senders)
+            candidate = values[rows, np.maximum(senders, 0)]
+        else:
+            delay = np.minimum(delay, step[:, None, None])
+            candidate = self.ring[rows, (step[:, None, None] - delay) % self.H, np.maximum(senders, 0)]
+        if switching:
+            lost = real & ~take & (self.sender != senders)  # a new sender that sent nothing yet
+            self.hold[lost] = 0.0
+            self.age[lost] = np.broadcast_to(step[:, None, None], lost.shape)[lost]
+            self.sender = np.where(take | (real & ~lost), senders, -1)
+            self.age *= real
+        np.copyto(self.hold, candidate, where=take[..., None])
+        self.age += real  # padding slots stay at age 0
+        np.copyto(self.age, delay, where=take, casting="unsafe")
         self.delivered = take
 
     def receive_leader(self, step: np.ndarray, delay: np.ndarray) -> np.ndarray:

@@ -200,7 +200,7 @@ class BatchedFTMAS:
         obs[..., sl["neighbor_output"]] = ch.hold[..., :p].reshape(B, N, -1)
         if "neighbor_message" in sl:
             obs[..., sl["neighbor_message"]] = ch.hold[..., p:].reshape(B, N, -1)
-        obs[..., sl["neighbor_age"]] = np.where(self._senders[self.graph] >= 0, ch.age, 0.0)
+        obs[..., sl["neighbor_age"]] = ch.age
         obs[..., sl["neighbor_delivered"]] = ch.delivered
         if np.any(self.link.leader_delay):
             pinned = obs[..., sl["pinning_weight"]] > 0
@@ -225,7 +225,8 @@ class BatchedFTMAS:
             values, lead = self._channel_values()
             step = self.steps
             self.channel.record(step, values, lead)
-            self.channel.receive(step, self._senders[self.graph], link.delay, link.delivered)
+            self.channel.receive(step, self._senders[self.graph], link.delay, link.delivered, values,
+                                 switching=self.layout.G > 1)
 
     def uniform(self, stream: int, shape: tuple[int, ...], env_ids=None) -> np.ndarray:
         """Per-env uniform numbers in [0, 1), (B, *shape) (or (len(env_ids), *shape)), for this step."""
