@@ -12,7 +12,7 @@ import numpy as np
 
 from ftmas_env import graphs
 from ftmas_env.errors import FTMASError, ScenarioError, suggest
-from ftmas_env.perturbations import build_perturbations, check_perturbations
+from ftmas_env.perturbations import build_perturbations, check_perturbations, kind_class
 from ftmas_env.rewards import FTBSpec, RewardWeights
 from ftmas_env.systems import AgentModel, Leader
 from ftmas_env.validation import check_finite_tree, check_keys, check_memory, integer, real_number
@@ -146,10 +146,10 @@ class Scenario:
                 return tuple(listed)
         return (self.topology,)
 
-    @cached_property
+    @property
     def uses_channel_state(self) -> bool:
         """Whether a perturbation needs the history ring and receiver slots (a delay or packet loss)."""
-        return any(p.uses_channel_state for p in build_perturbations(self))
+        return any(kind_class(spec.kind).uses_channel_state for spec in self.perturbations)
 
     @property
     def n_agents(self) -> int:

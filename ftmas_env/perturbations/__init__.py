@@ -27,9 +27,10 @@ from ftmas_env.perturbations.base import (
     PerturbationSpec,
     build_perturbations,
     check_perturbations,
+    kind_class,
     perturbation_kinds,
     register_perturbation,
 )
 
-__all__ = ["STAGES", "Perturbation", "PerturbationSpec", "build_perturbations", "check_perturbations",
+__all__ = ["STAGES", "Perturbation", "PerturbationSpec", "build_perturbations", "check_perturbations", "kind_class",
            "perturbation_kinds", "register_perturbation"]

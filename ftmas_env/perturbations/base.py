@@ -71,7 +71,8 @@ def perturbation_kinds() -> list[str]:
     return sorted(_KINDS)
 
 
-def _kind(name) -> type[Perturbation]:
+def kind_class(name) -> type[Perturbation]:
+    """The registered class of a kind; ScenarioError naming the known kinds otherwise."""
     if name not in _KINDS:
         raise ScenarioError(f"unknown perturbation kind {name!r}{suggest(name, _KINDS)}; known kinds: "
                             f"{', '.join(perturbation_kinds())}")
@@ -91,7 +92,7 @@ def check_perturbations(items, scenario) -> tuple[PerturbationSpec, ...]:
         check_keys(item, ("kind", "params"), where)
         if "kind" not in item:
             raise ScenarioError(f"{where} lacks 'kind'; known kinds: {', '.join(perturbation_kinds())}")
-        cls = _kind(item["kind"])
+        cls = kind_class(item["kind"])
         spec = PerturbationSpec(cls.kind, item.get("params", {}))  # frozen before it is checked
         check_keys(spec.params, [f.name for f in dataclasses.fields(cls.Params)], f"{where} ({cls.kind}) params")
         check_finite_tree(plain(spec.params), f"{where}.params")
