@@ -30,6 +30,7 @@ from ftmas_env.errors import DesignInfeasibleError, OptionError
 from ftmas_env.graphs import Topology
 from ftmas_env.rewards import FTBSpec
 from ftmas_env.systems import AgentModel
+from ftmas_env.validation import real_number
 
 SOLVERS = ("CLARABEL", "SCS")
 SOLVER_OPTIONS = {"SCS": {"max_iters": 2000}}  # the fallback is bounded: an unverifiable answer is rejected anyway
@@ -526,6 +527,10 @@ def design_for(scenario, d1: float = 5.0, eta: float = 0.1, theta_error_bound: f
     a, topo, ftb, ldr = scenario.agent, scenario.topology, scenario.ftb, scenario.leader
     if solver is not None and solver not in SOLVERS:
         raise OptionError(f"solver must be one of {SOLVERS} or None, got {solver!r}")
+    d1 = real_number(d1, "d1", minimum=0.0, error=OptionError)
+    eta = real_number(eta, "eta", positive=True, error=OptionError)
+    theta_error_bound = real_number(theta_error_bound, "theta_error_bound", minimum=0.0, error=OptionError)
+    m_tilde = real_number(m_tilde, "m_tilde", positive=True, error=OptionError)
     W = topo.adjacency
     key = _fingerprint(scenario.id, a.A, a.B, a.C, a.F, a.Phi, ldr.S, ldr.v0, ldr.gamma_map, ldr.theta0, ftb.R,
                        W.shape, W.indptr, W.indices, W.data, topo.pinning, solver,

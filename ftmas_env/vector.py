@@ -53,6 +53,12 @@ class FTMASVecEnv(VecEnv):
         self._actions: np.ndarray | None = None
 
     # ----- the VecEnv contract ---------------------------------------------------------------------
+    def seed(self, seed: int | None = None):
+        """Seed the next reset (what ``PPO(seed=...)`` calls); the run seed must be an integer >= 0."""
+        if seed is not None:
+            seed = integer(seed, "seed", minimum=0, error=OptionError)
+        return super().seed(seed)
+
     def reset(self) -> np.ndarray:
         run_seed = self._seeds[0]
         if run_seed is not None:

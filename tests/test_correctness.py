@@ -546,3 +546,14 @@ def test_entries_that_do_not_follow_the_protocol_are_refused_clearly():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         assert isinstance(ZeroPolicy("paper-v0"), ftmas_env.policy.Policy)
+
+
+def test_design_and_training_seeds_refuse_bad_numbers():
+    sc = ftmas_env.get_scenario("paper-v0")
+    for kwargs, name in (({"theta_error_bound": float("inf")}, "theta_error_bound"), ({"eta": 0.0}, "eta"),
+                         ({"d1": float("nan")}, "d1"), ({"m_tilde": -1.0}, "m_tilde")):
+        with pytest.raises(OptionError, match=name):
+            design.design_for(sc, **kwargs)
+    venv = ftmas_env.make_vec_env("paper-rl-v0", num_envs=2)
+    with pytest.raises(OptionError, match="seed"):
+        venv.seed(-1)
