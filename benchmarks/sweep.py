@@ -169,7 +169,7 @@ def write_sweep(out: Path, rows: list[dict], table: list[dict], meta: dict) -> N
     lines += ["Where each controller first loses FTB: " + "; ".join(first), "",
               f"| {meta['param']}{unit} | policy | FTB success [CI] (failed) | tail RMS [CI] | max V/c2 |",
               "|---|---|---|---|---|"]
-    for a in sorted(table, key=lambda a: (str(type(a["value"])), a["value"], a["policy"])):
+    for a in sorted(table, key=lambda a: (_order(a["value"]), a["policy"])):
         lines.append(f"| {a['value']} | {a['policy']}{' [centralized]' if a['centralized'] else ''} | "
                      f"{format_metric(a['ftb_success_rate'], '.0%')} [{format_metric(a['ftb_success_ci_low'], '.0%')}, "
                      f"{format_metric(a['ftb_success_ci_high'], '.0%')}] ({a['failed']}) | "
@@ -218,6 +218,12 @@ def plot_sweep(path: Path, table: list[dict], meta: dict) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
+
+
+def _order(value) -> tuple:
+    """Numbers in numeric order (1 and 1.5 together), then anything else by its text."""
+    is_number = isinstance(value, (int, float)) and not isinstance(value, bool)
+    return (0, float(value), "") if is_number else (1, 0.0, json.dumps(value, sort_keys=True))
 
 
 def _value(text: str):

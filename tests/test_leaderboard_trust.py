@@ -297,3 +297,13 @@ def test_entry_lists_and_output_folders_are_checked(tmp_path):
                             seeds=[20_000, 20_000], out=tmp_path / "s", workers=1, progress=False)
     assert len(rows) == 2 and [a["value"] for a in table] == [0.0, 0.1]
     assert (tmp_path / "s" / "sweep.png").exists() and "std_own" in (tmp_path / "s" / "SWEEP.md").read_text()
+
+
+def test_a_learned_entry_runs_in_a_sweep_and_values_sort_as_numbers(tmp_path):
+    from benchmarks.sweep import run_sweep
+
+    rows, table = run_sweep("paper-rl-v0", "measurement_noise", "std_own", [0.1, 0], policies=["models/paper-rl-v0"],
+                            seeds=[20_000], out=tmp_path, workers=1, progress=False)
+    assert all(r["status"] == "ok" and r["arithmetic"] == "float32" for r in rows)
+    lines = [line for line in (tmp_path / "SWEEP.md").read_text().splitlines() if line.startswith("| 0")]
+    assert [line.split("|")[1].strip() for line in lines] == ["0", "0.1"]
