@@ -96,14 +96,16 @@ class _Slot:
     def collect(self, ready: set) -> dict | None:
         """The cell's row once it has ended (finished, died or timed out), else None."""
         elapsed = time.monotonic() - self.started
-        if self.conn in ready:
+        ended = self.process.sentinel in ready or not self.process.is_alive()
+        if self.conn in ready or ended:
             try:
-                return self.conn.recv()
+                if self.conn.poll():  # a row sent before the worker ended is read, whenever it ended
+                    return self.conn.recv()
             except (EOFError, OSError):
-                pass
-        if self.conn in ready or self.process.sentinel in ready or not self.process.is_alive():
-            self.process.join(timeout=5)
-            return failure_row(self.task, describe_exit(self.process.exitcode), elapsed)
+                ended = True  # the pipe closed without a row
+            if ended:
+                self.process.join(timeout=5)
+                return failure_row(self.task, describe_exit(self.process.exitcode), elapsed)
         if time.monotonic() > self.deadline:
             return failure_row(self.task, timeout_error(self.task, "the worker was killed"), elapsed)
         return None

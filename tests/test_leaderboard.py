@@ -26,7 +26,8 @@ def _same(a: dict, b: dict) -> bool:
 
 def test_quick_run_reproduces_the_checked_in_leaderboard(tmp_path):
     rows, _ = lb.run_leaderboard(quick=True, out=tmp_path, workers=2, progress=False)
-    assert all(r["status"] in ("ok", "n/a") for r in rows)
+    assert all(r["status"] in ("ok", "n/a") for r in rows), [(r["policy"], r["scenario"], r["seed"], r["error"])
+                                                             for r in rows if r["status"] not in ("ok", "n/a")]
     checked = _episodes(json.loads(CHECKED_IN.read_text())["episodes"])
     mine = _episodes(rows)
     assert set(mine) <= set(checked)
