@@ -19,6 +19,7 @@ import csv
 import io
 import json
 import math
+import shlex
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -32,7 +33,7 @@ from benchmarks.report import aggregate, bootstrap_ci, machine_info
 from benchmarks.suite import get_suite
 from ftmas_env.errors import OptionError
 from ftmas_env.metrics import format_metric
-from ftmas_env.policy import check_seeds
+from ftmas_env.seeding import check_seeds
 
 SWEEP_SUITE = "sweep-v0"
 BASELINES = ("observer-smc", "static-consensus", "oracle")
@@ -107,9 +108,9 @@ def run_sweep(scenario: str, kind: str, param: str, values, policies=BASELINES, 
     for i, row in enumerate(rows):
         row["value"] = values[i // per_value]
     table = summarize(rows, values, entries)
-    command = " ".join(["ftmas", "sweep", "--scenario", scenario, "--perturbation", kind, "--param", param,
-                        "--values", *map(str, values), *[f"--policy {e}" for e in entries], "--seeds",
-                        *map(str, seeds), "--out", str(out)])
+    command = shlex.join(["ftmas", "sweep", "--scenario", scenario, "--perturbation", kind, "--param", param,
+                          "--values", *map(json.dumps, values), *[a for e in entries for a in ("--policy", e)],
+                          "--seeds", *map(str, seeds), "--out", str(out)])
     write_sweep(out, rows, table, dict(scenario=scenario, kind=kind, param=param, unit=unit, seeds=seeds,
                                        command=command, problems=cache.problems))
     return rows, table

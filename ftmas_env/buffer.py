@@ -51,6 +51,8 @@ class BufferLayout:
         self.msg0, self.const0, self.k = msg0, const0, k
         self.neighbors = [g.neighbors_padded(D) for g in graphs]  # (index, weight, mask) per graph
         self.pinning = [g.pinning for g in graphs]
+        #: (G, N, D): the follower each neighbour slot hears from in each graph, -1 for a padding slot
+        self.senders = np.stack([np.where(mask, nbr, -1) for nbr, _, mask in self.neighbors])
         self.constants = np.concatenate([
             np.concatenate([g_pin[:, None], mask, weight], axis=1).ravel()
             for g_pin, (_, weight, mask) in zip(self.pinning, self.neighbors)])

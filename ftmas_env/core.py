@@ -121,10 +121,8 @@ class BatchedFTMAS:
         self._stages = {stage: [p for p in self.perturbations if p.stage == stage] for stage in STAGES}
         self._keys = np.zeros(B, dtype=np.uint64)  # per-env key of the counter-based streams
         self._hash = np.zeros(B, dtype=np.uint64)  # the hash of each env's key and current step
-        self.graph = np.zeros(B, dtype=np.int64)  # the current communication graph of each env
         self.link = Link(graph=np.zeros(B, dtype=np.int64), delay=np.zeros((B, N, D), dtype=np.int64),
                          delivered=np.ones((B, N, D), dtype=bool), leader_delay=np.zeros((B, N), dtype=np.int64))
-        self._senders = np.stack([np.where(mask, nbr, -1) for nbr, _, mask in self.layout.neighbors])  # (G, N, D)
         self.channel = None
         if sc.uses_channel_state and D:
             a = sc.agent
@@ -139,7 +137,7 @@ class BatchedFTMAS:
     # ----- copies and pickles: the views are rebuilt over the copied buffer ----------------------------
     def _dynamic_arrays(self) -> dict[str, np.ndarray]:
         """Every array of the perturbation pipeline that changes during an episode, by a stable name."""
-        out = {"keys": self._keys, "hash": self._hash, "graph": self.graph}
+        out = {"keys": self._keys, "hash": self._hash}
         out.update({f"link.{k}": v for k, v in vars(self.link).items()})
         if self.channel is not None:
             out.update({f"channel.{k}": v for k, v in vars(self.channel).items() if isinstance(v, np.ndarray)})
@@ -181,6 +179,11 @@ class BatchedFTMAS:
         """Gamma0(t)^T (B, m, q)."""
         return self._gamma.reshape(self.B, self.m, -1)
 
+    @property
+    def graph(self) -> np.ndarray:
+        """The current communication graph of each env (B,): an index into ``scenario.communication_graphs``."""
+        return self.link.graph
+
     def observe(self) -> np.ndarray:
         """Local observations (B, N, obs_dim), float64: what each follower receives and measures now.
 
@@ -220,12 +223,11 @@ class BatchedFTMAS:
         self._hash = step_hash(self._keys, self.steps)
         for pert in self._stages["channel"]:
             pert.channel(self, link)
-        self.graph[...] = link.graph
         if self.channel is not None:
             values, lead = self._channel_values()
             step = self.steps
             self.channel.record(step, values, lead)
-            self.channel.receive(step, self._senders[self.graph], link.delay, link.delivered, values,
+            self.channel.receive(step, self.layout.senders[self.graph], link.delay, link.delivered, values,
                                  switching=self.layout.G > 1)
 
     def uniform(self, stream: int, shape: tuple[int, ...], env_ids=None) -> np.ndarray:
@@ -275,7 +277,6 @@ class BatchedFTMAS:
     def _reset_perturbations(self, ids: np.ndarray, rng: np.random.Generator) -> None:
         self._keys[ids] = perturbation_keys(rng, len(ids))
         self._hash[ids] = step_hash(self._keys[ids], 0)
-        self.graph[ids] = 0
         self.link.graph[ids] = 0
         self.link.delay[ids] = 0
         self.link.leader_delay[ids] = 0
@@ -284,7 +285,7 @@ class BatchedFTMAS:
             pert.reset(self, ids)
         if self.channel is not None:
             values, lead = self._channel_values()
-            self.channel.reset(ids, values[ids], lead[ids], self._senders[0])
+            self.channel.reset(ids, values[ids], lead[ids], self.layout.senders[0])
 
     def _env_ids(self, env_ids) -> np.ndarray:
         if env_ids is None:

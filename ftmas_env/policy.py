@@ -37,7 +37,7 @@ from ftmas_env.errors import OptionError
 from ftmas_env.metrics import episode_metrics
 from ftmas_env.registry import get_scenario
 from ftmas_env.scenario import Scenario
-from ftmas_env.seeding import episode_rng
+from ftmas_env.seeding import check_seeds, episode_rng
 from ftmas_env.validation import integer
 
 
@@ -78,14 +78,6 @@ def check_policy(policy) -> None:
         except ValueError:  # no signature (a builtin): trust it
             pass
     uses_global_state(policy)
-
-
-def check_seeds(seeds) -> list[int]:
-    """Episode seeds as a non-empty list of integers >= 0."""
-    values = [seeds] if np.isscalar(seeds) else list(seeds)
-    if not values:
-        raise OptionError("seeds must hold at least one episode seed")
-    return [integer(s, f"seeds[{i}]", minimum=0, error=OptionError) for i, s in enumerate(values)]
 
 
 @dataclass

@@ -46,6 +46,14 @@ def policy_rng(seed: int | None) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(POLICY_STREAM,)))
 
 
+def check_seeds(seeds) -> list[int]:
+    """Episode seeds as a non-empty list of integers >= 0."""
+    values = [seeds] if np.isscalar(seeds) else list(seeds)
+    if not values:
+        raise OptionError("seeds must hold at least one episode seed")
+    return [integer(s, f"seeds[{i}]", minimum=0, error=OptionError) for i, s in enumerate(values)]
+
+
 def policy_streams(seeds) -> list[np.random.Generator]:
     """One policy stream per env, ``policy_rng(seeds[b])``, for ``Policy.reset(seeds)``."""
     if seeds is None or isinstance(seeds, (str, bytes)) or np.isscalar(seeds):

@@ -20,7 +20,7 @@ import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
 from ftmas_env.core import BatchedFTMAS
-from ftmas_env.env import action_box
+from ftmas_env.env import action_box, check_seed
 from ftmas_env.errors import ActionError, OptionError
 from ftmas_env.registry import get_scenario
 from ftmas_env.render import Renderer
@@ -55,9 +55,7 @@ class FTMASVecEnv(VecEnv):
     # ----- the VecEnv contract ---------------------------------------------------------------------
     def seed(self, seed: int | None = None):
         """Seed the next reset (what ``PPO(seed=...)`` calls); the run seed must be an integer >= 0."""
-        if seed is not None:
-            seed = integer(seed, "seed", minimum=0, error=OptionError)
-        return super().seed(seed)
+        return super().seed(None if seed is None else check_seed(seed))
 
     def reset(self) -> np.ndarray:
         run_seed = self._seeds[0]

@@ -17,8 +17,7 @@ import shutil
 from pathlib import Path
 
 from ftmas_env.errors import OptionError
-from ftmas_env.policy import check_seeds
-from ftmas_env.seeding import HELD_OUT_SEEDS
+from ftmas_env.seeding import HELD_OUT_SEEDS, check_seeds
 from ftmas_env.validation import check_keys, integer, real_number
 
 EVAL_SEEDS = tuple(HELD_OUT_SEEDS[:8])  # episode seeds; training draws from streams disjoint from them
