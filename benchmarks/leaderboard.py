@@ -77,17 +77,22 @@ def run_cell(task: dict) -> dict:
     start = time.perf_counter()
     try:
         if task["path"] is not None:
+            from training.runs import default_label
             from training.sb3_policy import model_config
 
-            trained_on = model_config(task["path"]).get("scenario")
+            config = model_config(task["path"])
+            trained_on = config.get("scenario")
             if trained_on is not None and trained_on != task["scenario"]:
                 return dict(row, status="n/a", error=f"trained on {trained_on}")
+            row["uses"] = default_label(config)
             import torch
 
             torch.set_num_threads(1)  # the same kernels on every run: numbers depend on the CPU only
         sc = get_scenario(task["scenario"], **task["overrides"])
         policy = load_policy(task["path"] or task["policy"], sc)
         row["centralized"] = uses_global_state(policy)
+        if task["path"] is None:
+            row["uses"] = "global state" if row["centralized"] else "user code" if ":" in task["policy"] else "scripted"
         every = max(1, sc.n_steps // TRACE_POINTS)
         res = rollout(sc, policy, seeds=[task["seed"]], record_every=every)
         metrics = res.metrics[0]

@@ -47,7 +47,8 @@ def aggregate(rows: list[dict]) -> list[dict]:
         counted = len(ok) + failed
         agg = {"scenario": scenario, "policy": policy, "episodes": len(group), "ok": len(ok), "failed": failed,
                "not_applicable": all(r["status"] == "n/a" for r in group),
-               "centralized": any(r.get("centralized", False) for r in group)}
+               "centralized": any(r.get("centralized", False) for r in group),
+               "uses": next((r["uses"] for r in group if r.get("uses")), "")}
         agg["ftb_success_rate"] = sum(bool(r["ftb_satisfied"]) for r in ok) / counted if counted else math.nan
         for key in AVERAGED_METRICS:
             vals = np.array([math.nan if r.get(key) is None else r[key] for r in ok], dtype=float)
@@ -88,11 +89,15 @@ def markdown(suite, aggregates: list[dict], info: dict, command: str, seeds: lis
              + ", ".join(f"{k} {v}" for k, v in info["versions"].items()) + ".", "",
              "Per scenario, local entries first, sorted by FTB success rate, then tail RMS; entries marked "
              f"{CENTRALIZED_MARK} use the global state (the oracle: a ceiling, not a distributed controller) and "
-             "are ranked after the local ones. FTB success counts every episode that ran: a failed episode (an "
-             "exception, a crash, NaN, a timeout) is an FTB failure, and the failed count stands beside the "
-             "rate. Other cells: mean +- std [95 % bootstrap CI] over the episodes that finished. max V/c2 = "
-             "max_ftb_ratio, the peak of V/c2 over [0, T] (< 1 inside the bound); settling time to 0.1 in the "
-             "max-norm ('never' when it never settles or the episode failed, counted in brackets); tail RMS over "
+             "are ranked after the local ones. 'uses' says what an entry is built on: scripted (an analytic "
+             "controller), learned (trained from scratch: no base controller, no teacher), residual on <base> (a "
+             "learned correction of a scripted controller), imitation of <teacher> (trained to copy a teacher), "
+             "user code (a module:factory entry), global state (centralized). FTB success counts every episode "
+             "that ran: a failed episode (an exception, a crash, NaN, a timeout) is an FTB failure, and the failed"
+             " count stands beside the rate. Other cells: mean +- std [95 % bootstrap CI] over the episodes that "
+             "finished. max V/c2 = max_ftb_ratio, the peak of V/c2 over [0, T] (< 1 inside the bound); settling "
+             "time to 0.1 in the max-norm ('never' when it never settles or the episode failed, counted in "
+             "brackets); tail RMS over "
              "the last 20 % of the horizon; energy = int ||u||^2 dt; chattering = total variation of u.", "",
              "Reproducibility: scripted entries compute in float64 with numpy and reproduce to 1e-9 relative (bit "
              "for bit on one machine). Learned entries (model files) run torch's float32 kernels with one thread; "
@@ -108,14 +113,14 @@ def markdown(suite, aggregates: list[dict], info: dict, command: str, seeds: lis
     for scenario in order:
         rows = sorted((a for a in by_scenario[scenario] if not a["not_applicable"]), key=rank_key)
         lines += [f"## {scenario}", "",
-                  "| policy | FTB success (failed) | max V/c2 | tail RMS | settling time [s] | return | energy "
-                  "| chattering | episodes (failed) |", "|---|---|---|---|---|---|---|---|---|"]
+                  "| policy | uses | FTB success (failed) | max V/c2 | tail RMS | settling time [s] | return "
+                  "| energy | chattering | episodes (failed) |", "|---|---|---|---|---|---|---|---|---|---|"]
         for a in rows:
             tail = (f"{format_metric(a['tail_rms_mean'], '.4g')} +- {format_metric(a['tail_rms_std'], '.2g')} "
                     f"[{format_metric(a['tail_rms_ci_low'], '.4g')}, {format_metric(a['tail_rms_ci_high'], '.4g')}]")
             settle = format_metric(a["settling_time_mean"]) + (f" ({a['settling_time_never']} never)"
                                                       if a["settling_time_never"] else "")
-            cells = [label(a), f"{format_metric(a['ftb_success_rate'], '.0%')} ({a['failed']})",
+            cells = [label(a), a["uses"], f"{format_metric(a['ftb_success_rate'], '.0%')} ({a['failed']})",
                      format_metric(a["max_ftb_ratio_mean"]), tail, settle, format_metric(a["return_mean"], ".4g"),
                      format_metric(a["control_energy_mean"]), format_metric(a["chattering_mean"]),
                      f"{a['episodes']} ({a['failed']})"]

@@ -33,6 +33,7 @@ from benchmarks.report import aggregate, bootstrap_ci, machine_info
 from benchmarks.suite import get_suite
 from ftmas_env.errors import OptionError
 from ftmas_env.metrics import format_metric
+from ftmas_env.perturbations import perturbed_overrides
 from ftmas_env.seeding import check_seeds
 
 SWEEP_SUITE = "sweep-v0"
@@ -60,27 +61,6 @@ SHIPPED = (
     SweepSpec("switching", "paper-switching-v0", "switching_topology", "period_s", (0.05, 0.2, 0.5, 1.0, 2.0, 5.0),
               "seconds per graph"),
 )
-
-
-def perturbed_overrides(scenario: str, kind: str, param: str, value) -> dict:
-    """The ``perturbations`` override that sets ``params[param] = value`` in the scenario's ``kind``."""
-    from ftmas_env import get_scenario
-    from ftmas_env.perturbations import perturbation_kinds
-
-    if kind not in perturbation_kinds():
-        from ftmas_env.errors import suggest
-
-        raise OptionError(f"unknown perturbation kind {kind!r}{suggest(kind, perturbation_kinds())}; known kinds: "
-                          f"{', '.join(perturbation_kinds())}")
-    specs = [s.to_dict() for s in get_scenario(scenario).perturbations]
-    if not any(s["kind"] == kind for s in specs):
-        specs.append({"kind": kind, "params": {}})
-    for s in specs:
-        if s["kind"] == kind:
-            s["params"][param] = value
-    overrides = {"perturbations": specs}
-    get_scenario(scenario, **overrides)  # a bad name or value fails here, before anything runs
-    return overrides
 
 
 def run_sweep(scenario: str, kind: str, param: str, values, policies=BASELINES, seeds=None,

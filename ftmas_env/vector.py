@@ -73,7 +73,15 @@ class FTMASVecEnv(VecEnv):
             self._renderers[b].reset()
 
     def _flat_obs(self, obs: np.ndarray) -> np.ndarray:
+        """Slot observations (num_envs * N, obs_dim) from the engine's (n_copies, N, obs_dim)."""
         return obs.reshape(self.num_envs, -1).astype(self._obs_dtype)
+
+    def _env_actions(self, a: np.ndarray) -> np.ndarray:
+        """Engine actions (n_copies, N, m + k) from the slots' actions reshaped to (n_copies, N, dim)."""
+        if self.core.k and self.message_scale != 1.0:
+            a = a.astype(np.float64)  # a copy: the caller's array stays as it was
+            a[..., self.core.m:] *= self.message_scale
+        return a
 
     def step_async(self, actions: np.ndarray) -> None:
         self._actions = actions
@@ -83,19 +91,17 @@ class FTMASVecEnv(VecEnv):
             raise OptionError("step_wait() called without step_async(actions)")
         a = np.asarray(self._actions)
         self._actions = None
-        if a.shape not in ((self.num_envs, self.core.act_dim), (self.num_envs * self.core.act_dim,)) \
-                or a.dtype.kind not in "fiu":
-            raise ActionError(f"actions must be real numbers of shape (num_envs * N, m + k) = "
-                              f"{(self.num_envs, self.core.act_dim)}, got shape {a.shape}, dtype {a.dtype}")
-        a = a.reshape(self.n_copies, self.n_agents, -1)
-        if self.core.k and self.message_scale != 1.0:
-            a = a.astype(np.float64)  # a copy: the caller's array stays as it was
-            a[..., self.core.m:] *= self.message_scale
-        obs, reward, terminated, truncated, info = self.core.step(a)
+        dim = self.action_space.shape[0]
+        if a.shape not in ((self.num_envs, dim), (self.num_envs * dim,)) or a.dtype.kind not in "fiu":
+            raise ActionError(f"actions must be real numbers of shape (num_envs * N, {dim}) = "
+                              f"{(self.num_envs, dim)}, got shape {a.shape}, dtype {a.dtype}")
+        obs, reward, terminated, truncated, info = self.core.step(
+            self._env_actions(a.reshape(self.n_copies, self.n_agents, -1)))
         if self._renderers:
             errs = np.linalg.norm(info["error"], axis=-1)
             for b, rend in enumerate(self._renderers):
                 rend.record(info["time"][b], errs[b], info["ftb_value"][b] / self.scenario.ftb.c2)
+        reward = self._reward(reward, info, terminated)
         finished = terminated | truncated
         dones = np.repeat(finished, self.n_agents)
         infos = [{} for _ in range(self.num_envs)]
@@ -109,6 +115,10 @@ class FTMASVecEnv(VecEnv):
                 self._reset_copy(b)
             obs = self.core.observe()
         return self._flat_obs(obs), reward.reshape(-1).astype(np.float32), dones, infos
+
+    def _reward(self, reward: np.ndarray, info: dict, terminated: np.ndarray) -> np.ndarray:
+        """The slots' rewards (n_copies, N) of a step: the env's (a trainer may shape them)."""
+        return reward
 
     def close(self) -> None:
         for rend in self._renderers:

@@ -350,7 +350,7 @@ def test_centralized_view_refuses_to_step_past_the_end_and_warns_on_unknown_opti
 
 def test_training_into_an_existing_run_needs_resume_or_force(tmp_path):
     pytest.importorskip("stable_baselines3")
-    from training.ppo import DEFAULTS, train
+    from training.rl import DEFAULTS, train
 
     (tmp_path / "config.json").write_text("{}")
     (tmp_path / "eval.csv").write_text("timesteps\n1\n")
@@ -389,7 +389,7 @@ def test_the_engine_is_bit_identical_alone_and_in_a_batch_of_64(scenario_id):
 
 def test_training_streams_never_start_like_evaluation_or_suite_episodes():
     from benchmarks.suite import SUITES
-    from training.ppo import EVAL_SEEDS
+    from training.runs import EVAL_SEEDS
 
     eval_seeds = set(EVAL_SEEDS) | {s for suite in SUITES.values() for s in suite.seeds}
     assert set(EVAL_SEEDS) <= set(HELD_OUT_SEEDS)

@@ -18,7 +18,9 @@ from ftmas_env.policy import rollout  # noqa: E402
 from ftmas_env.seeding import training_rng  # noqa: E402
 from training import SB3Policy  # noqa: E402
 from training.evaluate import main as evaluate_main  # noqa: E402
-from training.ppo import DEFAULTS, evaluate_model, load_config, train  # noqa: E402
+from training.interface import PolicyInterface  # noqa: E402
+from training.rl import DEFAULTS, config_for, train  # noqa: E402
+from training.runs import evaluate_model  # noqa: E402
 
 
 def test_vec_env_shapes_and_contract():
@@ -142,7 +144,7 @@ def test_render_through_the_vec_env():
 
 
 def _quick_cfg(**changes):
-    cfg = load_config(None)
+    cfg = config_for("ppo")
     cfg.update(scenario="paper-rl-v0", timesteps=40_000, num_envs=8, seed=0, eval_every=10**9,
                eval_seeds=[10_000, 10_001], progress_bar=False, checkpoint_every=20_000)
     cfg.update(changes)
@@ -153,7 +155,7 @@ def test_short_training_improves_clearly(tmp_path):
     cfg = _quick_cfg()
     sc = ftmas_env.get_scenario("paper-rl-v0")
     untrained = PPO("MlpPolicy", ftmas_env.make_vec_env(sc, 1), seed=0, device="cpu", **DEFAULTS["ppo"])
-    before = evaluate_model(untrained, sc, None, cfg["eval_seeds"])["return"]
+    before = evaluate_model(untrained, PolicyInterface(sc), None, cfg["eval_seeds"])["return"]
     train(cfg, tmp_path)
     after = json.loads((tmp_path / "final_eval.json").read_text())["return"]
     assert after > before + 0.4 * abs(before), (before, after)
@@ -166,7 +168,7 @@ def test_short_training_improves_clearly(tmp_path):
 
     mem_norm = VecNormalize.load(str(tmp_path / "vecnormalize.pkl"), ftmas_env.make_vec_env(sc, 1))
     mem_norm.training = False
-    in_memory = SB3Policy.from_model(PPO.load(tmp_path / "model.zip", device="cpu"), sc, mem_norm)
+    in_memory = SB3Policy.from_model(PPO.load(tmp_path / "model.zip", device="cpu"), PolicyInterface(sc), mem_norm)
     start = np.ones(2, dtype=bool)
     assert np.array_equal(loaded.act(obs, start), in_memory.act(obs, start))
     # resume from the checkpoint continues to the configured total
@@ -199,7 +201,7 @@ def test_sb3_policy_runs_through_the_protocol_and_evaluate_cli(tmp_path, capsys)
     assert evaluate_main(["--policy", "observer-smc", "--scenario", "paper-rl-v0", "--seeds", "1", "--json"]) == 0
     out = capsys.readouterr().out
     assert "tail_rms" in out and list((tmp_path / "plots").glob("*.png"))
-    with pytest.raises(ValueError, match="trained on a different scenario"):
+    with pytest.raises(OptionError, match="trained on a different scenario"):
         SB3Policy(tmp_path / "model.zip", scenario="chain3-v0")
     with pytest.raises(OptionError, match="no model at"):
         SB3Policy(tmp_path / "nothing.zip")

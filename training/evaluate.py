@@ -1,8 +1,8 @@
 """``ftmas evaluate --policy PATH_OR_NAME --scenario ID --seeds ...``: metrics of any policy, optional plots.
 
-A policy is given as a baseline name (``observer-smc``, ``oracle``, ...), a trained model (a ``.zip`` or its
-run folder), or ``module:factory`` (a callable ``factory(scenario) -> Policy``). A model file is unpickled
-and a module is imported and run with your rights: name only what you trust.
+A policy is given as a baseline name (``observer-smc``, ``oracle``, ...), a trained model (a ``.zip``, an
+exported ``policy.pt2``, or its run folder), or ``module:factory`` (a callable ``factory(scenario) ->
+Policy``). A model file is unpickled and a module is imported and run with your rights: name only what you trust.
 """
 
 from __future__ import annotations
@@ -28,9 +28,13 @@ def load_policy(spec: str, scenario):
     if spec in POLICIES:
         return make_policy(spec, scenario)
     path = Path(spec)
-    if path.suffix == ".zip" or path.is_dir():
-        from training.sb3_policy import SB3Policy
+    if path.suffix in (".zip", ".pt2") or path.is_dir():
+        from training.sb3_policy import SB3Policy, model_files
 
+        if model_files(path)[0].suffix == ".pt2":
+            from training.exported import ExportedPolicy
+
+            return ExportedPolicy(path, scenario)
         return SB3Policy(path, scenario)
     if ":" in spec:
         module, _, attr = spec.partition(":")

@@ -14,13 +14,18 @@ import numpy as np
 from ftmas_env import get_scenario
 from ftmas_env.errors import OptionError
 
+MODEL_FILES = ("model.zip", "policy.pt2")  # an SB3 model, an exported actor (torch.export)
+
 
 def model_files(path: str | Path) -> tuple[Path, Path | None, Path | None]:
-    """(model.zip, vecnormalize.pkl or None, config.json or None): every file a model entry loads."""
+    """(the model file, vecnormalize.pkl or None, config.json or None): every file a model entry loads.
+
+    ``path`` is a model file (``.zip`` of SB3, ``.pt2`` of torch.export) or a run folder holding one."""
     p = Path(path)
-    model = p / "model.zip" if p.is_dir() else p
+    model = next((p / name for name in MODEL_FILES if (p / name).is_file()), p / MODEL_FILES[0]) \
+        if p.is_dir() else p
     if not model.is_file():
-        raise OptionError(f"no model at {model}: give a .zip saved by SB3 or a training run folder")
+        raise OptionError(f"no model at {model}: give a .zip saved by SB3, a policy.pt2, or a training run folder")
     folder = model.parent
     stats, config = folder / "vecnormalize.pkl", folder / "config.json"
     return model, stats if stats.is_file() else None, config if config.is_file() else None
@@ -54,15 +59,29 @@ def warn_unpickle(files) -> None:
                       "only model files you trust", UserWarning, stacklevel=3)
 
 
-class SB3Policy:
-    """Policy protocol over an SB3 model: obs (B, N, obs_dim) -> actions (B, N, act_dim), deterministic.
+ALGORITHMS = ("ppo", "sac", "td3")
 
-    ``scenario`` defaults to the one recorded at training; the observation normalization saved with the
-    model (VecNormalize) is applied. From memory: ``SB3Policy.from_model(model, scenario, normalizer)``.
+
+def algorithm_class(name: str):
+    """The stable-baselines3 class of an algorithm name of ``ALGORITHMS``."""
+    import stable_baselines3
+
+    if name not in ALGORITHMS:
+        raise OptionError(f"algorithm must be one of {ALGORITHMS}, got {name!r}")
+    return getattr(stable_baselines3, name.upper())
+
+
+class SB3Policy:
+    """Policy protocol over an SB3 model: obs (B, N, obs_dim) -> actions (B, N, m + k), deterministic.
+
+    The model acts through the ``PolicyInterface`` recorded in its training config (features, messages,
+    residual base), with the observation normalization saved beside it (VecNormalize). ``scenario``
+    defaults to the one recorded at training. From memory: ``SB3Policy.from_model(model, interface,
+    normalizer)``.
     """
 
     def __init__(self, path: str | Path, scenario=None, deterministic: bool = True, device: str = "cpu"):
-        from stable_baselines3 import PPO
+        from training.interface import PolicyInterface
 
         model_path, stats, _ = model_files(path)
         config = model_config(path)
@@ -70,51 +89,62 @@ class SB3Policy:
             if "scenario" not in config:
                 raise OptionError(f"{model_path} has no config.json beside it: pass the scenario explicitly")
             scenario = get_scenario(config["scenario"], **config.get("overrides", {}))
-        self.scenario = get_scenario(scenario)
+        self.interface = PolicyInterface.from_config(scenario, config)
         warn_unpickle([model_path, stats])
-        self.model = PPO.load(model_path, device=device)
+        self.model = algorithm_class(config.get("algorithm", "ppo")).load(model_path, device=device)
         self._check()
         self.normalizer = None
         if stats is not None:
             from stable_baselines3.common.vec_env import VecNormalize
 
-            from ftmas_env.vector import make_vec_env
+            from training.learning_env import LearningVecEnv
 
-            self.normalizer = VecNormalize.load(str(stats), make_vec_env(self.scenario, 1))
+            env = LearningVecEnv(self.interface.scenario, 1, settings=self.interface.settings)
+            self.normalizer = VecNormalize.load(str(stats), env)
             self.normalizer.training = False
         self.deterministic = deterministic
-        self.message_scale = float(config.get("message_scale", 1.0))
 
     @classmethod
-    def from_model(cls, model, scenario, normalizer=None, deterministic: bool = True,
-                   message_scale: float = 1.0) -> SB3Policy:
+    def from_model(cls, model, interface, normalizer=None, deterministic: bool = True) -> SB3Policy:
         self = cls.__new__(cls)
-        self.model, self.scenario, self.normalizer = model, get_scenario(scenario), normalizer
-        self.deterministic, self.message_scale = deterministic, float(message_scale)
+        self.model, self.interface, self.normalizer = model, interface, normalizer
+        self.deterministic = deterministic
         self._check()
         return self
 
-    def _check(self) -> None:
-        from ftmas_env.observations import ObservationLayout
+    @property
+    def scenario(self):
+        return self.interface.scenario
 
-        dim = ObservationLayout(self.scenario).dim
+    @property
+    def estimate(self) -> np.ndarray:
+        """A residual policy's leader-state estimates: its base controller's (an AttributeError otherwise, so
+        that ``hasattr(policy, "estimate")`` says whether there are any)."""
+        base = self.interface.base
+        if base is None or not hasattr(base, "estimate"):
+            raise AttributeError("estimate: this model forms no leader-state estimate")
+        return base.estimate
+
+    def _check(self) -> None:
         shape = self.model.observation_space.shape
-        if shape != (dim,):
-            raise OptionError(f"the model observes {shape}, but {self.scenario.id} gives ({dim},): it was trained "
-                             "on a different scenario layout")
-        if self.model.action_space.shape != (self.scenario.action_dim,):
-            raise OptionError(f"the model acts in {self.model.action_space.shape}, the scenario expects "
-                             f"({self.scenario.action_dim},)")
+        if shape != (self.interface.feature_dim,):
+            raise OptionError(f"the model observes {shape}, but its interface on {self.scenario.id} gives "
+                              f"({self.interface.feature_dim},): it was trained on a different scenario layout")
+        if self.model.action_space.shape != (self.interface.action_dim,):
+            raise OptionError(f"the model acts in {self.model.action_space.shape}, its interface on "
+                              f"{self.scenario.id} expects ({self.interface.action_dim},)")
 
     def reset(self, seeds) -> None:
-        pass
+        self.interface.reset(seeds)
 
-    def act(self, obs: np.ndarray, episode_start: np.ndarray, state: np.ndarray | None = None) -> np.ndarray:
+    def network_actions(self, obs: np.ndarray) -> np.ndarray:
+        """The model's actions (B, N, action_dim) on the engine's observations (B, N, obs_dim)."""
         B, N = obs.shape[:2]
-        flat = obs.reshape(B * N, -1).astype(np.float32)
+        flat = self.interface.features(obs).reshape(B * N, -1)
         if self.normalizer is not None:
             flat = self.normalizer.normalize_obs(flat)
         actions, _ = self.model.predict(flat, deterministic=self.deterministic)
-        actions = np.asarray(actions, dtype=np.float64).reshape(B, N, -1)
-        actions[..., self.scenario.agent.m:] *= self.message_scale  # as the training VecEnv sent them
-        return actions
+        return np.asarray(actions, dtype=np.float64).reshape(B, N, -1)
+
+    def act(self, obs: np.ndarray, episode_start: np.ndarray, state: np.ndarray | None = None) -> np.ndarray:
+        return self.interface.env_actions(self.network_actions(obs), obs, episode_start, state)

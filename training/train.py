@@ -1,20 +1,29 @@
-"""``ftmas train ALGORITHM ...``: dispatch to the training script of an algorithm (PPO for now)."""
+"""``ftmas train ALGORITHM ...``: dispatch to the trainer of an algorithm.
+
+ppo, sac, td3: reinforcement learning with stable-baselines3 (``training.rl``), from scratch or residual;
+ars: random search of a linear policy from scratch (``training.ars``); dagger: imitation of the oracle
+(``training.dagger``); rllib: multi-agent PPO with a centralized critic on Ray (``training.rllib``).
+"""
 
 from __future__ import annotations
 
 import sys
 
-ALGORITHMS = {"ppo": "training.ppo"}
+TRAINERS = {"ppo": "training.rl", "sac": "training.rl", "td3": "training.rl", "ars": "training.ars",
+            "dagger": "training.dagger", "rllib": "training.rllib"}
 
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
-    if not argv or argv[0] not in ALGORITHMS:
-        print(f"usage: ftmas train {{{','.join(ALGORITHMS)}}} ...   (ftmas train ppo --help)", file=sys.stderr)
+    if not argv or argv[0] not in TRAINERS:
+        print(f"usage: ftmas train {{{','.join(TRAINERS)}}} ...   (ftmas train ppo --help)", file=sys.stderr)
         return 2
     import importlib
 
-    return importlib.import_module(ALGORITHMS[argv[0]]).main(argv[1:])
+    module = importlib.import_module(TRAINERS[argv[0]])
+    if TRAINERS[argv[0]] == "training.rl":
+        return module.main(argv[1:], algorithm=argv[0])
+    return module.main(argv[1:])
 
 
 if __name__ == "__main__":

@@ -29,8 +29,9 @@ from ftmas_env.perturbations.base import (
     check_perturbations,
     kind_class,
     perturbation_kinds,
+    perturbed_overrides,
     register_perturbation,
 )
 
 __all__ = ["STAGES", "Perturbation", "PerturbationSpec", "build_perturbations", "check_perturbations", "kind_class",
-           "perturbation_kinds", "register_perturbation"]
+           "perturbation_kinds", "perturbed_overrides", "register_perturbation"]

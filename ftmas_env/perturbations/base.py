@@ -8,7 +8,7 @@ from dataclasses import dataclass
 from types import MappingProxyType
 from typing import ClassVar
 
-from ftmas_env.errors import ScenarioError, suggest
+from ftmas_env.errors import OptionError, ScenarioError, suggest
 from ftmas_env.validation import check_finite_tree, check_keys
 
 #: The stages of one step, in the order the engine runs them.
@@ -157,3 +157,21 @@ class Perturbation:
 
     def reset(self, engine, env_ids) -> None:
         pass
+
+
+def perturbed_overrides(scenario: str, kind: str, param: str, value) -> dict:
+    """The ``perturbations`` override that sets ``params[param] = value`` in the scenario's ``kind``."""
+    from ftmas_env.registry import get_scenario
+
+    if kind not in perturbation_kinds():
+        raise OptionError(f"unknown perturbation kind {kind!r}{suggest(kind, perturbation_kinds())}; known kinds: "
+                          f"{', '.join(perturbation_kinds())}")
+    specs = [s.to_dict() for s in get_scenario(scenario).perturbations]
+    if not any(s["kind"] == kind for s in specs):
+        specs.append({"kind": kind, "params": {}})
+    for s in specs:
+        if s["kind"] == kind:
+            s["params"][param] = value
+    overrides = {"perturbations": specs}
+    get_scenario(scenario, **overrides)  # a bad name or value fails here, before anything runs
+    return overrides

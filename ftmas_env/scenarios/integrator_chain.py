@@ -7,6 +7,8 @@ u_0 = theta0 . [sin t, cos t], theta0 = [0.5, 0.5]. Doing nothing lets the track
 polynomially, so the zero policy violates the FTB bound well within T.
 
 Registered ids:
+  chain3-pinned-v0  chain3-v0 with every follower pinned: six decoupled tracking problems (the first rung
+                    of the learning ladder, docs/LEARNING.md).
   chain3-v0   third order, 6 followers on a path, follower 0 pinned.
   chain4-v0   fourth order, 8 followers on a cycle, followers 0 and 4 pinned.
 """
@@ -52,6 +54,13 @@ def chain_scenario(scenario_id: str, order: int, topology: graphs.Topology, *, d
         info=InformationModel(own="state", leader="state", measure_disturbance=True, message_size=order),
         init=init,
     )
+
+
+@register_scenario("chain3-pinned-v0")
+def chain3_pinned_v0() -> Scenario:
+    """Third-order integrator chains, 6 followers on a path, every follower sees the leader."""
+    return chain_scenario("chain3-pinned-v0", 3, graphs.path(6, pinned=tuple(range(6))),
+                          description=chain3_pinned_v0.__doc__)
 
 
 @register_scenario("chain3-v0")

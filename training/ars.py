@@ -1,0 +1,239 @@
+"""Augmented random search (ARS, Mania et al. 2018) of a linear policy shared by every follower.
+
+From scratch, or (``residual``) as a linear correction of a stabilizing controller: M = 0 is the base.
+
+``ftmas train ars --config training/configs/chain3-ars-v0.yaml --out models/chain3-ars-v0``
+
+RL from scratch that suits an open-loop unstable plant: the policy a_i = clip(M f~_i, -1, 1) is linear in
+the normalized features f~_i of follower i's local observation (``PolicyInterface``), and the search
+optimizes the env's own episode return, violation penalty included, so that keeping the FTB bound to the
+horizon is rewarded however late a violation would come (a policy gradient with discount gamma sees a
+violation seconds ahead only faintly). Iteration k draws ``directions`` perturbations delta_j (Gaussian,
+the shape of M) and runs the 2 ``directions`` policies M +- ``noise`` delta_j as the env copies of one
+batched rollout, each +- pair from the same initial state. With ``randomize`` ({kind, param, values}),
+each iteration draws one value of a perturbation parameter for all its copies: training over a range of
+intensities. With r_j^+-, the episode returns (mean per follower; with ``objective: tail``, minus the
+squared tail RMS, for a correction meant to improve the steady state), and the ``top`` directions by
+max(r_j^+, r_j^-),
+
+    M <- M + step_size / (top * sigma_r) * sum_j (r_j^+ - r_j^-) delta_j        (ARS V2-t)
+
+with sigma_r the standard deviation of those 2 ``top`` returns. The feature statistics are updated from
+every visited state. With a ``residual`` base, a_i is the correction u_i - u_base,i
+(``training.interface``) and M = 0, the start, is the base controller exactly. The result is an SB3 PPO
+model with a linear actor (net_arch = []) holding M and a VecNormalize file holding the statistics, so
+``SB3Policy`` and the leaderboard load it like any model.
+Timesteps count agent-steps.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import json
+from pathlib import Path
+
+import numpy as np
+
+from ftmas_env.errors import OptionError
+from ftmas_env.metrics import TAIL_FRACTION
+from ftmas_env.validation import real_number
+from training.runs import (
+    COMMON,
+    append_eval,
+    check_common,
+    clear_out,
+    default_label,
+    evaluate_model,
+    finish,
+    guard_out,
+    load_config,
+)
+
+DEFAULTS = {**COMMON, "features": "relative", "messages": "offset", "message_scale": 2.0, "num_envs": 1,
+            "iterations": 100, "directions": 16, "top": 8, "step_size": 0.02, "noise": 0.03,
+            "eval_every": 200_000, "record_every": 10, "objective": "return", "randomize": None}
+OBJECTIVES = ("return", "tail")
+SEARCH_STREAM = 10**6  # training_rng(seed, SEARCH_STREAM): the directions; episode starts use copies above it
+
+
+def check_config(cfg: dict) -> dict:
+    cfg = check_common(cfg, ("iterations", "directions", "top", "eval_every", "record_every"))
+    if cfg["top"] > cfg["directions"]:
+        raise OptionError(f"top must be at most directions ({cfg['directions']}), got {cfg['top']}")
+    if cfg["randomize"] is not None:
+        spec = cfg["randomize"]
+        if not isinstance(spec, dict) or set(spec) != {"kind", "param", "values"} or not spec["values"]:
+            raise OptionError(f"randomize must be {{kind, param, values: [...]}} (a perturbation parameter and the "
+                              f"values to draw it from), got {spec!r}")
+    if cfg["objective"] not in OBJECTIVES:
+        raise OptionError(f"objective must be one of {OBJECTIVES}, got {cfg['objective']!r}")
+    for key in ("step_size", "noise"):
+        cfg[key] = real_number(cfg[key], key, positive=True, error=OptionError)
+    return cfg
+
+
+def episode_returns(core, interface, normalizer, policies: np.ndarray, rngs, seeds, record_every: int,
+                    objective: str = "return"):
+    """The objective (P,) of the linear policies (P, A, F), copy p run by policy p from ``rngs[p]`` (a
+    residual base reset with ``seeds[p]``): the mean-per-follower episode return, or with ``objective =
+    "tail"`` minus the mean of V / N over the tail window (the leaderboard's tail RMS, squared), every
+    violation scored below every finished episode. Also the raw features of every ``record_every``-th
+    step, for the statistics."""
+    sc = interface.scenario
+    P = len(policies)
+    for p, rng in enumerate(rngs):
+        core.reset(rng, env_ids=[p])
+    interface.reset(seeds)
+    start = np.ones(P, dtype=bool)
+    total, tail_V = np.zeros(P), np.zeros(P)
+    tail_from = int(np.ceil((1.0 - TAIL_FRACTION) * sc.n_steps))
+    alive = np.ones(P, dtype=bool)
+    seen = []
+    for step in range(sc.n_steps):
+        obs = core.observe()
+        feats = interface.features(obs)
+        if step % record_every == 0:
+            seen.append(feats[alive].reshape(-1, feats.shape[-1]))
+        x = normalizer.normalize_obs(feats.reshape(-1, feats.shape[-1])).reshape(feats.shape)
+        net = np.clip(np.einsum("pnf,paf->pna", x, policies), -1.0, 1.0)
+        _, reward, terminated, _, info = core.step(interface.env_actions(net, obs, start))
+        start = np.zeros(P, dtype=bool)
+        total += np.where(alive, reward.mean(axis=1), 0.0)
+        if step + 1 >= tail_from:
+            tail_V += np.where(alive, info["ftb_value"], 0.0)
+        alive &= ~terminated
+        if not alive.any():
+            break
+    if objective == "tail":  # -(tail RMS)^2, and a violation worse than any finished episode
+        failed = -sc.ftb.c2 / sc.n_agents - 1.0  # a finished episode keeps V < c2
+        return np.where(alive, -tail_V / (sc.n_steps - tail_from + 1) / sc.n_agents, failed), seen
+    return total, seen
+
+
+def training_scenarios(scenario, randomize: dict | None) -> list:
+    """The scenarios a run trains on: ``scenario``, or one per value of ``randomize`` (the parameter
+    ``param`` of the perturbation ``kind`` set to each of ``values``)."""
+    from ftmas_env import get_scenario
+    from ftmas_env.perturbations import perturbed_overrides
+
+    if randomize is None:
+        return [scenario]
+    return [get_scenario(scenario, **perturbed_overrides(scenario, randomize["kind"], randomize["param"], value))
+            for value in randomize["values"]]
+
+
+def _linear_model(interface, seed: int):
+    """An SB3 PPO model whose deterministic action is clip(M f~, -1, 1): a linear actor, M = 0 at first."""
+    import torch
+    from stable_baselines3 import PPO
+
+    from training.learning_env import LearningVecEnv
+
+    model = PPO("MlpPolicy", LearningVecEnv(interface.scenario, 1, settings=interface.settings), seed=seed,
+                device="cpu", policy_kwargs={"net_arch": {"pi": [], "vf": [64, 64]}})
+    with torch.no_grad():
+        model.policy.action_net.weight.zero_()
+        model.policy.action_net.bias.zero_()
+    return model
+
+
+def _set_actor(model, M: np.ndarray) -> None:
+    import torch
+
+    with torch.no_grad():
+        model.policy.action_net.weight.copy_(torch.as_tensor(M, dtype=torch.float32))
+
+
+def train(cfg: dict, out: str | Path, force: bool = False):
+    """Run ARS as configured; returns the model (an SB3 PPO model with a linear actor)."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from ftmas_env import get_scenario
+    from ftmas_env.core import BatchedFTMAS
+    from ftmas_env.seeding import training_rng
+    from training.interface import PolicyInterface
+    from training.learning_env import LearningVecEnv
+
+    cfg = check_config(cfg)
+    out = Path(out)
+    guard_out(out, None, force)
+    scenario = get_scenario(cfg["scenario"], **cfg["overrides"])
+    settings = {key: cfg[key] for key in ("features", "messages", "message_scale", "residual", "residual_scale")}
+    interface = PolicyInterface(scenario, **settings)
+    model = _linear_model(interface, cfg["seed"])
+    normalizer = VecNormalize(LearningVecEnv(scenario, 1, settings=settings), norm_obs=True, norm_reward=False)
+    D, A, F = cfg["directions"], interface.action_dim, interface.feature_dim
+    variants = training_scenarios(scenario, cfg["randomize"])
+    cores = [BatchedFTMAS(sc, batch_size=2 * D) for sc in variants]
+    interfaces = [PolicyInterface(sc, **settings) for sc in variants]
+    if any(i.feature_dim != F for i in interfaces):
+        raise OptionError(f"randomize {cfg['randomize']}: the values give observations of different layouts; "
+                          "randomize a parameter that keeps the layout")
+    search = training_rng(cfg["seed"], SEARCH_STREAM)
+    M = np.zeros((A, F))
+    out.mkdir(parents=True, exist_ok=True)
+    clear_out(out)
+    cfg["label"] = default_label(cfg)
+    (out / "config.json").write_text(json.dumps(dict(cfg, algorithm="ppo"), indent=2))
+    steps, next_eval = 0, 0
+    for k in range(cfg["iterations"]):
+        if steps >= next_eval:
+            next_eval = steps + cfg["eval_every"]
+            _set_actor(model, M)
+            append_eval(out, steps, evaluate_model(model, interface, normalizer, cfg["eval_seeds"]))
+        deltas = search.standard_normal((D, A, F))
+        policies = np.empty((2 * D, A, F))
+        policies[0::2], policies[1::2] = M + cfg["noise"] * deltas, M - cfg["noise"] * deltas
+        starts = [training_rng(cfg["seed"], SEARCH_STREAM + 1 + k * D + j) for j in range(D)]
+        rngs = [rng for j in range(D) for rng in (starts[j], copy.deepcopy(starts[j]))]
+        seeds = [k * D + j for j in range(D) for _ in range(2)]  # a residual base starts alike in a pair too
+        v = int(search.integers(len(variants)))  # this iteration's perturbation intensity
+        returns, seen = episode_returns(cores[v], interfaces[v], normalizer, policies, rngs, seeds,
+                                        cfg["record_every"], cfg["objective"])
+        steps += 2 * D * scenario.n_agents * scenario.n_steps
+        plus, minus = returns[0::2], returns[1::2]
+        best = np.argsort(np.maximum(plus, minus))[-cfg["top"]:]
+        sigma = np.concatenate([plus[best], minus[best]]).std()
+        if sigma > 0:
+            M = M + cfg["step_size"] / (cfg["top"] * sigma) * np.einsum("j,jaf->af", plus[best] - minus[best],
+                                                                       deltas[best])
+        normalizer.obs_rms.update(np.concatenate(seen))
+        if cfg["progress_bar"]:
+            print(f"iteration {k + 1}/{cfg['iterations']}: mean return {returns.mean():.4g}, "
+                  f"best {returns.max():.4g}", flush=True)
+    _set_actor(model, M)
+    model.num_timesteps = steps
+    append_eval(out, steps, evaluate_model(model, interface, normalizer, cfg["eval_seeds"]))
+    finish(out, model, interface, normalizer, cfg)
+    return model
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="ftmas train ars", description=__doc__.splitlines()[0])
+    p.add_argument("--config", help="YAML or JSON file of defaults (keys of training.ars.DEFAULTS)")
+    p.add_argument("--scenario")
+    p.add_argument("--iterations", type=int)
+    p.add_argument("--seed", type=int)
+    p.add_argument("--no-progress", action="store_true", help="no progress lines")
+    p.add_argument("--force", action="store_true", help="replace a run already in --out")
+    p.add_argument("--out", required=True, help="output folder")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    cfg = load_config(args.config, DEFAULTS)
+    for key in ("scenario", "iterations", "seed"):
+        value = getattr(args, key)
+        if value is not None:
+            cfg[key] = value
+    if args.no_progress:
+        cfg["progress_bar"] = False
+    train(cfg, args.out, force=args.force)
+    print(json.dumps(json.loads((Path(args.out) / "final_eval.json").read_text()), indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,225 @@
+"""Imitation of the oracle with DAgger: a local student learns from a privileged teacher.
+
+``ftmas train dagger --config training/configs/chain3-dagger-v0.yaml --out models/chain3-dagger-v0``
+
+The teacher is the oracle (``baselines.oracle``): it reads the global state. Its messages are the
+leader's state x_0, the one thing an omniscient neighbour would tell. The student is the actor of an SB3
+PPO model on the ``PolicyInterface`` features of each follower's *local* observation; it never sees the
+global state. Iteration k runs ``num_envs`` env copies for ``steps_per_iteration`` steps, each copy
+driven by the teacher with probability beta_k = ``beta`` * ``beta_decay``^(k-1) (beta_0 = 1: the first
+iteration is the teacher's alone) and by the student otherwise; the teacher takes over a student's
+episode once V reaches ``takeover`` * c2 (null: never), so that the data stay near the states worth
+learning instead of filling with the wreck of a failed episode. Every visited observation is labelled
+with the teacher's action (in the student's action space: ``PolicyInterface.network_labels``) and added
+to the dataset, and the iteration fits the student's mean action to all labels so far (mean squared
+error, Adam). The student of the iteration that did best on the held-out seeds (``selection_key``) is the result. The
+observation statistics are those of the data, saved as a VecNormalize file, so the result is a run
+folder like any other: ``SB3Policy`` loads it, the leaderboard evaluates it, and ``ftmas train ppo
+--config ... `` with ``init_from`` fine-tunes it with RL.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import json
+from pathlib import Path
+
+import numpy as np
+
+from ftmas_env.errors import OptionError
+from ftmas_env.validation import integer, real_number
+from training.runs import (
+    COMMON,
+    append_eval,
+    check_common,
+    clear_out,
+    evaluate_model,
+    finish,
+    guard_out,
+    load_config,
+    policy_kwargs,
+)
+
+DEFAULTS = {**COMMON, "features": "relative", "messages": "offset", "message_scale": 2.0,
+            "teacher": "oracle", "iterations": 12, "steps_per_iteration": 2000, "record_every": 2, "beta": 0.5,
+            "beta_decay": 0.5, "epochs": 4, "batch_size": 2048, "learning_rate": 1e-3, "net_arch": [128, 128],
+            "activation_fn": "tanh", "log_std_init": -2.0, "takeover": 0.2, "label": "imitation of oracle"}
+
+
+class OracleTeacher:
+    """The oracle's control with x_0 as every follower's message, as env actions (B, N, m + k)."""
+
+    def __init__(self, scenario):
+        from baselines.oracle import OraclePolicy
+        from ftmas_env.core import state_slices
+
+        self.oracle = OraclePolicy(scenario)
+        sc = self.scenario = scenario
+        if sc.info.message_size not in (0, sc.agent.n):
+            raise OptionError(f"the oracle teacher sends x_0 as its message, so message_size must be 0 or "
+                              f"{sc.agent.n}, got {sc.info.message_size}")
+        self._x0 = state_slices(sc)["x0"]
+
+    def act(self, obs: np.ndarray, episode_start: np.ndarray, state: np.ndarray) -> np.ndarray:
+        actions = self.oracle.act(obs, episode_start, state)
+        if self.scenario.info.message_size:
+            actions[..., self.scenario.agent.m:] = state[:, None, self._x0]
+        return actions
+
+
+def check_config(cfg: dict) -> dict:
+    cfg = check_common(cfg, ("num_envs", "iterations", "steps_per_iteration", "record_every", "epochs",
+                             "batch_size"))
+    if cfg["teacher"] != "oracle":
+        raise OptionError(f"teacher must be 'oracle' (the privileged teacher), got {cfg['teacher']!r}")
+    if cfg["residual"] is not None:
+        raise OptionError("a DAgger student imitates the teacher directly: set residual to null")
+    if cfg["takeover"] is not None:
+        cfg["takeover"] = real_number(cfg["takeover"], "takeover", positive=True, error=OptionError)
+    for key in ("beta", "beta_decay"):
+        cfg[key] = real_number(cfg[key], key, minimum=0.0, error=OptionError)
+        if cfg[key] > 1:
+            raise OptionError(f"{key} must be in [0, 1], got {cfg[key]}")
+    cfg["learning_rate"] = real_number(cfg["learning_rate"], "learning_rate", positive=True, error=OptionError)
+    cfg["log_std_init"] = real_number(cfg["log_std_init"], "log_std_init", error=OptionError)
+    if not isinstance(cfg["net_arch"], list) or not cfg["net_arch"]:
+        raise OptionError(f"net_arch must be a list of layer widths, got {cfg['net_arch']!r}")
+    cfg["net_arch"] = [integer(w, "net_arch", minimum=1, error=OptionError) for w in cfg["net_arch"]]
+    return cfg
+
+
+def selection_key(metrics: dict) -> tuple[float, float]:
+    """Which iteration's student is kept: the highest FTB success rate on the held-out seeds, then the
+    lowest tail RMS."""
+    rms = metrics["tail_rms"]
+    return metrics["ftb_success_rate"], -rms if np.isfinite(rms) else -np.inf
+
+
+def actor_parameters(model) -> list:
+    """The parameters of the student's mean action (the actor of an SB3 PPO model)."""
+    policy = model.policy
+    return list(policy.mlp_extractor.policy_net.parameters()) + list(policy.action_net.parameters())
+
+
+def _fit(model, optimizer, normalizer, features: np.ndarray, labels: np.ndarray, cfg: dict,
+         rng: np.random.Generator) -> float:
+    """``epochs`` passes of minibatch MSE between the student's mean action and the labels; the last loss."""
+    import torch
+
+    policy = model.policy
+    x = torch.as_tensor(normalizer.normalize_obs(features), dtype=torch.float32)
+    y = torch.as_tensor(labels, dtype=torch.float32)
+    loss = torch.tensor(0.0)
+    for _ in range(cfg["epochs"]):
+        order = torch.as_tensor(rng.permutation(len(x)))
+        for start in range(0, len(x), cfg["batch_size"]):
+            idx = order[start: start + cfg["batch_size"]]
+            mean = policy.action_net(policy.mlp_extractor.forward_actor(policy.extract_features(x[idx])))
+            loss = torch.mean((mean - y[idx]) ** 2)
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+    return loss.item()
+
+
+def train(cfg: dict, out: str | Path, force: bool = False):
+    """Run DAgger as configured; returns the student (an SB3 PPO model). Writes everything into ``out``."""
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from ftmas_env import get_scenario
+    from ftmas_env.seeding import training_rng
+    from training.learning_env import LearningVecEnv
+
+    cfg = check_config(cfg)
+    out = Path(out)
+    guard_out(out, None, force)
+    scenario = get_scenario(cfg["scenario"], **cfg["overrides"])
+    settings = {key: cfg[key] for key in ("features", "messages", "message_scale", "residual", "residual_scale")}
+    venv = LearningVecEnv(scenario, cfg["num_envs"], seed=cfg["seed"], settings=settings)
+    interface = venv.interface
+    teacher = OracleTeacher(scenario)
+    torch.manual_seed(cfg["seed"])
+    model = PPO("MlpPolicy", venv, seed=cfg["seed"], device="cpu", verbose=0,
+                policy_kwargs=policy_kwargs({"net_arch": cfg["net_arch"], "log_std_init": cfg["log_std_init"],
+                                             "activation_fn": cfg["activation_fn"]}))
+    optimizer = torch.optim.Adam(actor_parameters(model), lr=cfg["learning_rate"])
+    normalizer = VecNormalize(LearningVecEnv(scenario, 1, settings=settings), norm_obs=True, norm_reward=False)
+    rng = training_rng(cfg["seed"], 10**6)  # the mixing and minibatch stream, apart from every env copy's
+    out.mkdir(parents=True, exist_ok=True)
+    clear_out(out)
+    (out / "config.json").write_text(json.dumps(dict(cfg, algorithm="ppo"), indent=2))
+    B, N = venv.n_copies, venv.n_agents
+    flat = venv.reset()
+    start = np.ones(B, dtype=bool)
+    features, labels = [], []
+    collected, best = 0, None
+    for k in range(cfg["iterations"]):
+        beta = 1.0 if k == 0 else cfg["beta"] * cfg["beta_decay"] ** (k - 1)
+        follow = rng.uniform(size=B) < beta
+        taken = np.zeros(B, dtype=bool)  # envs the teacher took over in their current episode
+        for step in range(cfg["steps_per_iteration"]):
+            obs = venv.engine_observations
+            label = interface.network_labels(teacher.act(obs, start, venv.core.state()), obs)
+            if cfg["takeover"] is not None:
+                taken = (taken & ~start) | (venv.core.ftb_value() >= cfg["takeover"] * scenario.ftb.c2)
+            if (follow | taken).all():
+                action = label
+            else:
+                student = model.predict(normalizer.normalize_obs(flat), deterministic=True)[0].reshape(B, N, -1)
+                action = np.where((follow | taken)[:, None, None], label, student)
+            if step % cfg["record_every"] == 0:
+                features.append(flat.copy())
+                labels.append(label.reshape(B * N, -1).astype(np.float32))
+            flat, _, dones, _ = venv.step(action.reshape(B * N, -1).astype(np.float32))
+            start = dones.reshape(B, N)[:, 0]
+        collected += B * N * cfg["steps_per_iteration"]
+        data_x, data_y = np.concatenate(features), np.concatenate(labels)
+        normalizer.obs_rms.update(np.concatenate(features[-(cfg["steps_per_iteration"] // cfg["record_every"]):]))
+        loss = _fit(model, optimizer, normalizer, data_x, data_y, cfg, rng)
+        metrics = evaluate_model(model, interface, normalizer, cfg["eval_seeds"])
+        append_eval(out, collected, dict(metrics, imitation_loss=loss, beta=beta))
+        if best is None or selection_key(metrics) > best[0]:
+            best = (selection_key(metrics), copy.deepcopy(model.policy.state_dict()),
+                    copy.deepcopy(normalizer.obs_rms))
+        if cfg["progress_bar"]:
+            print(f"iteration {k + 1}/{cfg['iterations']}: beta {beta:.3g}, loss {loss:.3g}, "
+                  f"FTB {metrics['ftb_success_rate']:.2f}, tail RMS {metrics['tail_rms']:.4g}", flush=True)
+    model.policy.load_state_dict(best[1])
+    normalizer.obs_rms = best[2]
+    model.num_timesteps = collected
+    finish(out, model, interface, normalizer, cfg)
+    return model
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="ftmas train dagger", description=__doc__.splitlines()[0])
+    p.add_argument("--config", help="YAML or JSON file of defaults (keys of training.dagger.DEFAULTS)")
+    p.add_argument("--scenario")
+    p.add_argument("--iterations", type=int)
+    p.add_argument("--num-envs", type=int, help="env copies (each holds N agents)")
+    p.add_argument("--seed", type=int)
+    p.add_argument("--no-progress", action="store_true", help="no progress lines")
+    p.add_argument("--force", action="store_true", help="replace a run already in --out")
+    p.add_argument("--out", required=True, help="output folder")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    cfg = load_config(args.config, DEFAULTS)
+    for key in ("scenario", "iterations", "num_envs", "seed"):
+        value = getattr(args, key)
+        if value is not None:
+            cfg[key] = value
+    if args.no_progress:
+        cfg["progress_bar"] = False
+    train(cfg, args.out, force=args.force)
+    print(json.dumps(json.loads((Path(args.out) / "final_eval.json").read_text()), indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,63 @@
+"""An exported actor (``torch.export`` program ``policy.pt2``: features -> action) as a Policy, without its
+trainer.
+
+The run folder's ``config.json`` gives the scenario and the ``PolicyInterface`` settings; the actor maps
+the interface's features (B * N, F) to network actions (B * N, A) in [-1, 1]. Loading it runs the saved
+graph: load only files you trust.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ftmas_env import get_scenario
+from ftmas_env.errors import OptionError
+from training.interface import PolicyInterface
+from training.sb3_policy import model_config, model_files
+
+
+class ExportedPolicy:
+    """Policy protocol over ``OUT/policy.pt2``; ``scenario`` defaults to the one recorded at training."""
+
+    def __init__(self, path: str | Path, scenario=None):
+        import torch
+
+        model, _, _ = model_files(path)
+        config = model_config(path)
+        if scenario is None:
+            if "scenario" not in config:
+                raise OptionError(f"{model} has no config.json beside it: pass the scenario explicitly")
+            scenario = get_scenario(config["scenario"], **config.get("overrides", {}))
+        self.interface = PolicyInterface.from_config(scenario, config)
+        try:
+            self.actor = torch.export.load(str(model)).module()
+        except Exception as exc:  # a foreign or broken file: torch raises many kinds
+            raise OptionError(f"{model} is not an exported actor (torch.export): "
+                              f"{' '.join(str(exc).split())[:200]}") from None
+        with torch.no_grad():
+            try:
+                out = self.actor(torch.zeros(2, self.interface.feature_dim))
+            except Exception:  # a program traced for other shapes refuses them
+                out = None
+        if out is None or tuple(out.shape) != (2, self.interface.action_dim):
+            raise OptionError(f"{model} does not map ({self.interface.feature_dim},) features of "
+                              f"{self.interface.scenario.id} to ({self.interface.action_dim},) actions: it was "
+                              "trained on a different scenario layout")
+
+    @property
+    def scenario(self):
+        return self.interface.scenario
+
+    def reset(self, seeds) -> None:
+        self.interface.reset(seeds)
+
+    def act(self, obs: np.ndarray, episode_start: np.ndarray, state: np.ndarray | None = None) -> np.ndarray:
+        import torch
+
+        B, N = obs.shape[:2]
+        feats = torch.as_tensor(self.interface.features(obs).reshape(B * N, -1))
+        with torch.no_grad():
+            net = self.actor(feats).numpy().astype(np.float64).reshape(B, N, -1)
+        return self.interface.env_actions(net, obs, episode_start, state)

@@ -1,0 +1,201 @@
+"""Multi-agent PPO with a centralized critic on RLlib (Ray): the route for users who outgrow one machine.
+
+``ftmas train rllib --scenario chain3-v0 --num-env-runners 2 [--address ADDR] --iterations 50 --out OUT``
+
+Every follower acts with one shared actor on its *local* features (``training.interface``); the critic
+reads the global state in the leader's frame (``training.interface_env.critic_state``): centralized
+training, decentralized execution (MAPPO). The env reaches RLlib as PettingZoo through RLlib's own
+``ParallelPettingZooEnv`` wrapper, sampled by ``--num-env-runners`` Ray workers (0: in the driver) on a
+local Ray runtime or the cluster at ``--address``. The actor is exported with ``torch.export``
+(``OUT/policy.pt2``: features -> deterministic action) beside ``OUT/config.json``; ``ExportedPolicy``
+(``training.exported``) runs it through the Policy protocol without Ray, so the leaderboard evaluates it
+like any model. ``OUT/eval.csv`` holds the held-out metrics after every ``--eval-every`` iterations.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from ftmas_env.errors import OptionError
+from training.runs import (
+    COMMON,
+    append_eval,
+    check_common,
+    clear_out,
+    default_label,
+    guard_out,
+    load_config,
+    plot_learning_curve,
+)
+
+DEFAULTS = {**COMMON, "features": "relative", "messages": "offset", "message_scale": 2.0, "iterations": 20,
+            "num_env_runners": 1, "address": None, "eval_every": 5, "hidden": [64, 64],
+            "ppo": {"lr": 3e-4, "gamma": 0.99, "lambda_": 0.95, "train_batch_size_per_learner": 4000,
+                    "minibatch_size": 1000, "num_epochs": 5, "clip_param": 0.2, "entropy_coeff": 0.0},
+            "log_std_init": -2.0}
+ENV_NAME = "ftmas_interface"
+
+
+def central_critic_module():
+    """The RLModule class: actor on obs["obs"] (local), value function on obs["state"] (global)."""
+    import torch
+    from ray.rllib.core.columns import Columns
+    from ray.rllib.core.rl_module.apis import ValueFunctionAPI
+    from ray.rllib.core.rl_module.torch import TorchRLModule
+
+    def mlp(sizes, out):
+        layers, last = [], sizes[0]
+        for width in sizes[1:]:
+            layers += [torch.nn.Linear(last, width), torch.nn.Tanh()]
+            last = width
+        return torch.nn.Sequential(*layers, torch.nn.Linear(last, out))
+
+    class CentralCriticModule(TorchRLModule, ValueFunctionAPI):
+        def setup(self):
+            hidden = list(self.model_config.get("hidden", [64, 64]))
+            feats = self.observation_space["obs"].shape[0]
+            state = self.observation_space["state"].shape[0]
+            act = self.action_space.shape[0]
+            self.actor = mlp([feats, *hidden], act)
+            self.log_std = torch.nn.Parameter(torch.full((act,), float(self.model_config.get("log_std_init", -2.0))))
+            self.critic = mlp([state, *hidden], 1)
+
+        def _forward(self, batch, **kwargs):
+            mean = self.actor(batch[Columns.OBS]["obs"])
+            return {Columns.ACTION_DIST_INPUTS: torch.cat([mean, self.log_std.expand_as(mean)], dim=-1)}
+
+        def compute_values(self, batch, embeddings=None):
+            return self.critic(batch[Columns.OBS]["state"]).squeeze(-1)
+
+    return CentralCriticModule
+
+
+def check_config(cfg: dict) -> dict:
+    cfg = check_common(cfg, ("iterations", "eval_every"))
+    from ftmas_env.validation import integer
+
+    cfg["num_env_runners"] = integer(cfg["num_env_runners"], "num_env_runners", minimum=0, error=OptionError)
+    if cfg["residual"] is not None:
+        raise OptionError("the RLlib route learns from scratch: set residual to null")
+    if not isinstance(cfg["ppo"], dict):
+        raise OptionError(f"config key 'ppo' must be a mapping of RLlib PPO training arguments, got {cfg['ppo']!r}")
+    return cfg
+
+
+def export_actor(module, path: Path) -> None:
+    """``torch.export`` program of features (B, F) -> clip(actor mean, -1, 1) (B, A), any B, at ``path``."""
+    import torch
+
+    class Actor(torch.nn.Module):
+        def __init__(self, actor):
+            super().__init__()
+            self.actor = actor
+
+        def forward(self, features: torch.Tensor) -> torch.Tensor:
+            return torch.clamp(self.actor(features), -1.0, 1.0)
+
+    actor = Actor(module.actor).eval()
+    example = torch.zeros(2, module.actor[0].in_features)
+    program = torch.export.export(actor, (example,), dynamic_shapes={"features": {0: torch.export.Dim("batch")}})
+    torch.export.save(program, str(path))
+
+
+def train(cfg: dict, out: str | Path, force: bool = False):
+    """Train as configured on a Ray runtime (started locally unless ``address``); returns the RLModule."""
+    import ray
+    from ray.rllib.algorithms.ppo import PPOConfig
+    from ray.rllib.core.rl_module.multi_rl_module import MultiRLModuleSpec
+    from ray.rllib.core.rl_module.rl_module import RLModuleSpec
+    from ray.rllib.env.wrappers.pettingzoo_env import ParallelPettingZooEnv
+    from ray.tune.registry import register_env
+
+    from ftmas_env.metrics import mean_metrics
+    from ftmas_env.policy import rollout
+    from training.exported import ExportedPolicy
+    from training.interface_env import InterfaceParallelEnv
+
+    cfg = check_config(cfg)
+    out = Path(out)
+    guard_out(out, None, force)
+    settings = {key: cfg[key] for key in ("features", "messages", "message_scale", "residual", "residual_scale")}
+    scenario, overrides = cfg["scenario"], cfg["overrides"]
+
+    def make_env(env_config):
+        from ftmas_env import get_scenario
+
+        return ParallelPettingZooEnv(InterfaceParallelEnv(get_scenario(scenario, **overrides), settings))
+
+    started = not ray.is_initialized()
+    if started:
+        ray.init(address=cfg["address"], include_dashboard=False, log_to_driver=False,
+                 **({} if cfg["address"] else {"num_cpus": max(cfg["num_env_runners"], 1) + 1}))
+    try:
+        register_env(ENV_NAME, make_env)
+        module = RLModuleSpec(module_class=central_critic_module(),
+                              model_config={"hidden": cfg["hidden"], "log_std_init": cfg["log_std_init"]})
+        config = (PPOConfig().environment(ENV_NAME).framework("torch")
+                  .env_runners(num_env_runners=cfg["num_env_runners"])
+                  .multi_agent(policies={"shared"}, policy_mapping_fn=lambda agent_id, *args, **kwargs: "shared")
+                  .rl_module(rl_module_spec=MultiRLModuleSpec(rl_module_specs={"shared": module}))
+                  .training(**cfg["ppo"])
+                  .debugging(seed=cfg["seed"]))
+        algo = config.build_algo()
+        out.mkdir(parents=True, exist_ok=True)
+        clear_out(out)
+        cfg["label"] = default_label(cfg)
+        (out / "config.json").write_text(json.dumps(dict(cfg, algorithm="rllib-mappo"), indent=2))
+        steps = 0
+        for k in range(cfg["iterations"]):
+            result = algo.train()
+            steps = int(result.get("num_env_steps_sampled_lifetime", steps) or steps)
+            if (k + 1) % cfg["eval_every"] == 0 or k + 1 == cfg["iterations"]:
+                export_actor(algo.get_module("shared"), out / "policy.pt2")
+                policy = ExportedPolicy(out)
+                metrics = mean_metrics(rollout(policy.scenario, policy, seeds=list(cfg["eval_seeds"]),
+                                               record_every=10**9).metrics)
+                append_eval(out, steps * policy.scenario.n_agents, metrics)
+                if cfg["progress_bar"]:
+                    print(f"iteration {k + 1}/{cfg['iterations']}: FTB {metrics['ftb_success_rate']:.2f}, "
+                          f"return {metrics['return']:.4g}", flush=True)
+        module = algo.get_module("shared")
+        (out / "final_eval.json").write_text(json.dumps(metrics, indent=2))
+        plot_learning_curve(out)
+        algo.stop()
+        return module
+    finally:
+        if started:
+            ray.shutdown()
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="ftmas train rllib", description=__doc__.splitlines()[0])
+    p.add_argument("--config", help="YAML or JSON file of defaults (keys of training.rllib.DEFAULTS)")
+    p.add_argument("--scenario")
+    p.add_argument("--iterations", type=int)
+    p.add_argument("--num-env-runners", type=int, help="Ray sampling workers (0: sample in the driver)")
+    p.add_argument("--address", help="a running Ray cluster (default: start a local runtime)")
+    p.add_argument("--seed", type=int)
+    p.add_argument("--no-progress", action="store_true", help="no progress lines")
+    p.add_argument("--force", action="store_true", help="replace a run already in --out")
+    p.add_argument("--out", required=True, help="output folder")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    cfg = load_config(args.config, DEFAULTS, sections=("ppo",))
+    for key in ("scenario", "iterations", "num_env_runners", "address", "seed"):
+        value = getattr(args, key)
+        if value is not None:
+            cfg[key] = value
+    if args.no_progress:
+        cfg["progress_bar"] = False
+    train(cfg, args.out, force=args.force)
+    print(json.dumps(json.loads((Path(args.out) / "final_eval.json").read_text()), indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,178 @@
+"""What every trainer shares: its config file, its run folder, held-out evaluation and the learning curve.
+
+A run folder holds ``model.zip`` (an SB3 model), ``config.json`` (everything needed to rebuild the
+policy: scenario, overrides, algorithm, interface settings), ``vecnormalize.pkl`` (the observation
+statistics), ``eval.csv`` (the leaderboard's metrics on held-out seeds during training),
+``final_eval.json`` and ``learning_curve.png``.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import shutil
+from pathlib import Path
+
+from ftmas_env.errors import OptionError
+from ftmas_env.seeding import HELD_OUT_SEEDS, check_seeds
+from ftmas_env.validation import check_keys, integer, real_number
+from training.interface import FEATURES, MESSAGES, RESIDUAL_BASES, SETTINGS
+
+EVAL_SEEDS = tuple(HELD_OUT_SEEDS[:8])  # episode seeds; training draws from streams disjoint from them
+RUN_FILES = ("model.zip", "policy.pt2", "config.json", "eval.csv", "vecnormalize.pkl", "checkpoints", "final_eval.json",
+             "learning_curve.png")
+COMMON = {"scenario": "paper-rl-v0", "overrides": {}, "num_envs": 16, "seed": 0, "eval_every": 20_000,
+          "eval_seeds": list(EVAL_SEEDS), "progress_bar": True, "label": None, **SETTINGS}
+
+
+def load_config(path: str | Path | None, defaults: dict, sections: tuple[str, ...] = ()) -> dict:
+    """``defaults`` updated by a YAML or JSON file; the mapping-valued ``sections`` merge key by key."""
+    cfg = json.loads(json.dumps(defaults))
+    if path is None:
+        return cfg
+    import yaml
+
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise OptionError(f"config file {path} cannot be read: {exc.strerror}") from None
+    try:
+        data = (yaml.safe_load(text) or {}) if path.suffix in (".yaml", ".yml") else json.loads(text)
+    except (yaml.YAMLError, json.JSONDecodeError) as exc:
+        raise OptionError(f"config file {path} does not parse: {' '.join(str(exc).split())}") from None
+    if not isinstance(data, dict):
+        raise OptionError(f"config file {path} must hold a mapping of settings, got {type(data).__name__}")
+    check_keys(data, defaults, f"config file {path}", error=OptionError)
+    for name in sections:
+        if name in data:
+            if not isinstance(data[name], dict):
+                raise OptionError(f"config key {name!r} must be a mapping of arguments, got {data[name]!r}")
+            cfg[name].update(data.pop(name))
+    cfg.update(data)
+    return cfg
+
+
+def check_common(cfg: dict, counts: tuple[str, ...]) -> dict:
+    """The shared settings, checked before anything is written: ``counts`` are integers >= 1, the seed >= 0,
+    the interface settings known."""
+    for key in counts:
+        cfg[key] = integer(cfg[key], key, minimum=1, error=OptionError)
+    cfg["seed"] = integer(cfg["seed"], "seed", minimum=0, error=OptionError)
+    cfg["message_scale"] = real_number(cfg["message_scale"], "message_scale", positive=True, error=OptionError)
+    cfg["residual_scale"] = real_number(cfg["residual_scale"], "residual_scale", positive=True, error=OptionError)
+    cfg["eval_seeds"] = check_seeds(cfg["eval_seeds"])
+    for key, allowed in (("features", FEATURES), ("messages", MESSAGES), ("residual", RESIDUAL_BASES + (None,))):
+        if cfg[key] not in allowed:
+            raise OptionError(f"config key {key!r} must be one of {allowed}, got {cfg[key]!r}")
+    if not isinstance(cfg["overrides"], dict):
+        raise OptionError(f"config key 'overrides' must be a mapping of scenario fields, got {cfg['overrides']!r}")
+    return cfg
+
+
+ACTIVATIONS = ("tanh", "relu", "elu")
+
+
+def policy_kwargs(kwargs: dict) -> dict:
+    """SB3 ``policy_kwargs`` from a config's: ``activation_fn`` given by name (one of ACTIVATIONS)."""
+    import torch
+
+    out = dict(kwargs)
+    if "activation_fn" in out:
+        name = out["activation_fn"]
+        if name not in ACTIVATIONS:
+            raise OptionError(f"policy_kwargs.activation_fn must be one of {ACTIVATIONS}, got {name!r}")
+        out["activation_fn"] = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU, "elu": torch.nn.ELU}[name]
+    return out
+
+
+def default_label(cfg: dict) -> str:
+    """What a model uses, as the leaderboard shows it: learned, residual on <base>, imitation of <teacher>."""
+    if cfg.get("label"):
+        return str(cfg["label"])
+    if cfg.get("residual"):
+        return f"residual on {cfg['residual']}"
+    return "learned"
+
+
+def guard_out(out: Path, resume, force: bool) -> None:
+    """OptionError if ``out`` already holds a run and neither ``resume`` nor ``force`` was given."""
+    existing = [name for name in RUN_FILES if (out / name).exists()]
+    if existing and resume is None and not force:
+        raise OptionError(f"{out} already holds a run ({', '.join(existing)}): pass --resume CHECKPOINT to "
+                          "continue it, --force to replace it, or choose another --out")
+
+
+def clear_out(out: Path) -> None:
+    """Remove the run files of an earlier run in ``out`` (a fresh run starts from an empty folder)."""
+    for name in RUN_FILES:
+        target = out / name
+        shutil.rmtree(target) if target.is_dir() else target.unlink(missing_ok=True)
+
+
+def evaluate_model(model, interface, normalizer, seeds) -> dict:
+    """Mean leaderboard metrics of the deterministic policy over episode ``seeds``."""
+    import copy
+
+    from ftmas_env.metrics import mean_metrics
+    from ftmas_env.policy import rollout
+    from training.interface import PolicyInterface
+    from training.sb3_policy import SB3Policy
+
+    norm = None
+    if normalizer is not None:
+        norm = copy.copy(normalizer)  # shares the statistics, stops updating them
+        norm.training = False
+    fresh = PolicyInterface(interface.scenario, **interface.settings)  # the training env keeps its base's state
+    policy = SB3Policy.from_model(model, fresh, norm)
+    return mean_metrics(rollout(interface.scenario, policy, seeds=list(seeds), record_every=10**9).metrics)
+
+
+def append_eval(out: Path, timesteps: int, metrics: dict) -> None:
+    """One row of OUT/eval.csv."""
+    path = out / "eval.csv"
+    new = not path.exists()
+    with path.open("a", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=["timesteps", *metrics])
+        if new:
+            writer.writeheader()
+        writer.writerow({"timesteps": timesteps, **metrics})
+
+
+def finish(out: Path, model, interface, normalizer, cfg: dict) -> dict:
+    """Save the model and its statistics, evaluate it on the held-out seeds, plot the learning curve."""
+    model.save(out / "model.zip")
+    if normalizer is not None:
+        normalizer.save(str(out / "vecnormalize.pkl"))
+    final = evaluate_model(model, interface, normalizer, cfg["eval_seeds"])
+    (out / "final_eval.json").write_text(json.dumps(final, indent=2))
+    plot_learning_curve(out)
+    return final
+
+
+def plot_learning_curve(out: Path) -> Path | None:
+    """OUT/learning_curve.png from OUT/eval.csv (return and FTB success rate on the held-out seeds)."""
+    path = out / "eval.csv"
+    if not path.exists():
+        return None
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = list(csv.DictReader(path.open()))
+    steps = [int(r["timesteps"]) for r in rows]
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    ax.plot(steps, [float(r["return"]) for r in rows], "o-", label="mean return (held-out seeds)")
+    ax.set_xlabel("agent-steps")
+    ax.set_ylabel("return per agent")
+    ax2 = ax.twinx()
+    ax2.plot(steps, [float(r["ftb_success_rate"]) for r in rows], "s--", color="tab:green", label="FTB success")
+    ax2.set_ylim(-0.05, 1.05)
+    ax2.set_ylabel("FTB success rate")
+    fig.legend(loc="lower right")
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(out / "learning_curve.png", dpi=90)
+    plt.close(fig)
+    return out / "learning_curve.png"
