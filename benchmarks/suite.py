@@ -48,7 +48,9 @@ SUITES = {
         quick_scenarios=("paper-rl-v0", "chain3-v0"),
         quick_seeds=(20_000, 20_001),
         policies=("oracle", "observer-smc", "static-consensus", "zero", "random",
-                  "models/paper-rl-v0", "models/chain3-v0"),
+                  "models/paper-rl-v0", "models/chain3-ars-v0", "models/chain4-ars-v0",
+                  "models/chain3-residual-v0", "models/chain4-residual-v0", "models/chain3-dagger-v0",
+                  "models/chain4-dagger-v0", "models/chain3-large-ars-v0"),
     ),
 }
 

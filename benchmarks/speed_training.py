@@ -1,0 +1,111 @@
+"""Training throughput of every learning method on chain3-v0, side by side (README, speed table).
+
+Each method runs its own trainer (``training.rl``, ``training.ars``, ``training.dagger``,
+``training.rllib``) for a short fixed budget with one thread; agent-steps of experience per second of
+wall time, setup and one held-out evaluation episode included (as a user would see it). RLlib's row
+also gives the Ray start-up separately. Writes benchmarks/results/speed_training.json. Run:
+``python benchmarks/speed_training.py`` (RLlib's row needs the ``ray`` extra).
+"""
+
+from __future__ import annotations
+
+import json
+import tempfile
+import time
+import warnings
+from pathlib import Path
+
+from benchmarks.speed_results import write_results
+
+SCENARIO = "chain3-v0"
+COMMON = {"scenario": SCENARIO, "seed": 0, "eval_seeds": [10_000], "progress_bar": False, "features": "relative",
+          "messages": "offset", "message_scale": 2.0}
+
+
+def _timed(train, cfg: dict) -> tuple[float, Path]:
+    out = Path(tempfile.mkdtemp(prefix="ftmas-speed-"))
+    t = time.perf_counter()
+    train(cfg, out / "run")
+    return time.perf_counter() - t, out / "run"
+
+
+def sb3_rate(algorithm: str, timesteps: int, num_envs: int, **changes) -> dict:
+    from training.rl import config_for, train
+
+    cfg = config_for(algorithm)
+    cfg.update(COMMON, timesteps=timesteps, num_envs=num_envs, eval_every=10**12, checkpoint_every=10**12,
+               **changes)
+    seconds, _ = _timed(train, cfg)
+    return {"agent_steps": timesteps, "seconds": seconds, "agent_steps_per_s": timesteps / seconds}
+
+
+def ars_rate(iterations: int, directions: int) -> dict:
+    import ftmas_env
+    from training.ars import DEFAULTS, train
+
+    cfg = json.loads(json.dumps(DEFAULTS))
+    cfg.update(COMMON, iterations=iterations, directions=directions, top=directions // 2, eval_every=10**12)
+    seconds, _ = _timed(train, cfg)
+    sc = ftmas_env.get_scenario(SCENARIO)
+    steps = iterations * 2 * directions * sc.n_agents * sc.n_steps
+    return {"agent_steps": steps, "seconds": seconds, "agent_steps_per_s": steps / seconds}
+
+
+def dagger_rate(iterations: int, num_envs: int) -> dict:
+    import ftmas_env
+    from training.dagger import DEFAULTS, train
+
+    cfg = json.loads(json.dumps(DEFAULTS))
+    cfg.update(COMMON, iterations=iterations, num_envs=num_envs, steps_per_iteration=2000)
+    seconds, _ = _timed(train, cfg)
+    steps = iterations * num_envs * ftmas_env.get_scenario(SCENARIO).n_agents * 2000
+    return {"agent_steps": steps, "seconds": seconds, "agent_steps_per_s": steps / seconds}
+
+
+def rllib_rate(iterations: int, runners: int) -> dict:
+    import ray
+
+    from training.rllib import DEFAULTS, train
+
+    t = time.perf_counter()
+    ray.init(num_cpus=runners + 1, include_dashboard=False, log_to_driver=False)
+    startup = time.perf_counter() - t
+    try:
+        cfg = json.loads(json.dumps(DEFAULTS))
+        cfg.update(COMMON, iterations=iterations, num_env_runners=runners, eval_every=iterations)
+        seconds, out = _timed(train, cfg)
+        rows = (out / "eval.csv").read_text().splitlines()
+        steps = int(rows[-1].split(",")[0])
+    finally:
+        ray.shutdown()
+    return {"agent_steps": steps, "seconds": seconds, "agent_steps_per_s": steps / seconds,
+            "ray_startup_s": startup, "num_env_runners": runners}
+
+
+def main() -> None:
+    warnings.filterwarnings("ignore")
+    import torch
+
+    from training.rl import ALGORITHM_DEFAULTS
+
+    torch.set_num_threads(1)
+    sac = dict(ALGORITHM_DEFAULTS["sac"], learning_starts=2_000)
+    td3 = dict(ALGORITHM_DEFAULTS["td3"], learning_starts=2_000)
+    results = {"scenario": SCENARIO, "threads": 1, "methods": {
+        "ppo (16 copies)": sb3_rate("ppo", 200_000, 16),
+        "ppo residual on static-consensus (16 copies)": sb3_rate("ppo", 100_000, 16, residual="static-consensus",
+                                                                messages="free", message_scale=1.0),
+        "sac (4 copies)": sb3_rate("sac", 20_000, 4, sac=sac),
+        "td3 (4 copies)": sb3_rate("td3", 20_000, 4, td3=td3),
+        "ars (32 policies per batch)": ars_rate(5, 16),
+        "dagger (16 copies, oracle labels and fit)": dagger_rate(2, 16),
+    }}
+    try:
+        results["methods"]["rllib mappo (1 env runner)"] = rllib_rate(3, 1)
+    except ImportError:
+        results["methods"]["rllib mappo (1 env runner)"] = None
+    write_results("speed_training", results)
+
+
+if __name__ == "__main__":
+    main()
