@@ -42,7 +42,8 @@ BASELINES = ("observer-smc", "static-consensus", "oracle")
 
 @dataclass(frozen=True)
 class SweepSpec:
-    """One sweep: a scenario, the perturbation parameter it varies, and the values."""
+    """One sweep: a scenario, the perturbation parameter it varies, the values, and the learned entries
+    swept beside the baselines (models whose observation layout the perturbation keeps)."""
 
     name: str
     scenario: str
@@ -50,14 +51,17 @@ class SweepSpec:
     param: str
     values: tuple
     unit: str = ""
+    learned: tuple = ()
 
 
 #: The sweeps shipped in leaderboard/sweeps/, one per perturbation family (``ftmas sweep --shipped``).
 SHIPPED = (
     SweepSpec("noise", "chain3-v0", "measurement_noise", "std_own", (0.0, 0.01, 0.03, 0.1, 0.3, 1.0),
-              "std of the own-state noise"),
-    SweepSpec("delay", "chain3-delay-v0", "delay", "steps", (0, 1, 2, 5, 10, 20), "steps of 0.01 s"),
-    SweepSpec("loss", "chain3-v0", "packet_loss", "p", (0.0, 0.2, 0.4, 0.6, 0.8, 0.95), "loss probability"),
+              "std of the own-state noise", ("models/chain3-ars-v0",)),
+    SweepSpec("delay", "chain3-delay-v0", "delay", "steps", (0, 1, 2, 5, 10, 20), "steps of 0.01 s",
+              ("models/chain3-delay-ars-v0",)),
+    SweepSpec("loss", "chain3-v0", "packet_loss", "p", (0.0, 0.2, 0.4, 0.6, 0.8, 0.95), "loss probability",
+              ("models/chain3-loss-ars-v0",)),
     SweepSpec("switching", "paper-switching-v0", "switching_topology", "period_s", (0.05, 0.2, 0.5, 1.0, 2.0, 5.0),
               "seconds per graph"),
 )
@@ -65,8 +69,10 @@ SHIPPED = (
 
 def run_sweep(scenario: str, kind: str, param: str, values, policies=BASELINES, seeds=None,
               out: str | Path = "sweep", workers: int = 2, executor: str = "local", address: str | None = None,
-              time_limit_s: float | None = None, progress: bool = True, unit: str = ""):
-    """Run every (value, policy, seed) and write the sweep files into ``out``; returns (rows, per-value rows)."""
+              time_limit_s: float | None = None, progress: bool = True, unit: str = "", shipped: bool = False):
+    """Run every (value, policy, seed) and write the sweep files into ``out``; returns (rows, per-value rows).
+
+    ``shipped``: the entries are the project's own (model paths resolve inside the project)."""
     workers, time_limit_s = check_options(workers, time_limit_s, executor)
     values = list({json.dumps(v, sort_keys=True): v for v in values}.values())  # each value once, in order
     if not values:
@@ -75,7 +81,7 @@ def run_sweep(scenario: str, kind: str, param: str, values, policies=BASELINES, 
     seeds = list(dict.fromkeys(check_seeds(suite.seeds if seeds is None else seeds)))
     limit = suite.time_limit_s if time_limit_s is None else time_limit_s
     entries = entry_list(policies)
-    paths = {entry: resolve_entry(entry) for entry in entries}
+    paths = {entry: resolve_entry(entry, shipped=shipped) for entry in entries}
     cells = [(scenario, perturbed_overrides(scenario, kind, param, v), seed) for v in values for seed in seeds]
     digests = scenario_digests(cells)
     tasks = [make_task(SWEEP_SUITE, entry, paths[entry], sc, overrides, seed, False, limit,
@@ -238,7 +244,7 @@ def main(argv: list[str] | None = None) -> int:
             root = Path(args.out or "leaderboard/sweeps")
             for spec in SHIPPED:
                 _, table = run_sweep(spec.scenario, spec.kind, spec.param, spec.values, out=root / spec.name,
-                                     unit=spec.unit, **options)
+                                     policies=BASELINES + spec.learned, unit=spec.unit, shipped=True, **options)
                 print(f"{spec.name}: first FTB loss {breaking_points(table)}; wrote {root / spec.name / 'SWEEP.md'}")
             return 0
         missing = [f"--{n}" for n in ("scenario", "perturbation", "param", "values") if not getattr(args, n)]
