@@ -81,7 +81,7 @@ def _design(args) -> int:
 # Commands implemented in the layers above the core: ``ftmas NAME ARGS`` runs ``module.main(ARGS)``.
 DELEGATED = {
     "reproduce": ("baselines.reproduce", "reproduce the paper's Section 4 with the observer + SMC baseline"),
-    "train": ("training.train", "train a learned policy: ftmas train ppo --scenario ... --out DIR"),
+    "train": ("training.train", "train a learned policy: ftmas train {ppo,sac,td3,ars,dagger,rllib} ... --out DIR"),
     "evaluate": ("training.evaluate", "metrics (and plots) of a trained model or any baseline"),
     "leaderboard": ("benchmarks.leaderboard", "policies x benchmark suite x seeds -> LEADERBOARD.md"),
     "sweep": ("benchmarks.sweep", "policies over a perturbation intensity grid -> SWEEP.md, plot"),

@@ -259,7 +259,7 @@ def test_action_errors_name_the_agent_and_the_fix():
     venv = ftmas_env.make_vec_env("paper-rl-v0", num_envs=2, seed=0)
     venv.reset()
     venv.step_async(np.zeros((3, 5), np.float32))
-    with pytest.raises(ActionError, match=r"\(num_envs \* N, m \+ k\) = \(8, 5\)"):
+    with pytest.raises(ActionError, match=r"\(num_envs \* N, 5\) = \(8, 5\)"):
         venv.step_wait()
     with pytest.raises(OptionError, match="record_every"):
         rollout("paper-rl-v0", ZeroPolicy("paper-rl-v0"), seeds=[0], record_every=0)

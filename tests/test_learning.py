@@ -18,7 +18,7 @@ from training.dagger import OracleTeacher  # noqa: E402
 from training.dagger import train as train_dagger  # noqa: E402
 from training.interface import PolicyInterface  # noqa: E402
 from training.learning_env import LearningVecEnv  # noqa: E402
-from training.rl import config_for, train  # noqa: E402
+from training.rl import algorithm_kwargs, config_for, train  # noqa: E402
 from training.runs import evaluate_model  # noqa: E402
 
 
@@ -209,10 +209,12 @@ def test_short_off_policy_training_improves_clearly(tmp_path, algorithm):
     from training.sb3_policy import algorithm_class
 
     cfg = _rl_cfg(algorithm, timesteps=12_000, features="relative")
-    cfg[algorithm].update(learning_starts=1_000)
+    cfg[algorithm].update(learning_starts=1_000, **({"learning_rate": 1e-3, "gradient_steps": 2}
+                                                     if algorithm == "td3" else {}))
     iface = PolicyInterface(cfg["scenario"], features="relative")
     venv = LearningVecEnv(cfg["scenario"], 1, settings=iface.settings)
-    untrained = algorithm_class(algorithm)("MlpPolicy", venv, seed=0, device="cpu", **cfg[algorithm])
+    kwargs = algorithm_kwargs(cfg[algorithm], iface.action_dim)
+    untrained = algorithm_class(algorithm)("MlpPolicy", venv, seed=0, device="cpu", **kwargs)
     before = evaluate_model(untrained, iface, None, cfg["eval_seeds"])["return"]
     train(cfg, tmp_path)
     after = json.loads((tmp_path / "final_eval.json").read_text())["return"]
@@ -365,3 +367,71 @@ def test_exported_policy_refuses_a_foreign_layout(tmp_path):
     (tmp_path / "policy.pt2").write_bytes(b"not an exported program")
     with pytest.raises(OptionError, match="not an exported actor"):
         ExportedPolicy(tmp_path)
+
+
+# ----- bad configurations: a clear error, nothing written ---------------------------------------------
+
+
+def test_trainers_refuse_bad_configurations(tmp_path):
+    from training.ars import DEFAULTS as ARS_DEFAULTS
+    from training.ars import train as train_ars
+    from training.rllib import DEFAULTS as RLLIB_DEFAULTS
+    from training.rllib import check_config as check_rllib
+
+    def ars(**changes):
+        cfg = json.loads(json.dumps(ARS_DEFAULTS))
+        cfg.update(progress_bar=False, **changes)
+        return cfg
+
+    with pytest.raises(OptionError, match="top must be at most directions"):
+        train_ars(ars(directions=4, top=8), tmp_path)
+    with pytest.raises(OptionError, match="randomize must be"):
+        train_ars(ars(randomize={"kind": "delay"}), tmp_path)
+    with pytest.raises(OptionError, match="objective must be one of"):
+        train_ars(ars(objective="speed"), tmp_path)
+    with pytest.raises(OptionError, match="unknown perturbation kind"):
+        train_ars(ars(scenario="chain3-v0", randomize={"kind": "wind", "param": "p", "values": [0.1]}), tmp_path)
+    with pytest.raises(OptionError, match="step_size"):
+        train_ars(ars(step_size=-1), tmp_path)
+    with pytest.raises(OptionError, match="features"):
+        train_ars(ars(features="absolute"), tmp_path)
+    with pytest.raises(OptionError, match="residual to null"):
+        check_rllib(dict(json.loads(json.dumps(RLLIB_DEFAULTS)), residual="static-consensus"))
+    bad = _rl_cfg("sac", timesteps=100)
+    bad["sac"]["n_epochs"] = 3  # a PPO argument
+    with pytest.raises(OptionError, match="SAC does not take"):
+        train(bad, tmp_path)
+    assert not any(tmp_path.iterdir())
+
+
+def test_a_config_file_for_one_algorithm_is_refused_by_another(tmp_path):
+    path = tmp_path / "ppo.yaml"
+    path.write_text("scenario: chain3-v0\nppo: {n_steps: 64}\n")
+    assert config_for("ppo", path)["ppo"]["n_steps"] == 64
+    with pytest.raises(OptionError, match="is for ppo"):
+        config_for("sac", path)
+    (tmp_path / "x.yaml").write_text("algorithm: td3\n")
+    with pytest.raises(OptionError, match="is for td3"):
+        config_for("ppo", tmp_path / "x.yaml")
+    (tmp_path / "y.yaml").write_text("- a list\n")
+    with pytest.raises(OptionError, match="must hold a mapping"):
+        config_for("ppo", tmp_path / "y.yaml")
+
+
+def test_trainer_command_line_runs_and_refuses_a_second_run_into_the_same_folder(tmp_path, capsys):
+    from ftmas_env.cli import main as ftmas
+
+    cfg = tmp_path / "ars.yaml"
+    cfg.write_text("scenario: chain3-v0\noverrides: {horizon: 1.0}\niterations: 1\ndirections: 2\ntop: 1\n"
+                   "eval_seeds: [10000]\n")
+    out = tmp_path / "run"
+    assert ftmas(["train", "ars", "--config", str(cfg), "--seed", "3", "--no-progress", "--out", str(out)]) == 0
+    assert json.loads((out / "config.json").read_text())["seed"] == 3
+    assert "ftb_success_rate" in capsys.readouterr().out
+    before = (out / "model.zip").read_bytes()
+    assert ftmas(["train", "ars", "--config", str(cfg), "--no-progress", "--out", str(out)]) == 2
+    assert "already holds a run" in capsys.readouterr().err
+    assert (out / "model.zip").read_bytes() == before
+    assert ftmas(["train", "ars", "--config", str(cfg), "--no-progress", "--force", "--out", str(out)]) == 0
+    assert ftmas(["train", "dagger", "--config", str(tmp_path / "missing.yaml"), "--out", str(out)]) == 2
+    assert "cannot be read" in capsys.readouterr().err

@@ -28,7 +28,6 @@ Timesteps count agent-steps.
 
 from __future__ import annotations
 
-import argparse
 import copy
 import json
 from pathlib import Path
@@ -46,8 +45,10 @@ from training.runs import (
     default_label,
     evaluate_model,
     finish,
-    guard_out,
     load_config,
+    run_from_args,
+    start_run,
+    trainer_parser,
 )
 
 DEFAULTS = {**COMMON, "features": "relative", "messages": "offset", "message_scale": 2.0, "num_envs": 1,
@@ -149,17 +150,13 @@ def train(cfg: dict, out: str | Path, force: bool = False):
     """Run ARS as configured; returns the model (an SB3 PPO model with a linear actor)."""
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from ftmas_env import get_scenario
     from ftmas_env.core import BatchedFTMAS
     from ftmas_env.seeding import training_rng
     from training.interface import PolicyInterface
     from training.learning_env import LearningVecEnv
 
     cfg = check_config(cfg)
-    out = Path(out)
-    guard_out(out, None, force)
-    scenario = get_scenario(cfg["scenario"], **cfg["overrides"])
-    settings = {key: cfg[key] for key in ("features", "messages", "message_scale", "residual", "residual_scale")}
+    out, scenario, settings = start_run(cfg, out, force=force)
     interface = PolicyInterface(scenario, **settings)
     model = _linear_model(interface, cfg["seed"])
     normalizer = VecNormalize(LearningVecEnv(scenario, 1, settings=settings), norm_obs=True, norm_reward=False)
@@ -209,30 +206,16 @@ def train(cfg: dict, out: str | Path, force: bool = False):
     return model
 
 
-def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="ftmas train ars", description=__doc__.splitlines()[0])
-    p.add_argument("--config", help="YAML or JSON file of defaults (keys of training.ars.DEFAULTS)")
-    p.add_argument("--scenario")
-    p.add_argument("--iterations", type=int)
-    p.add_argument("--seed", type=int)
-    p.add_argument("--no-progress", action="store_true", help="no progress lines")
-    p.add_argument("--force", action="store_true", help="replace a run already in --out")
-    p.add_argument("--out", required=True, help="output folder")
-    return p
+def build_parser():
+    import sys
+
+    return trainer_parser("ftmas train ars", sys.modules[__name__], [("--iterations", {"type": int})])
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     cfg = load_config(args.config, DEFAULTS)
-    for key in ("scenario", "iterations", "seed"):
-        value = getattr(args, key)
-        if value is not None:
-            cfg[key] = value
-    if args.no_progress:
-        cfg["progress_bar"] = False
-    train(cfg, args.out, force=args.force)
-    print(json.dumps(json.loads((Path(args.out) / "final_eval.json").read_text()), indent=2))
-    return 0
+    return run_from_args(cfg, args, ("scenario", "iterations", "seed"), train)
 
 
 if __name__ == "__main__":

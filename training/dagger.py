@@ -20,7 +20,6 @@ folder like any other: ``SB3Policy`` loads it, the leaderboard evaluates it, and
 
 from __future__ import annotations
 
-import argparse
 import copy
 import json
 from pathlib import Path
@@ -36,9 +35,11 @@ from training.runs import (
     clear_out,
     evaluate_model,
     finish,
-    guard_out,
     load_config,
     policy_kwargs,
+    run_from_args,
+    start_run,
+    trainer_parser,
 )
 
 DEFAULTS = {**COMMON, "features": "relative", "messages": "offset", "message_scale": 2.0,
@@ -129,15 +130,11 @@ def train(cfg: dict, out: str | Path, force: bool = False):
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from ftmas_env import get_scenario
     from ftmas_env.seeding import training_rng
     from training.learning_env import LearningVecEnv
 
     cfg = check_config(cfg)
-    out = Path(out)
-    guard_out(out, None, force)
-    scenario = get_scenario(cfg["scenario"], **cfg["overrides"])
-    settings = {key: cfg[key] for key in ("features", "messages", "message_scale", "residual", "residual_scale")}
+    out, scenario, settings = start_run(cfg, out, force=force)
     venv = LearningVecEnv(scenario, cfg["num_envs"], seed=cfg["seed"], settings=settings)
     interface = venv.interface
     teacher = OracleTeacher(scenario)
@@ -194,31 +191,17 @@ def train(cfg: dict, out: str | Path, force: bool = False):
     return model
 
 
-def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="ftmas train dagger", description=__doc__.splitlines()[0])
-    p.add_argument("--config", help="YAML or JSON file of defaults (keys of training.dagger.DEFAULTS)")
-    p.add_argument("--scenario")
-    p.add_argument("--iterations", type=int)
-    p.add_argument("--num-envs", type=int, help="env copies (each holds N agents)")
-    p.add_argument("--seed", type=int)
-    p.add_argument("--no-progress", action="store_true", help="no progress lines")
-    p.add_argument("--force", action="store_true", help="replace a run already in --out")
-    p.add_argument("--out", required=True, help="output folder")
-    return p
+def build_parser():
+    import sys
+
+    return trainer_parser("ftmas train dagger", sys.modules[__name__], [
+        ("--iterations", {"type": int}), ("--num-envs", {"type": int, "help": "env copies (each holds N agents)"})])
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     cfg = load_config(args.config, DEFAULTS)
-    for key in ("scenario", "iterations", "num_envs", "seed"):
-        value = getattr(args, key)
-        if value is not None:
-            cfg[key] = value
-    if args.no_progress:
-        cfg["progress_bar"] = False
-    train(cfg, args.out, force=args.force)
-    print(json.dumps(json.loads((Path(args.out) / "final_eval.json").read_text()), indent=2))
-    return 0
+    return run_from_args(cfg, args, ("scenario", "iterations", "num_envs", "seed"), train)
 
 
 if __name__ == "__main__":

@@ -12,10 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ftmas_env import get_scenario
 from ftmas_env.errors import OptionError
-from training.interface import PolicyInterface
-from training.sb3_policy import model_config, model_files
+from training.sb3_policy import load_run
 
 
 class ExportedPolicy:
@@ -24,13 +22,7 @@ class ExportedPolicy:
     def __init__(self, path: str | Path, scenario=None):
         import torch
 
-        model, _, _ = model_files(path)
-        config = model_config(path)
-        if scenario is None:
-            if "scenario" not in config:
-                raise OptionError(f"{model} has no config.json beside it: pass the scenario explicitly")
-            scenario = get_scenario(config["scenario"], **config.get("overrides", {}))
-        self.interface = PolicyInterface.from_config(scenario, config)
+        model, _, _, self.interface = load_run(path, scenario)
         try:
             self.actor = torch.export.load(str(model)).module()
         except Exception as exc:  # a foreign or broken file: torch raises many kinds

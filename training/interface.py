@@ -100,10 +100,6 @@ class PolicyInterface:
         """The interface recorded in a training config (absent keys: the settings of older runs)."""
         return cls(scenario, **{key: config.get(key, default) for key, default in SETTINGS.items()})
 
-    @property
-    def uses_channel_blocks(self) -> bool:
-        return "neighbor_age" in self.layout.slices
-
     def features(self, obs: np.ndarray) -> np.ndarray:
         """Network inputs (B, N, feature_dim) float32 from the engine's observations (B, N, obs_dim)."""
         obs = np.asarray(obs, dtype=np.float64)

@@ -21,6 +21,7 @@ import json
 from pathlib import Path
 
 from ftmas_env.errors import OptionError
+from ftmas_env.validation import real_number
 from training.runs import (
     COMMON,
     append_eval,
@@ -29,9 +30,11 @@ from training.runs import (
     default_label,
     evaluate_model,
     finish,
-    guard_out,
     load_config,
     policy_kwargs,
+    run_from_args,
+    start_run,
+    trainer_parser,
 )
 from training.sb3_policy import ALGORITHMS, algorithm_class, model_config, model_files
 
@@ -41,7 +44,8 @@ ALGORITHM_DEFAULTS = {
     "sac": {"learning_rate": 3e-4, "buffer_size": 300_000, "batch_size": 256, "gamma": 0.99, "tau": 0.005,
             "learning_starts": 5_000, "train_freq": 1, "gradient_steps": 1, "policy_kwargs": {"net_arch": [64, 64]}},
     "td3": {"learning_rate": 3e-4, "buffer_size": 300_000, "batch_size": 256, "gamma": 0.99, "tau": 0.005,
-            "learning_starts": 5_000, "train_freq": 1, "gradient_steps": 1, "policy_kwargs": {"net_arch": [64, 64]}},
+            "learning_starts": 5_000, "train_freq": 1, "gradient_steps": 1, "action_noise_std": 0.1,
+            "policy_kwargs": {"net_arch": [64, 64]}},
 }
 DEFAULTS = {**COMMON, "algorithm": "ppo", "timesteps": 200_000, "normalize": True, "normalize_reward": True,
             "checkpoint_every": 50_000, "init_from": None, "shaping": 0.0, **ALGORITHM_DEFAULTS}
@@ -53,8 +57,12 @@ def config_for(algorithm: str, path: str | Path | None = None) -> dict:
     if algorithm not in ALGORITHMS:
         raise OptionError(f"algorithm must be one of {ALGORITHMS}, got {algorithm!r}")
     cfg = load_config(path, DEFAULTS, sections=ALGORITHMS)
-    if path is not None and cfg["algorithm"] not in (algorithm, DEFAULTS["algorithm"]):
-        raise OptionError(f"config file {path} is for {cfg['algorithm']}; run it with ftmas train {cfg['algorithm']}")
+    named = [cfg["algorithm"]] if cfg["algorithm"] != DEFAULTS["algorithm"] else []
+    named += [other for other in ALGORITHMS if other != algorithm and cfg[other] != DEFAULTS[other]]
+    if path is not None and any(name != algorithm for name in named):
+        wrong = next(name for name in named if name != algorithm)
+        raise OptionError(f"config file {path} is for {wrong} (it sets 'algorithm' or a {wrong!r} section); run "
+                          f"it with ftmas train {wrong}, or make it a {algorithm} config")
     cfg["algorithm"] = algorithm
     for other in ALGORITHMS:
         if other != algorithm:
@@ -71,6 +79,21 @@ def check_config(cfg: dict) -> dict:
     if not isinstance(cfg.get(algorithm), dict):
         raise OptionError(f"config key {algorithm!r} must be a mapping of {algorithm.upper()} arguments")
     return cfg
+
+
+def algorithm_kwargs(section: dict, action_dim: int) -> dict:
+    """The SB3 constructor arguments of a config's algorithm section: ``policy_kwargs`` with its activation
+    by name, and ``action_noise_std`` (an off-policy learner's Gaussian exploration noise, per action entry)
+    as SB3's ``action_noise``."""
+    kwargs = dict(section)
+    kwargs["policy_kwargs"] = policy_kwargs(kwargs.get("policy_kwargs", {}))
+    if "action_noise_std" in kwargs:
+        import numpy as np
+        from stable_baselines3.common.noise import NormalActionNoise
+
+        std = real_number(kwargs.pop("action_noise_std"), "action_noise_std", minimum=0.0, error=OptionError)
+        kwargs["action_noise"] = NormalActionNoise(np.zeros(action_dim), np.full(action_dim, std))
+    return kwargs
 
 
 def _callbacks(cfg: dict, out: Path, venv):
@@ -134,13 +157,11 @@ def train(cfg: dict, out: str | Path, resume: str | Path | None = None, force: b
     """
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
-    from ftmas_env import get_scenario
     from training.learning_env import LearningVecEnv
     from training.sb3_policy import warn_unpickle
 
     cfg = check_config(cfg)
-    out = Path(out)
-    guard_out(out, resume, force)
+    out, scenario, settings = start_run(cfg, out, resume, force)
     resume = None if resume is None else Path(resume)
     stats = None if resume is None else _resume_files(resume, cfg)
     start = None
@@ -149,12 +170,9 @@ def train(cfg: dict, out: str | Path, resume: str | Path | None = None, force: b
         warn_unpickle([start, stats])
         cfg["label"] = cfg["label"] or f"{source_label}, fine-tuned with {cfg['algorithm']}"
     cls = algorithm_class(cfg["algorithm"])
-    scenario = get_scenario(cfg["scenario"], **cfg["overrides"])
-    settings = {key: cfg[key] for key in ("features", "messages", "message_scale", "residual", "residual_scale")}
     venv = VecMonitor(LearningVecEnv(scenario, cfg["num_envs"], seed=cfg["seed"], settings=settings,
                                      shaping=cfg["shaping"], gamma=cfg[cfg["algorithm"]].get("gamma", 0.99)))
     cfg["label"] = default_label(cfg)
-    out.mkdir(parents=True, exist_ok=True)
     if stats is not None:
         venv = VecNormalize.load(str(stats), venv)
         venv.norm_reward = cfg["normalize_reward"]
@@ -167,13 +185,12 @@ def train(cfg: dict, out: str | Path, resume: str | Path | None = None, force: b
             model.set_random_seed(cfg["seed"])
     else:
         try:
-            kwargs = dict(cfg[cfg["algorithm"]])
-            kwargs["policy_kwargs"] = policy_kwargs(kwargs.get("policy_kwargs", {}))
             model = cls("MlpPolicy", venv, seed=cfg["seed"], device="cpu", tensorboard_log=str(out / "tb"),
-                        verbose=0, **kwargs)
+                        verbose=0, **algorithm_kwargs(cfg[cfg["algorithm"]], venv.action_space.shape[0]))
         except TypeError as exc:
             raise OptionError(f"config section {cfg['algorithm']!r} holds an argument "
                               f"{cfg['algorithm'].upper()} does not take: {exc}") from None
+    out.mkdir(parents=True, exist_ok=True)
     if resume is None:  # a fresh run (with --force over an old one) starts from an empty folder of run files
         clear_out(out)
     (out / "config.json").write_text(json.dumps(cfg, indent=2))
@@ -184,35 +201,23 @@ def train(cfg: dict, out: str | Path, resume: str | Path | None = None, force: b
     return model
 
 
-def build_parser(algorithm: str) -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog=f"ftmas train {algorithm}", description=__doc__.splitlines()[0])
-    p.add_argument("--config", help="YAML or JSON file of defaults (keys of training.rl.DEFAULTS)")
-    p.add_argument("--scenario")
-    p.add_argument("--timesteps", type=int, help="agent-steps to train for")
-    p.add_argument("--num-envs", type=int, help="env copies (each holds N agents)")
-    p.add_argument("--seed", type=int)
-    p.add_argument("--normalize", action=argparse.BooleanOptionalAction, default=None,
-                   help="VecNormalize observations and rewards (saved with the model)")
-    p.add_argument("--eval-every", type=int)
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.add_argument("--resume", help="a checkpoint .zip of this run to continue from")
-    p.add_argument("--force", action="store_true", help="replace a run already in --out")
-    p.add_argument("--out", required=True, help="output folder")
-    return p
+def build_parser(algorithm: str):
+    import sys
+
+    return trainer_parser(f"ftmas train {algorithm}", sys.modules[__name__], [
+        ("--timesteps", {"type": int, "help": "agent-steps to train for"}),
+        ("--num-envs", {"type": int, "help": "env copies (each holds N agents)"}),
+        ("--normalize", {"action": argparse.BooleanOptionalAction, "default": None,
+                         "help": "VecNormalize observations and rewards (saved with the model)"}),
+        ("--eval-every", {"type": int}),
+        ("--resume", {"help": "a checkpoint .zip of this run to continue from"})])
 
 
 def main(argv: list[str] | None = None, algorithm: str = "ppo") -> int:
     args = build_parser(algorithm).parse_args(argv)
     cfg = config_for(algorithm, args.config)
-    for key in ("scenario", "timesteps", "num_envs", "seed", "normalize", "eval_every"):
-        value = getattr(args, key)
-        if value is not None:
-            cfg[key] = value
-    if args.no_progress:
-        cfg["progress_bar"] = False
-    train(cfg, args.out, resume=args.resume, force=args.force)
-    print(json.dumps(json.loads((Path(args.out) / "final_eval.json").read_text()), indent=2))
-    return 0
+    return run_from_args(cfg, args, ("scenario", "timesteps", "num_envs", "seed", "normalize", "eval_every"), train,
+                         resume=args.resume)
 
 
 if __name__ == "__main__":

@@ -14,7 +14,6 @@ like any model. ``OUT/eval.csv`` holds the held-out metrics after every ``--eval
 
 from __future__ import annotations
 
-import argparse
 import json
 from pathlib import Path
 
@@ -25,9 +24,11 @@ from training.runs import (
     check_common,
     clear_out,
     default_label,
-    guard_out,
     load_config,
     plot_learning_curve,
+    run_from_args,
+    start_run,
+    trainer_parser,
 )
 
 DEFAULTS = {**COMMON, "features": "relative", "messages": "offset", "message_scale": 2.0, "iterations": 20,
@@ -117,9 +118,7 @@ def train(cfg: dict, out: str | Path, force: bool = False):
     from training.interface_env import InterfaceParallelEnv
 
     cfg = check_config(cfg)
-    out = Path(out)
-    guard_out(out, None, force)
-    settings = {key: cfg[key] for key in ("features", "messages", "message_scale", "residual", "residual_scale")}
+    out, _, settings = start_run(cfg, out, force=force)
     scenario, overrides = cfg["scenario"], cfg["overrides"]
 
     def make_env(env_config):
@@ -169,32 +168,19 @@ def train(cfg: dict, out: str | Path, force: bool = False):
             ray.shutdown()
 
 
-def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="ftmas train rllib", description=__doc__.splitlines()[0])
-    p.add_argument("--config", help="YAML or JSON file of defaults (keys of training.rllib.DEFAULTS)")
-    p.add_argument("--scenario")
-    p.add_argument("--iterations", type=int)
-    p.add_argument("--num-env-runners", type=int, help="Ray sampling workers (0: sample in the driver)")
-    p.add_argument("--address", help="a running Ray cluster (default: start a local runtime)")
-    p.add_argument("--seed", type=int)
-    p.add_argument("--no-progress", action="store_true", help="no progress lines")
-    p.add_argument("--force", action="store_true", help="replace a run already in --out")
-    p.add_argument("--out", required=True, help="output folder")
-    return p
+def build_parser():
+    import sys
+
+    return trainer_parser("ftmas train rllib", sys.modules[__name__], [
+        ("--iterations", {"type": int}),
+        ("--num-env-runners", {"type": int, "help": "Ray sampling workers (0: sample in the driver)"}),
+        ("--address", {"help": "a running Ray cluster (default: start a local runtime)"})])
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     cfg = load_config(args.config, DEFAULTS, sections=("ppo",))
-    for key in ("scenario", "iterations", "num_env_runners", "address", "seed"):
-        value = getattr(args, key)
-        if value is not None:
-            cfg[key] = value
-    if args.no_progress:
-        cfg["progress_bar"] = False
-    train(cfg, args.out, force=args.force)
-    print(json.dumps(json.loads((Path(args.out) / "final_eval.json").read_text()), indent=2))
-    return 0
+    return run_from_args(cfg, args, ("scenario", "iterations", "num_env_runners", "address", "seed"), train)
 
 
 if __name__ == "__main__":

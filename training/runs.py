@@ -95,6 +95,48 @@ def default_label(cfg: dict) -> str:
     return "learned"
 
 
+def start_run(cfg: dict, out, resume=None, force: bool = False):
+    """(out as a Path, the scenario, the interface settings) of a checked config; OptionError if ``out``
+    already holds a run and neither ``resume`` nor ``force`` was given (nothing is written)."""
+    from ftmas_env import get_scenario
+
+    out = Path(out)
+    guard_out(out, resume, force)
+    scenario = get_scenario(cfg["scenario"], **cfg["overrides"])
+    return out, scenario, {key: cfg[key] for key in SETTINGS}
+
+
+def trainer_parser(prog: str, module, extra=()):
+    """The command line of a trainer: --config, --scenario, --seed, ``extra`` (name, kwargs) pairs,
+    --no-progress, --force, --out."""
+    import argparse
+
+    p = argparse.ArgumentParser(prog=prog, description=module.__doc__.splitlines()[0])
+    p.add_argument("--config", help=f"YAML or JSON file of defaults (keys of {module.__name__}.DEFAULTS)")
+    p.add_argument("--scenario")
+    p.add_argument("--seed", type=int)
+    for name, kwargs in extra:
+        p.add_argument(name, **kwargs)
+    p.add_argument("--no-progress", action="store_true", help="no progress output")
+    p.add_argument("--force", action="store_true", help="replace a run already in --out")
+    p.add_argument("--out", required=True, help="output folder")
+    return p
+
+
+def run_from_args(cfg: dict, args, keys: tuple[str, ...], train, **train_kwargs) -> int:
+    """The command line of a trainer: ``cfg`` updated by the given ``keys`` of ``args`` (and
+    ``--no-progress``), trained into ``args.out``, its final evaluation printed."""
+    for key in keys:
+        value = getattr(args, key)
+        if value is not None:
+            cfg[key] = value
+    if args.no_progress:
+        cfg["progress_bar"] = False
+    train(cfg, args.out, force=args.force, **train_kwargs)
+    print(json.dumps(json.loads((Path(args.out) / "final_eval.json").read_text()), indent=2))
+    return 0
+
+
 def guard_out(out: Path, resume, force: bool) -> None:
     """OptionError if ``out`` already holds a run and neither ``resume`` nor ``force`` was given."""
     existing = [name for name in RUN_FILES if (out / name).exists()]

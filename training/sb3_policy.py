@@ -47,6 +47,20 @@ def model_config(path: str | Path) -> dict:
     return data
 
 
+def load_run(path: str | Path, scenario=None):
+    """(the model file, vecnormalize.pkl or None, the training config, its ``PolicyInterface`` on
+    ``scenario``, by default the scenario recorded at training) of a run folder or model file."""
+    from training.interface import PolicyInterface
+
+    model_path, stats, _ = model_files(path)
+    config = model_config(path)
+    if scenario is None:
+        if "scenario" not in config:
+            raise OptionError(f"{model_path} has no config.json beside it: pass the scenario explicitly")
+        scenario = get_scenario(config["scenario"], **config.get("overrides", {}))
+    return model_path, stats, config, PolicyInterface.from_config(scenario, config)
+
+
 _WARNED: set[str] = set()
 
 
@@ -81,15 +95,7 @@ class SB3Policy:
     """
 
     def __init__(self, path: str | Path, scenario=None, deterministic: bool = True, device: str = "cpu"):
-        from training.interface import PolicyInterface
-
-        model_path, stats, _ = model_files(path)
-        config = model_config(path)
-        if scenario is None:
-            if "scenario" not in config:
-                raise OptionError(f"{model_path} has no config.json beside it: pass the scenario explicitly")
-            scenario = get_scenario(config["scenario"], **config.get("overrides", {}))
-        self.interface = PolicyInterface.from_config(scenario, config)
+        model_path, stats, config, self.interface = load_run(path, scenario)
         warn_unpickle([model_path, stats])
         self.model = algorithm_class(config.get("algorithm", "ppo")).load(model_path, device=device)
         self._check()
