@@ -13,6 +13,8 @@ from ftmas_env.validation import real_number
 class ZeroPolicy:
     """u_i = 0 and empty messages."""
 
+    uses = "floor"  # the leaderboard's label: a reference point, not a controller
+
     def __init__(self, scenario):
         self.scenario = get_scenario(scenario)
 
@@ -25,6 +27,8 @@ class ZeroPolicy:
 
 class RandomPolicy:
     """u_i / u_max ~ U(-scale, scale)^m each step, env b's draws from ``policy_rng(seeds[b])``; messages zero."""
+
+    uses = "floor"
 
     def __init__(self, scenario, scale: float = 1.0):
         if not 0 < real_number(scale, "scale", error=OptionError) <= 1:

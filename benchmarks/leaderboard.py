@@ -92,7 +92,8 @@ def run_cell(task: dict) -> dict:
         policy = load_policy(task["path"] or task["policy"], sc)
         row["centralized"] = uses_global_state(policy)
         if task["path"] is None:
-            row["uses"] = "global state" if row["centralized"] else "user code" if ":" in task["policy"] else "scripted"
+            row["uses"] = ("global state" if row["centralized"] else "user code" if ":" in task["policy"]
+                           else getattr(policy, "uses", "scripted"))
         every = max(1, sc.n_steps // TRACE_POINTS)
         res = rollout(sc, policy, seeds=[task["seed"]], record_every=every)
         metrics = res.metrics[0]

@@ -48,6 +48,8 @@ def test_hostile_entries_give_failure_rows_and_the_rest_of_the_table_completes(t
     cheat = agg[("paper-rl-v0", "tests.lb_entries:fails_on_seed")]
     assert zero["ftb_success_rate"] == 1.0 and cheat["ftb_success_rate"] == 0.5 and cheat["failed"] == 1
     assert agg[("paper-rl-v0", "tests.lb_entries:reads_global_state")]["centralized"]
+    assert agg[("paper-rl-v0", "tests.lb_entries:reads_global_state")]["uses"] == "global state"
+    assert zero["uses"] == "floor" and agg[("paper-rl-v0", "tests.lb_entries:fails_on_seed")]["uses"] == "user code"
     md = (tmp_path / "LEADERBOARD.md").read_text()
     section = md.split("## paper-rl-v0")[1].split("##")[0]
     lines = [line for line in section.splitlines() if line.startswith("| ") and "policy" not in line]

@@ -144,7 +144,7 @@ def test_oracle_teacher_sends_the_leader_state():
 
 def _dagger_cfg(**changes):
     cfg = json.loads(json.dumps(DAGGER_DEFAULTS))
-    cfg.update(scenario="chain3-v0", num_envs=4, iterations=3, steps_per_iteration=600, epochs=4,
+    cfg.update(scenario="chain3-v0", num_envs=4, iterations=2, steps_per_iteration=2000, epochs=12,
                eval_seeds=[10_000, 10_001], progress_bar=False, seed=0)
     cfg.update(changes)
     return cfg
