@@ -190,6 +190,8 @@ def test_dagger_refuses_bad_settings(tmp_path):
         train_dagger(_dagger_cfg(beta=1.5), tmp_path)
     with pytest.raises(OptionError, match="residual to null"):
         train_dagger(_dagger_cfg(residual="static-consensus"), tmp_path)
+    with pytest.raises(OptionError, match="message_size must be 0 or 3"):
+        train_dagger(_dagger_cfg(messages="free", overrides={"message_size": 2}), tmp_path)
     assert not any(tmp_path.iterdir())  # nothing written
 
 
