@@ -40,14 +40,12 @@ def sb3_rate(algorithm: str, timesteps: int, num_envs: int, **changes) -> dict:
 
 
 def ars_rate(iterations: int, directions: int) -> dict:
-    import ftmas_env
     from training.ars import DEFAULTS, train
 
     cfg = json.loads(json.dumps(DEFAULTS))
     cfg.update(COMMON, iterations=iterations, directions=directions, top=directions // 2, eval_every=10**12)
-    seconds, _ = _timed(train, cfg)
-    sc = ftmas_env.get_scenario(SCENARIO)
-    steps = iterations * 2 * directions * sc.n_agents * sc.n_steps
+    seconds, out = _timed(train, cfg)
+    steps = int((out / "eval.csv").read_text().splitlines()[-1].split(",")[0])  # experience: episodes end early
     return {"agent_steps": steps, "seconds": seconds, "agent_steps_per_s": steps / seconds}
 
 

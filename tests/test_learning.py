@@ -1,5 +1,6 @@
 """The learned-controller methods: the policy interface, residual RL, DAgger, SAC/TD3, and their models."""
 
+import importlib.util
 import json
 
 import numpy as np
@@ -399,6 +400,11 @@ def test_trainers_refuse_bad_configurations(tmp_path):
         train_ars(ars(features="absolute"), tmp_path)
     with pytest.raises(OptionError, match="residual to null"):
         check_rllib(dict(json.loads(json.dumps(RLLIB_DEFAULTS)), residual="static-consensus"))
+    if importlib.util.find_spec("ray") is not None:
+        rllib_cfg = json.loads(json.dumps(RLLIB_DEFAULTS))
+        rllib_cfg["ppo"]["n_steps"] = 64  # an SB3 argument
+        with pytest.raises(OptionError, match="RLlib's PPO does not take"):
+            check_rllib(rllib_cfg)
     bad = _rl_cfg("sac", timesteps=100)
     bad["sac"]["n_epochs"] = 3  # a PPO argument
     with pytest.raises(OptionError, match="SAC does not take"):

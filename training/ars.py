@@ -23,7 +23,7 @@ every visited state. With a ``residual`` base, a_i is the correction u_i - u_bas
 (``training.interface``) and M = 0, the start, is the base controller exactly. The result is an SB3 PPO
 model with a linear actor (net_arch = []) holding M and a VecNormalize file holding the statistics, so
 ``SB3Policy`` and the leaderboard load it like any model.
-Timesteps count agent-steps.
+Timesteps count agent-steps of experience: an episode ends at its violation.
 """
 
 from __future__ import annotations
@@ -80,14 +80,14 @@ def episode_returns(core, interface, normalizer, policies: np.ndarray, rngs, see
     residual base reset with ``seeds[p]``): the mean-per-follower episode return, or with ``objective =
     "tail"`` minus the mean of V / N over the tail window (the leaderboard's tail RMS, squared), every
     violation scored below every finished episode. Also the raw features of every ``record_every``-th
-    step, for the statistics."""
+    step, for the statistics, and the agent-steps of experience (an episode ends at its violation)."""
     sc = interface.scenario
     P = len(policies)
     for p, rng in enumerate(rngs):
         core.reset(rng, env_ids=[p])
     interface.reset(seeds)
     start = np.ones(P, dtype=bool)
-    total, tail_V = np.zeros(P), np.zeros(P)
+    total, tail_V, lived = np.zeros(P), np.zeros(P), 0
     tail_from = int(np.ceil((1.0 - TAIL_FRACTION) * sc.n_steps))
     alive = np.ones(P, dtype=bool)
     seen = []
@@ -101,6 +101,7 @@ def episode_returns(core, interface, normalizer, policies: np.ndarray, rngs, see
         _, reward, terminated, _, info = core.step(interface.env_actions(net, obs, start))
         start = np.zeros(P, dtype=bool)
         total += np.where(alive, reward.mean(axis=1), 0.0)
+        lived += np.count_nonzero(alive)
         if step + 1 >= tail_from:
             tail_V += np.where(alive, info["ftb_value"], 0.0)
         alive &= ~terminated
@@ -108,8 +109,8 @@ def episode_returns(core, interface, normalizer, policies: np.ndarray, rngs, see
             break
     if objective == "tail":  # -(tail RMS)^2, and a violation worse than any finished episode
         failed = -sc.ftb.c2 / sc.n_agents - 1.0  # a finished episode keeps V < c2
-        return np.where(alive, -tail_V / (sc.n_steps - tail_from + 1) / sc.n_agents, failed), seen
-    return total, seen
+        total = np.where(alive, -tail_V / (sc.n_steps - tail_from + 1) / sc.n_agents, failed)
+    return total, seen, lived * sc.n_agents
 
 
 def training_scenarios(scenario, randomize: dict | None) -> list:
@@ -186,9 +187,9 @@ def train(cfg: dict, out: str | Path, force: bool = False):
         rngs = [rng for j in range(D) for rng in (starts[j], copy.deepcopy(starts[j]))]
         seeds = [k * D + j for j in range(D) for _ in range(2)]  # a residual base starts alike in a pair too
         v = int(search.integers(len(variants)))  # this iteration's perturbation intensity
-        returns, seen = episode_returns(cores[v], interfaces[v], normalizer, policies, rngs, seeds,
+        returns, seen, lived = episode_returns(cores[v], interfaces[v], normalizer, policies, rngs, seeds,
                                         cfg["record_every"], cfg["objective"])
-        steps += 2 * D * scenario.n_agents * scenario.n_steps
+        steps += lived
         plus, minus = returns[0::2], returns[1::2]
         best = np.argsort(np.maximum(plus, minus))[-cfg["top"]:]
         sigma = np.concatenate([plus[best], minus[best]]).std()

@@ -37,6 +37,7 @@ DEFAULTS = {**COMMON, "features": "relative", "messages": "offset", "message_sca
                     "minibatch_size": 1000, "num_epochs": 5, "clip_param": 0.2, "entropy_coeff": 0.0},
             "log_std_init": -2.0}
 ENV_NAME = "ftmas_interface"
+SAMPLE_TIMEOUT_S = 600.0  # a loaded machine samples slowly; RLlib's 60 s default then returns no samples
 
 
 def central_critic_module():
@@ -82,6 +83,12 @@ def check_config(cfg: dict) -> dict:
         raise OptionError("the RLlib route learns from scratch: set residual to null")
     if not isinstance(cfg["ppo"], dict):
         raise OptionError(f"config key 'ppo' must be a mapping of RLlib PPO training arguments, got {cfg['ppo']!r}")
+    from ray.rllib.algorithms.ppo import PPOConfig
+
+    try:
+        PPOConfig().training(**cfg["ppo"])
+    except TypeError as exc:
+        raise OptionError(f"config section 'ppo' holds an argument RLlib's PPO does not take: {exc}") from None
     return cfg
 
 
@@ -135,7 +142,7 @@ def train(cfg: dict, out: str | Path, force: bool = False):
         module = RLModuleSpec(module_class=central_critic_module(),
                               model_config={"hidden": cfg["hidden"], "log_std_init": cfg["log_std_init"]})
         config = (PPOConfig().environment(ENV_NAME).framework("torch")
-                  .env_runners(num_env_runners=cfg["num_env_runners"])
+                  .env_runners(num_env_runners=cfg["num_env_runners"], sample_timeout_s=SAMPLE_TIMEOUT_S)
                   .multi_agent(policies={"shared"}, policy_mapping_fn=lambda agent_id, *args, **kwargs: "shared")
                   .rl_module(rl_module_spec=MultiRLModuleSpec(rl_module_specs={"shared": module}))
                   .training(**cfg["ppo"])
