@@ -328,6 +328,16 @@ def test_interface_env_passes_the_pettingzoo_parallel_api_test_and_keeps_obs_loc
         assert np.array_equal(obs[agent]["obs"], feats[i])  # the actor's input: local features only
     e = core.tracking_error()[0].reshape(-1)
     assert np.allclose(obs["follower_0"]["state"][: e.size], e, atol=1e-6)
+    # bad actions: a clear ActionError, and a NaN is refused by the env underneath
+    from ftmas_env.errors import ActionError
+
+    good = {agent: np.zeros(4, np.float32) for agent in env.possible_agents}
+    with pytest.raises(ActionError, match="exactly the live agents"):
+        env.step(dict(list(good.items())[1:]))
+    with pytest.raises(ActionError, match="4 finite real numbers"):
+        env.step(dict(good, follower_0=np.zeros(3)))
+    with pytest.raises(ActionError, match="NaN"):
+        env.step(dict(good, follower_0=np.array([np.nan, 0, 0, 0])))
 
 
 def test_rllib_route_trains_on_a_local_ray_runtime_and_exports_a_policy(tmp_path):

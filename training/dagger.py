@@ -157,6 +157,7 @@ def train(cfg: dict, out: str | Path, force: bool = False):
         beta = 1.0 if k == 0 else cfg["beta"] * cfg["beta_decay"] ** (k - 1)
         follow = rng.uniform(size=B) < beta
         taken = np.zeros(B, dtype=bool)  # envs the teacher took over in their current episode
+        first = len(features)  # this iteration's records start here
         for step in range(cfg["steps_per_iteration"]):
             obs = venv.engine_observations
             label = interface.network_labels(teacher.act(obs, start, venv.core.state()), obs)
@@ -174,7 +175,7 @@ def train(cfg: dict, out: str | Path, force: bool = False):
             start = dones.reshape(B, N)[:, 0]
         collected += B * N * cfg["steps_per_iteration"]
         data_x, data_y = np.concatenate(features), np.concatenate(labels)
-        normalizer.obs_rms.update(np.concatenate(features[-(cfg["steps_per_iteration"] // cfg["record_every"]):]))
+        normalizer.obs_rms.update(np.concatenate(features[first:]))
         loss = _fit(model, optimizer, normalizer, data_x, data_y, cfg, rng)
         metrics = evaluate_model(model, interface, normalizer, cfg["eval_seeds"])
         append_eval(out, collected, dict(metrics, imitation_loss=loss, beta=beta))

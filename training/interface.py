@@ -48,16 +48,12 @@ SETTINGS = {"features": "raw", "messages": "free", "message_scale": 1.0, "residu
 
 
 def base_policy(name: str, scenario):
-    """The stabilizing local controller ``name`` for a residual policy."""
-    if name == "static-consensus":
-        from baselines.static_consensus import StaticConsensusPolicy
+    """The stabilizing local controller ``name`` (one of RESIDUAL_BASES) for a residual policy."""
+    if name not in RESIDUAL_BASES:
+        raise OptionError(f"residual must be one of {RESIDUAL_BASES} or null, got {name!r}")
+    from baselines import make_policy
 
-        return StaticConsensusPolicy(scenario)
-    if name == "observer-smc":
-        from baselines.observer_smc import ObserverSMCPolicy
-
-        return ObserverSMCPolicy(scenario)
-    raise OptionError(f"residual must be one of {RESIDUAL_BASES} or null, got {name!r}")
+    return make_policy(name, scenario)
 
 
 class PolicyInterface:
@@ -89,8 +85,8 @@ class PolicyInterface:
         to_output = {"state": a.C.T, "output": np.eye(a.p)}
         same = info.own == info.leader
         self._own_to_output = to_output[info.own]
-        self._own_map = np.eye(self.own_dim) if same else to_output[info.own]
-        self._leader_map = np.eye(layout.shapes["leader"][0]) if same else to_output[info.leader]
+        self._own_map = None if same else to_output[info.own]  # None: the blocks are compared as they are
+        self._leader_map = None if same else to_output[info.leader]
         # an offset message is the sender's state one step ago: advanced by e^{A dt} it is compared with now
         self._advance = (discretize(a.A, a.B, sc.dt)[0].T if info.own == "state" else np.eye(self.own_dim))
         self.feature_dim = self.features(np.zeros((1, 1, layout.dim))).shape[-1]
@@ -108,7 +104,10 @@ class PolicyInterface:
         blocks = self.layout.unpack(obs)
         own = blocks["own"]
         pinned = blocks["pinning_weight"] > 0
-        lead_err = rowwise_matmul(own, self._own_map) - rowwise_matmul(blocks["leader"], self._leader_map)
+        if self._own_map is None:
+            lead_err = own - blocks["leader"]
+        else:
+            lead_err = rowwise_matmul(own, self._own_map) - rowwise_matmul(blocks["leader"], self._leader_map)
         parts = [np.where(pinned, lead_err, 0.0)]
         for name in ("disturbance", "pinning_weight", "gamma", "time", "neighbor_mask", "neighbor_weight"):
             if name in blocks:

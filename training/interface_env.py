@@ -15,6 +15,7 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
 from ftmas_env.env import FTMASParallelEnv
+from ftmas_env.errors import ActionError
 from training.interface import PolicyInterface
 
 
@@ -64,7 +65,19 @@ class InterfaceParallelEnv(ParallelEnv):
         return self._observations(), infos
 
     def step(self, actions: dict):
-        net = np.array([actions[agent] for agent in self.possible_agents], dtype=np.float64)[None]
+        if not self.agents:
+            raise ActionError("the episode is over (or reset() was never called): call reset() before step()")
+        if not isinstance(actions, dict) or set(actions) != set(self.agents):
+            raise ActionError(f"actions must be a dict holding exactly the live agents {self.agents}, got "
+                              f"{sorted(actions) if isinstance(actions, dict) else type(actions).__name__}")
+        try:
+            net = np.array([actions[agent] for agent in self.possible_agents], dtype=np.float64)[None]
+        except (TypeError, ValueError):
+            net = None
+        if net is None or net.shape != (1, len(self.possible_agents), self.interface.action_dim) \
+                or not np.all(np.isfinite(net)):
+            raise ActionError(f"every action must be {self.interface.action_dim} finite real numbers (no NaN or "
+                              "inf); refused before a residual base or the env moves")
         env_actions = self.interface.env_actions(net, self.env.core.observe(), self._start)[0]
         self._start[:] = False
         _, rewards, terms, truncs, infos = self.env.step(dict(zip(self.possible_agents, env_actions)))

@@ -24,6 +24,7 @@ from training.runs import (
     check_common,
     clear_out,
     default_label,
+    evaluate_policy,
     load_config,
     plot_learning_curve,
     run_from_args,
@@ -119,8 +120,6 @@ def train(cfg: dict, out: str | Path, force: bool = False):
     from ray.rllib.env.wrappers.pettingzoo_env import ParallelPettingZooEnv
     from ray.tune.registry import register_env
 
-    from ftmas_env.metrics import mean_metrics
-    from ftmas_env.policy import rollout
     from training.exported import ExportedPolicy
     from training.interface_env import InterfaceParallelEnv
 
@@ -159,8 +158,7 @@ def train(cfg: dict, out: str | Path, force: bool = False):
             if (k + 1) % cfg["eval_every"] == 0 or k + 1 == cfg["iterations"]:
                 export_actor(algo.get_module("shared"), out / "policy.pt2")
                 policy = ExportedPolicy(out)
-                metrics = mean_metrics(rollout(policy.scenario, policy, seeds=list(cfg["eval_seeds"]),
-                                               record_every=10**9).metrics)
+                metrics = evaluate_policy(policy, cfg["eval_seeds"])
                 append_eval(out, steps * policy.scenario.n_agents, metrics)
                 if cfg["progress_bar"]:
                     print(f"iteration {k + 1}/{cfg['iterations']}: FTB {metrics['ftb_success_rate']:.2f}, "

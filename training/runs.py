@@ -152,12 +152,18 @@ def clear_out(out: Path) -> None:
         shutil.rmtree(target) if target.is_dir() else target.unlink(missing_ok=True)
 
 
-def evaluate_model(model, interface, normalizer, seeds) -> dict:
-    """Mean leaderboard metrics of the deterministic policy over episode ``seeds``."""
-    import copy
-
+def evaluate_policy(policy, seeds) -> dict:
+    """Mean leaderboard metrics of a Policy (with a ``scenario``) over episode ``seeds``."""
     from ftmas_env.metrics import mean_metrics
     from ftmas_env.policy import rollout
+
+    return mean_metrics(rollout(policy.scenario, policy, seeds=list(seeds), record_every=10**9).metrics)
+
+
+def evaluate_model(model, interface, normalizer, seeds) -> dict:
+    """Mean leaderboard metrics of the deterministic policy of an SB3 model over episode ``seeds``."""
+    import copy
+
     from training.interface import PolicyInterface
     from training.sb3_policy import SB3Policy
 
@@ -166,8 +172,7 @@ def evaluate_model(model, interface, normalizer, seeds) -> dict:
         norm = copy.copy(normalizer)  # shares the statistics, stops updating them
         norm.training = False
     fresh = PolicyInterface(interface.scenario, **interface.settings)  # the training env keeps its base's state
-    policy = SB3Policy.from_model(model, fresh, norm)
-    return mean_metrics(rollout(interface.scenario, policy, seeds=list(seeds), record_every=10**9).metrics)
+    return evaluate_policy(SB3Policy.from_model(model, fresh, norm), seeds)
 
 
 def append_eval(out: Path, timesteps: int, metrics: dict) -> None:
