@@ -22,15 +22,22 @@ from benchmarks.speed_results import write_results
 from ftmas_env.core import BatchedFTMAS
 
 
+def best_rates(fns: dict, n: int, repeats: int = 5) -> dict:
+    """Best calls per second of each function over ``repeats`` rounds of n calls. Each round times every
+    function once, in turn, so that a slow spell of the machine hits all of them alike."""
+    best = dict.fromkeys(fns, 0.0)
+    for _ in range(repeats):
+        for name, fn in fns.items():
+            t = time.perf_counter()
+            for _ in range(n):
+                fn()
+            best[name] = max(best[name], n / (time.perf_counter() - t))
+    return best
+
+
 def best_rate(fn, n: int, repeats: int = 5) -> float:
     """Best calls per second of ``fn`` over ``repeats`` runs of n calls."""
-    best = 0.0
-    for _ in range(repeats):
-        t = time.perf_counter()
-        for _ in range(n):
-            fn()
-        best = max(best, n / (time.perf_counter() - t))
-    return best
+    return best_rates({"fn": fn}, n, repeats)["fn"]
 
 
 def parallel_env_vs_mpe() -> dict:

@@ -6,7 +6,8 @@ topology) against the same scenario without perturbations, side by side in one r
 
 1. the ParallelEnv step on paper-rl-v0 (N = 4);
 2. the batched engine step at batch x agents = 1e5 (paper-rl-v0, 25,000 envs);
-each also with one family at a time (cost ratio = unperturbed steps/s over perturbed steps/s).
+each also with one family at a time (cost ratio = unperturbed steps/s over perturbed steps/s). The configurations
+are timed in turn, round after round (best round of each), so that the machine's slow spells hit all alike.
 
 Also the memory of the delay buffer (O(batch * links * max delay)) at the batched size.
 
@@ -20,7 +21,7 @@ import warnings
 import numpy as np
 
 import ftmas_env
-from benchmarks.speed_env import best_rate
+from benchmarks.speed_env import best_rates
 from benchmarks.speed_results import write_results
 from ftmas_env.buffer import ChannelState
 from ftmas_env.core import BatchedFTMAS
@@ -44,27 +45,31 @@ def _ratios(rates: dict) -> dict:
 
 
 def parallel_env_step() -> dict:
-    rates = {}
+    steps = {}
     for name, perts in CONFIGS:
         env = ftmas_env.parallel_env("paper-rl-v0", horizon=1e6, perturbations=perts)
         env.reset(seed=0)
         act = {a: np.zeros(env.action_space(a).shape, np.float32) for a in env.agents}
-        rates[name] = best_rate(lambda env=env, act=act: env.step(act), 5_000)
+        steps[name] = lambda env=env, act=act: env.step(act)
+        steps[name]()  # compiles the kernels before any timing
+    rates = best_rates(steps, 5_000, repeats=7)
     return {"steps_per_s": rates, "cost_ratio": _ratios(rates), "target_at_most": 1.5}
 
 
 def batched_step(slots: int = 100_000) -> dict:
-    rates, channel_bytes = {}, 0
+    steps, channel_bytes = {}, 0
     for name, perts in CONFIGS:
         sc = ftmas_env.get_scenario("paper-rl-v0", horizon=1e6, perturbations=perts)
         B = slots // sc.n_agents
         core = BatchedFTMAS(sc, batch_size=B)
         core.reset(np.random.default_rng(0))
         a = np.zeros((B, sc.n_agents, sc.action_dim))
-        rates[name] = best_rate(lambda core=core, a=a: core.step(a), 10)
+        steps[name] = lambda core=core, a=a: core.step(a)
+        steps[name]()
         if name == "all_four":
             channel_bytes = ChannelState.nbytes(B, sc.n_agents, core.layout.D, sc.agent.p + sc.info.message_size,
                                                 sc.agent.n, 5)
+    rates = best_rates(steps, 10, repeats=7)
     return {"slots": slots, "steps_per_s": rates, "cost_ratio": _ratios(rates),
             "target_at_most": 2.0, "delay_buffer_bytes": channel_bytes,
             "delay_buffer_formula": "8 B (H N (p + k) + H n_leader + N D (p + k + 2)) + B N D, H = max delay + 1"}

@@ -26,7 +26,11 @@ O(batch * links * max delay) for the ring.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
+
+from ftmas_env.compiled import kernel
 
 
 class BufferLayout:
@@ -56,6 +60,15 @@ class BufferLayout:
         self.constants = np.concatenate([
             np.concatenate([g_pin[:, None], mask, weight], axis=1).ravel()
             for g_pin, (_, weight, mask) in zip(self.pinning, self.neighbors)])
+
+    def channel_columns(self, p: int, leader: tuple[str, int]) -> tuple[np.ndarray, np.ndarray]:
+        """Source columns of what each follower sends, [y_j, m_j] (N, p + k), and of the leader information
+        ``leader`` = (field, width), ("x0", n) or ("y0", p), as (width,)."""
+        N = len(self.pinning[0])
+        y = np.arange(N)[:, None] * self.follower_width + self.row_fields["y"] + np.arange(p)
+        m = self.msg0 + np.arange(N)[:, None] * self.k + np.arange(self.k)
+        field, width = leader
+        return np.concatenate([y, m], axis=1), self.leader_fields[field] + np.arange(width)
 
     def const_index(self, graph: int) -> np.ndarray:
         """(N, 1) source index of each follower's [g_i, mask, weights] block in graph ``graph``."""
@@ -93,43 +106,98 @@ class ChannelState:
         self.age[env_ids] = 0.0
         self.delivered[env_ids] = real
 
-    def record(self, step: np.ndarray, values: np.ndarray, leader: np.ndarray) -> None:
-        """Write this step's values into ring slot step mod H of each env (nothing to keep when H = 1)."""
-        if self.H == 1:
-            return
-        b = np.arange(len(step))
-        self.ring[b, step % self.H] = values
-        self.leader_ring[b, step % self.H] = leader
+    def advance(self, envs: slice, step: np.ndarray, source: np.ndarray, value_columns: np.ndarray,
+                leader_columns: np.ndarray, senders: np.ndarray, graph: np.ndarray, delay: np.ndarray,
+                delivered: np.ndarray, switching: bool) -> None:
+        """One channel step of the envs ``envs`` (b of them): write this step's values into ring slot step mod
+        H (read from their source rows (b, source_dim): value_columns (N, p + k) of each follower's
+        [y_j, m_j], leader_columns (n_leader,)), then update every receiver slot. senders (G, N, D) per graph,
+        graph (b,), delay and delivered (b, N, D) from the channel kinds. A delivered slot takes its sender's
+        value of ``delay`` steps ago (age min(delay, step)); an undelivered slot keeps its value and ages by
+        one step; with ``switching``, a slot whose sender changed and got nothing holds 0 and no sender (age
+        step + 1)."""
+        _advance(step, source, value_columns, leader_columns, senders, graph, delay, delivered, switching,
+                 self.ring[envs], self.leader_ring[envs], self.hold[envs], self.sender[envs], self.age[envs],
+                 self.delivered[envs])
 
-    def receive(self, step: np.ndarray, senders: np.ndarray, delay: np.ndarray, delivered: np.ndarray,
-                values: np.ndarray, switching: bool) -> None:
-        """Update the receiver slots for this step: a delivered slot takes its sender's value of ``delay``
-        steps ago (age min(delay, step)); an undelivered slot keeps its value and ages by one step; with
-        ``switching``, a slot whose sender changed and got nothing holds 0 and no sender (age steps + 1).
-        ``values`` (B, N, p + k) are this step's, used directly when there is no delay."""
-        B = len(step)
-        real = senders >= 0
-        take = delivered & real
-        rows = np.arange(B)[:, None, None]
-        if self.H == 1:
-            delay = np.zeros_like(senders)
-            candidate = values[rows, np.maximum(senders, 0)]
-        else:
-            delay = np.minimum(delay, step[:, None, None])
-            candidate = self.ring[rows, (step[:, None, None] - delay) % self.H, np.maximum(senders, 0)]
-        if switching:
-            lost = real & ~take & (self.sender != senders)  # a new sender that sent nothing yet
-            self.hold[lost] = 0.0
-            self.age[lost] = np.broadcast_to(step[:, None, None], lost.shape)[lost]
-            self.sender = np.where(take | (real & ~lost), senders, -1)
-            self.age *= real
-        np.copyto(self.hold, candidate, where=take[..., None])
-        self.age += real  # padding slots stay at age 0
-        np.copyto(self.age, delay, where=take, casting="unsafe")
-        self.delivered = take
+    def write(self, obs: np.ndarray, envs: slice, step: np.ndarray, leader_delay: np.ndarray,
+              columns: ChannelColumns) -> None:
+        """Write the receiver slots of the envs ``envs`` into their observations (b, N, obs_dim), and the
+        leader information of pinned followers whose leader_delay (b, N) is > 0 (that many steps late, at
+        most ``step``)."""
+        _write(obs, step, leader_delay, self.hold[envs], self.age[envs], self.delivered[envs],
+               self.leader_ring[envs], *columns)
 
-    def receive_leader(self, step: np.ndarray, delay: np.ndarray) -> np.ndarray:
-        """The leader information each follower sees (B, N, n_leader), ``delay`` (B, N) steps late."""
-        delay = np.minimum(delay, step[:, None])
-        slot = (step[:, None] - delay) % self.H
-        return self.leader_ring[np.arange(len(step))[:, None], slot]
+
+class ChannelColumns(NamedTuple):
+    """Where the channel blocks start in an observation (-1: no such block); p and k are the widths."""
+
+    output: int
+    message: int
+    age: int
+    delivered: int
+    leader: int
+    pinning_weight: int
+    p: int
+    k: int
+
+
+@kernel
+def _advance(step, source, value_columns, leader_columns, senders, graph, delay, delivered_in, switching,
+             ring, leader_ring, hold, sender, age, delivered):
+    B, H, N, W = ring.shape
+    D = hold.shape[2]
+    for b in range(B):
+        k = step[b]
+        if H > 1:
+            slot = k % H
+            for j in range(N):
+                for c in range(W):
+                    ring[b, slot, j, c] = source[b, value_columns[j, c]]
+            for c in range(leader_columns.shape[0]):
+                leader_ring[b, slot, c] = source[b, leader_columns[c]]
+        g = graph[b]
+        for i in range(N):
+            for d in range(D):
+                s = senders[g, i, d]
+                real = s >= 0
+                take = real and delivered_in[b, i, d]
+                if switching:
+                    if not real:
+                        sender[b, i, d] = -1
+                        age[b, i, d] = 0.0
+                    elif take or sender[b, i, d] == s:
+                        sender[b, i, d] = s
+                    else:  # a new sender that sent nothing yet
+                        sender[b, i, d] = -1
+                        hold[b, i, d, :] = 0.0
+                        age[b, i, d] = k
+                if take:
+                    lag = min(delay[b, i, d], k) if H > 1 else 0
+                    for c in range(W):
+                        hold[b, i, d, c] = ring[b, (k - lag) % H, s, c] if H > 1 else source[b, value_columns[s, c]]
+                    age[b, i, d] = lag
+                elif real:
+                    age[b, i, d] += 1.0
+                delivered[b, i, d] = take
+
+
+@kernel
+def _write(obs, step, leader_delay, hold, age, delivered, leader_ring, output, message, age_col, delivered_col,
+           leader, pinning_weight, p, k):
+    B, N, D, _ = hold.shape
+    H, L = leader_ring.shape[1], leader_ring.shape[2]
+    for b in range(B):
+        for i in range(N):
+            for d in range(D):
+                for c in range(p):
+                    obs[b, i, output + d * p + c] = hold[b, i, d, c]
+                if message >= 0:
+                    for c in range(k):
+                        obs[b, i, message + d * k + c] = hold[b, i, d, p + c]
+                obs[b, i, age_col + d] = age[b, i, d]
+                obs[b, i, delivered_col + d] = delivered[b, i, d]
+            if leader_delay[b, i] > 0 and obs[b, i, pinning_weight] > 0:
+                slot = (step[b] - min(leader_delay[b, i], step[b])) % H
+                for c in range(L):
+                    obs[b, i, leader + c] = leader_ring[b, slot, c]

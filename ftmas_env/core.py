@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ftmas_env.buffer import BufferLayout, ChannelState
+from ftmas_env.buffer import BufferLayout, ChannelColumns, ChannelState
 from ftmas_env.errors import ActionError, OptionError
 from ftmas_env.observations import ObservationBuilder
 from ftmas_env.perturbations import STAGES, build_perturbations
@@ -26,6 +26,9 @@ from ftmas_env.simulator import LinearSimulator, rowwise_matmul
 from ftmas_env.validation import check_keys, check_memory, integer
 
 INITIAL_CONDITION_KEYS = ("leader_state", "follower_states", "disturbance_states")
+#: Observation bytes of one block of envs: the channel and sensing stages run block by block, so that a
+#: block's observations, receiver slots and ring stay in the processor's cache between the stages.
+BLOCK_BYTES = 256 * 1024
 
 
 def state_slices(scenario: Scenario) -> dict[str, slice]:
@@ -120,9 +123,13 @@ class BatchedFTMAS:
         self.perturbations = build_perturbations(sc)
         self._stages = {stage: [p for p in self.perturbations if p.stage == stage] for stage in STAGES}
         self._keys = np.zeros(B, dtype=np.uint64)  # per-env key of the counter-based streams
-        self._hash = np.zeros(B, dtype=np.uint64)  # the hash of each env's key and current step
+        #: (B,) uint64: the hash of each env's key and current step, from which the step's numbers come
+        self.step_hashes = np.zeros(B, dtype=np.uint64)
         self.link = Link(graph=np.zeros(B, dtype=np.int64), delay=np.zeros((B, N, D), dtype=np.int64),
                          delivered=np.ones((B, N, D), dtype=bool), leader_delay=np.zeros((B, N), dtype=np.int64))
+        per_block = max(1, BLOCK_BYTES // (8 * N * self.obs_dim))
+        #: slices of at most ``per_block`` envs: the blocks of the channel and sensing stages
+        self._blocks = [slice(start, min(start + per_block, B)) for start in range(0, B, per_block)]
         self.channel = None
         if sc.uses_channel_state and D:
             a = sc.agent
@@ -131,13 +138,20 @@ class BatchedFTMAS:
             check_memory(ChannelState.nbytes(B, N, D, width, lead, max_delay), f"the delay buffer of {B} env(s)",
                          "use a shorter delay, a smaller batch or fewer followers", error=OptionError)
             self.channel = ChannelState(B, N, D, width, lead, max_delay)
+            self._value_columns, self._leader_columns = self.layout.channel_columns(
+                a.p, ("x0", a.n) if sc.info.leader == "state" else ("y0", a.p))
+            sl = self.observer.layout.slices
+            start = {name: sl[name].start if name in sl else -1 for name in sl}
+            self._channel_columns = ChannelColumns(
+                start["neighbor_output"], start.get("neighbor_message", -1), start["neighbor_age"],
+                start["neighbor_delivered"], start["leader"], start["pinning_weight"], a.p, self.k)
         for pert in self.perturbations:
             pert.allocate(self)
 
     # ----- copies and pickles: the views are rebuilt over the copied buffer ----------------------------
     def _dynamic_arrays(self) -> dict[str, np.ndarray]:
         """Every array of the perturbation pipeline that changes during an episode, by a stable name."""
-        out = {"keys": self._keys, "hash": self._hash}
+        out = {"keys": self._keys, "hash": self.step_hashes}
         out.update({f"link.{k}": v for k, v in vars(self.link).items()})
         if self.channel is not None:
             out.update({f"channel.{k}": v for k, v in vars(self.channel).items() if isinstance(v, np.ndarray)})
@@ -190,53 +204,39 @@ class BatchedFTMAS:
         The gather of the current graph, then the channel's receiver slots (with a delay or packet loss),
         then the sensing perturbations. Calling it twice at the same step gives the same array.
         """
-        obs = self.observer.build(self.buffer, self.graph if self.layout.G > 1 else None)
-        if self.channel is not None:
-            self._write_channel(obs)
-        for pert in self._stages["sensing"]:
-            pert.sensing(self, obs)
+        return self._run_blocks(self.steps, advance=False)
+
+    def _run_blocks(self, step: np.ndarray, advance: bool) -> np.ndarray:
+        """Block by block of envs: the channel stage of this step if ``advance``, then the observations."""
+        obs = np.empty((self.B, self.N, self.obs_dim))
+        link, channel = self.link, self.channel
+        for envs in self._blocks:
+            block = obs[envs]
+            if advance:
+                for pert in self._stages["channel"]:
+                    pert.channel(self, link, envs)
+                if channel is not None:
+                    channel.advance(envs, step[envs], self.buffer[envs], self._value_columns, self._leader_columns,
+                                    self.layout.senders, link.graph[envs], link.delay[envs], link.delivered[envs],
+                                    switching=self.layout.G > 1)
+            self.observer.build(self.buffer[envs], link.graph[envs], out=block)
+            if channel is not None:
+                channel.write(block, envs, step[envs], link.leader_delay[envs], self._channel_columns)
+            for pert in self._stages["sensing"]:
+                pert.sensing(self, block, envs)
         return obs
 
-    def _write_channel(self, obs: np.ndarray) -> None:
-        sl, ch, B, N = self.observer.layout.slices, self.channel, self.B, self.N
-        p = self.scenario.agent.p
-        obs[..., sl["neighbor_output"]] = ch.hold[..., :p].reshape(B, N, -1)
-        if "neighbor_message" in sl:
-            obs[..., sl["neighbor_message"]] = ch.hold[..., p:].reshape(B, N, -1)
-        obs[..., sl["neighbor_age"]] = ch.age
-        obs[..., sl["neighbor_delivered"]] = ch.delivered
-        if np.any(self.link.leader_delay):
-            pinned = obs[..., sl["pinning_weight"]] > 0
-            obs[..., sl["leader"]] = np.where(pinned, ch.receive_leader(self.steps, self.link.leader_delay), 0.0)
-
-    def _channel_values(self) -> tuple[np.ndarray, np.ndarray]:
-        """What followers send this step, [y_j, m_j] (B, N, p + k), and the leader information (B, n_leader)."""
-        f, a = self.sim.follower_fields, self.scenario.agent
-        y = self.rows[..., f["y"]:f["y"] + a.p]
-        lead = self.x0 if self.scenario.info.leader == "state" else self.leader_rows[
-            :, self.sim.leader_fields["y0"]:self.sim.leader_fields["y0"] + a.p]
-        return np.concatenate([y, self.messages], axis=-1), lead
-
-    def _advance_channel(self) -> None:
-        """The channel stage of a step: each kind sets its part of the link, then the receivers update."""
-        link = self.link
-        self._hash = step_hash(self._keys, self.steps)
-        for pert in self._stages["channel"]:
-            pert.channel(self, link)
-        if self.channel is not None:
-            values, lead = self._channel_values()
-            step = self.steps
-            self.channel.record(step, values, lead)
-            self.channel.receive(step, self.layout.senders[self.graph], link.delay, link.delivered, values,
-                                 switching=self.layout.G > 1)
+    def steps_of(self, envs: slice) -> np.ndarray:
+        """Steps taken by the envs of ``envs`` (a slice), int."""
+        return self._k[envs].astype(np.int64)
 
     def uniform(self, stream: int, shape: tuple[int, ...], env_ids=None) -> np.ndarray:
         """Per-env uniform numbers in [0, 1), (B, *shape) (or (len(env_ids), *shape)), for this step."""
-        return counter_uniform(self._hash if env_ids is None else self._hash[env_ids], stream, shape)
+        return counter_uniform(self.step_hashes if env_ids is None else self.step_hashes[env_ids], stream, shape)
 
     def normal(self, stream: int, shape: tuple[int, ...], env_ids=None) -> np.ndarray:
         """Per-env standard normal numbers, (B, *shape), for this step."""
-        return counter_normal(self._hash if env_ids is None else self._hash[env_ids], stream, shape)
+        return counter_normal(self.step_hashes if env_ids is None else self.step_hashes[env_ids], stream, shape)
 
     def state(self) -> np.ndarray:
         """Global state (B, state_dim) = [x_0, v, x_1..x_N, w_1..w_N, messages, t]."""
@@ -276,7 +276,7 @@ class BatchedFTMAS:
 
     def _reset_perturbations(self, ids: np.ndarray, rng: np.random.Generator) -> None:
         self._keys[ids] = perturbation_keys(rng, len(ids))
-        self._hash[ids] = step_hash(self._keys[ids], 0)
+        self.step_hashes[ids] = step_hash(self._keys[ids], np.zeros(len(ids), dtype=np.int64))
         self.link.graph[ids] = 0
         self.link.delay[ids] = 0
         self.link.leader_delay[ids] = 0
@@ -284,8 +284,9 @@ class BatchedFTMAS:
         for pert in self.perturbations:
             pert.reset(self, ids)
         if self.channel is not None:
-            values, lead = self._channel_values()
-            self.channel.reset(ids, values[ids], lead[ids], self.layout.senders[0])
+            source = self.buffer[ids]
+            self.channel.reset(ids, source[:, self._value_columns], source[:, self._leader_columns],
+                               self.layout.senders[0])
 
     def _env_ids(self, env_ids) -> np.ndarray:
         if env_ids is None:
@@ -372,6 +373,8 @@ class BatchedFTMAS:
             sc = self.scenario
             reward[terminated] -= sc.reward.penalty(sc.horizon, self._t[terminated])[:, None]
         info = {"error": e, "ftb_value": V, "u": u * self._u_max, "time": self._t.copy()}
-        if self.perturbations:
-            self._advance_channel()
-        return self.observe(), reward, terminated, truncated, info
+        if not self.perturbations:
+            return self.observe(), reward, terminated, truncated, info
+        step = self.steps
+        step_hash(self._keys, step, out=self.step_hashes)
+        return self._run_blocks(step, advance=True), reward, terminated, truncated, info

@@ -29,6 +29,7 @@ import numpy as np
 from gymnasium import spaces
 
 from ftmas_env.buffer import BufferLayout
+from ftmas_env.compiled import kernel
 from ftmas_env.scenario import Scenario
 
 
@@ -129,15 +130,21 @@ class ObservationBuilder:
                     put("neighbor_message", (buffer.msg0 + nbr[..., None] * k + np.arange(k)).reshape(N, -1),
                         np.repeat(mask, k, axis=1))
         self.index.setflags(write=False)
-        self._differs = [np.nonzero(self.index[g] != self.index[0]) for g in range(1, buffer.G)]
 
-    def build(self, source: np.ndarray, graph: np.ndarray | None = None) -> np.ndarray:
-        """Observations (B, N, dim) from the source buffer (B, source_dim) and each env's graph (B,)."""
-        if graph is None:
-            return source[:, self.index[0]]
-        obs = source[:, self.index[0]]
-        for g, (agents, cols) in enumerate(self._differs, start=1):  # only the entries graph g changes
-            envs = np.flatnonzero(graph == g)
-            if envs.size:
-                obs[envs[:, None], agents, cols] = source[envs[:, None], self.index[g][agents, cols]]
-        return obs
+    def build(self, source: np.ndarray, graph: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """Observations (B, N, dim) from the source buffer (B, source_dim) and each env's graph (B,) int64,
+        written into ``out`` if given."""
+        out = np.empty((source.shape[0], *self.index.shape[1:])) if out is None else out
+        _gather(source, self.index, graph, out)
+        return out
+
+
+@kernel
+def _gather(source, index, graph, obs):
+    """obs[b, i, j] = source[b, index[graph[b], i, j]]."""
+    B, N, dim = obs.shape
+    for b in range(B):
+        g = graph[b]
+        for i in range(N):
+            for j in range(dim):
+                obs[b, i, j] = source[b, index[g, i, j]]

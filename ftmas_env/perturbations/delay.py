@@ -17,8 +17,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ftmas_env.compiled import kernel
 from ftmas_env.errors import ScenarioError
 from ftmas_env.perturbations.base import Perturbation, register_perturbation
+from ftmas_env.seeding import entry_offsets, uniform_at
 from ftmas_env.validation import integer
 
 MAX_DELAY_STEPS = 10_000
@@ -61,26 +63,36 @@ class Delay(Perturbation):
     def max_delay(self) -> int:
         return self.params.steps if self.params.mode == "fixed" else self.params.max_steps
 
-    def allocate(self, engine) -> None:
-        self._per_link = np.zeros((engine.B, engine.N, engine.layout.D), dtype=np.int64)
-
     def reset(self, engine, env_ids) -> None:
-        if self.params.mode == "random_per_link":
-            self._per_link[env_ids] = self._draw(engine, env_ids)
-
-    def _draw(self, engine, env_ids=None) -> np.ndarray:
-        p = self.params
-        u = engine.uniform(self.stream, (engine.N, engine.layout.D), env_ids)
-        return p.min_steps + np.minimum((u * (p.max_steps - p.min_steps + 1)).astype(np.int64),
-                                        p.max_steps - p.min_steps)
-
-    def channel(self, engine, link) -> None:
-        p = self.params
+        """The fixed and per-episode delays are set once per episode; time-varying ones every step."""
+        p, link = self.params, engine.link
         if p.mode == "fixed":
-            link.delay[...] = p.steps
+            link.delay[env_ids] = p.steps
+            link.leader_delay[env_ids] = p.steps if p.leader else 0
         elif p.mode == "random_per_link":
-            link.delay[...] = self._per_link
-        else:
-            link.delay[...] = self._draw(engine)
-        if p.leader:
-            link.leader_delay[...] = link.delay[..., 0] if p.mode != "fixed" else p.steps
+            drawn, leader = link.delay[env_ids], link.leader_delay[env_ids]
+            _draw_delays(engine.step_hashes[env_ids], self.stream, p.min_steps, p.max_steps, p.leader, drawn, leader)
+            link.delay[env_ids], link.leader_delay[env_ids] = drawn, leader
+
+    def channel(self, engine, link, envs: slice) -> None:
+        p = self.params
+        if p.mode == "time_varying":
+            _draw_delays(engine.step_hashes[envs], self.stream, p.min_steps, p.max_steps, p.leader,
+                         link.delay[envs], link.leader_delay[envs])
+
+
+@kernel
+def _draw_delays(step_hashes, stream, low, high, leader, delay, leader_delay):
+    """delay[b, i, d] = low + floor(u (high - low + 1)) (at most high), u entry i * D + d of the stream;
+    with ``leader``, leader_delay[b, i] = delay[b, i, 0]."""
+    B, N, D = delay.shape
+    span = high - low
+    offsets = entry_offsets(stream, N * D)
+    for b in range(B):
+        for i in range(N):
+            for d in range(D):
+                u = uniform_at(step_hashes[b], offsets[i * D + d])
+                delay[b, i, d] = low + min(np.int64(u * (span + 1)), span)
+            if leader and D:
+                leader_delay[b, i] = delay[b, i, 0]
+

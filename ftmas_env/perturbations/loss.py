@@ -16,8 +16,10 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
+from ftmas_env.compiled import kernel
 from ftmas_env.errors import ScenarioError
 from ftmas_env.perturbations.base import Perturbation, register_perturbation
+from ftmas_env.seeding import entry_offsets, uniform_at
 from ftmas_env.validation import real_number
 
 MODELS = ("bernoulli", "gilbert_elliott")
@@ -59,12 +61,35 @@ class PacketLoss(Perturbation):
     def reset(self, engine, env_ids) -> None:
         self.bad[env_ids] = False
 
-    def channel(self, engine, link) -> None:
+    def channel(self, engine, link, envs: slice) -> None:
         p = self.params
-        shape = (engine.N, engine.layout.D)
         if p.model == "bernoulli":
-            np.greater_equal(engine.uniform(self.stream, shape), p.p, out=link.delivered)
-            return
-        u = engine.uniform(self.stream, (2, *shape))  # [whether a packet is lost, whether the state flips]
-        self.bad = np.where(self.bad, u[:, 1] >= p.p_bad_to_good, u[:, 1] < p.p_good_to_bad)
-        np.greater_equal(u[:, 0], np.where(self.bad, p.loss_bad, p.loss_good), out=link.delivered)
+            _bernoulli(engine.step_hashes[envs], self.stream, p.p, link.delivered[envs])
+        else:
+            _gilbert_elliott(engine.step_hashes[envs], self.stream, p.p_good_to_bad, p.p_bad_to_good, p.loss_good,
+                             p.loss_bad, self.bad[envs], link.delivered[envs])
+
+
+@kernel
+def _bernoulli(step_hashes, stream, p, delivered):
+    """delivered[b, i, d] = u >= p, u entry i * D + d of the stream."""
+    B, N, D = delivered.shape
+    offsets = entry_offsets(stream, N * D)
+    for b in range(B):
+        for e in range(N * D):
+            delivered[b, e // D, e % D] = uniform_at(step_hashes[b], offsets[e]) >= p
+
+
+@kernel
+def _gilbert_elliott(step_hashes, stream, p_good_to_bad, p_bad_to_good, loss_good, loss_bad, bad, delivered):
+    """Each link's chain moves first (entry N D + i D + d of the stream decides), then its packet is lost
+    with the loss probability of the new state (entry i D + d)."""
+    B, N, D = delivered.shape
+    offsets = entry_offsets(stream, 2 * N * D)
+    for b in range(B):
+        for e in range(N * D):
+            i, d = e // D, e % D
+            flip = uniform_at(step_hashes[b], offsets[N * D + e])
+            bad[b, i, d] = flip >= p_bad_to_good if bad[b, i, d] else flip < p_good_to_bad
+            loss = loss_bad if bad[b, i, d] else loss_good
+            delivered[b, i, d] = uniform_at(step_hashes[b], offsets[e]) >= loss

@@ -14,7 +14,9 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
+from ftmas_env.compiled import kernel
 from ftmas_env.perturbations.base import Perturbation, register_perturbation
+from ftmas_env.seeding import entry_offsets, normal_at
 from ftmas_env.validation import real_number
 
 
@@ -34,6 +36,23 @@ class NoiseParams:
             object.__setattr__(self, f.name, value)
 
 
+@kernel
+def _add_noise(obs, step_hashes, stream, columns, std, bias, gate):
+    """obs[b, i, columns[j]] += bias[j] + std[j] * normal, entry i * W + j of the stream (W = len(columns)),
+    where gate[j] < 0 or obs[b, i, gate[j]] > 0."""
+    W = columns.shape[0]
+    offsets = entry_offsets(stream, obs.shape[1] * W)
+    for b in range(obs.shape[0]):
+        for i in range(obs.shape[1]):
+            for j in range(W):
+                if gate[j] >= 0 and not obs[b, i, gate[j]] > 0:
+                    continue
+                noise = bias[j]
+                if std[j] != 0.0:
+                    noise += std[j] * normal_at(step_hashes[b], offsets[i * W + j])
+                obs[b, i, columns[j]] += noise
+
+
 @register_perturbation
 class MeasurementNoise(Perturbation):
     __doc__ = __doc__
@@ -42,29 +61,32 @@ class MeasurementNoise(Perturbation):
     Params = NoiseParams
 
     def allocate(self, engine) -> None:
-        """The noisy observation blocks with their std and bias, and where each is drawn from one draw."""
-        p, sl = self.params, engine.observer.layout.slices
-        self._blocks, width = [], 0
-        for name, std, bias in (("own", p.std_own, p.bias_own), ("leader", p.std_leader, p.bias_leader),
-                                ("neighbor_output", p.std_neighbor, p.bias_neighbor)):
-            if name in sl and (std != 0.0 or bias != 0.0):
-                size = sl[name].stop - sl[name].start
-                self._blocks.append((name, sl[name], slice(width, width + size), std, bias))
-                width += size
-        self._width = width
-        self._draw = any(std != 0.0 for *_, std, _ in self._blocks)
+        """Per noisy observation column: its std, its bias and the column that gates it (the leader block
+        counts for pinned followers only, a neighbour slot's output for real slots only; -1: always)."""
+        p, layout = self.params, engine.observer.layout
+        sl = layout.slices
+        columns, std, bias, gate = [], [], [], []
+        for name, s, b in (("own", p.std_own, p.bias_own), ("leader", p.std_leader, p.bias_leader),
+                           ("neighbor_output", p.std_neighbor, p.bias_neighbor)):
+            if name not in sl or (s == 0.0 and b == 0.0):
+                continue
+            cols = np.arange(sl[name].start, sl[name].stop)
+            if name == "own":
+                gates = np.full(cols.size, -1)
+            elif name == "leader":
+                gates = np.full(cols.size, sl["pinning_weight"].start)
+            else:
+                D, width = layout.shapes["neighbor_output"]
+                gates = np.repeat(sl["neighbor_mask"].start + np.arange(D), width)
+            columns.append(cols)
+            gate.append(gates)
+            std.append(np.full(cols.size, s))
+            bias.append(np.full(cols.size, b))
+        self._columns, self._std, self._bias, self._gate = (
+            np.concatenate(v) if v else np.zeros(0, dtype=dt)
+            for v, dt in ((columns, np.intp), (std, float), (bias, float), (gate, np.intp)))
 
-    def sensing(self, engine, obs: np.ndarray) -> None:
-        if not self._blocks:
-            return
-        normal = engine.normal(self.stream, (engine.N, self._width)) if self._draw else None
-        sl, shapes = engine.observer.layout.slices, engine.observer.layout.shapes
-        for name, target, part, std, bias in self._blocks:
-            noise = bias + std * normal[..., part] if std != 0.0 else np.full(obs[..., target].shape, bias)
-            if name == "leader":  # unpinned followers see no leader: no noise there
-                noise *= obs[..., sl["pinning_weight"]] > 0
-            elif name == "neighbor_output":  # padding slots stay 0
-                D, p = shapes["neighbor_output"]
-                noise = (noise.reshape(*noise.shape[:2], D, p) * (obs[..., sl["neighbor_mask"], None] > 0)
-                         ).reshape(noise.shape)
-            obs[..., target] += noise
+    def sensing(self, engine, obs: np.ndarray, envs: slice) -> None:
+        if self._columns.size:
+            _add_noise(obs, engine.step_hashes[envs], self.stream, self._columns, self._std, self._bias,
+                       self._gate)

@@ -24,8 +24,10 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 from ftmas_env import graphs as graph_lib
+from ftmas_env.compiled import kernel
 from ftmas_env.errors import FTMASError, ScenarioError
 from ftmas_env.perturbations.base import Perturbation, plain, register_perturbation
+from ftmas_env.seeding import entry_offset, uniform_at
 from ftmas_env.validation import real_number
 
 MODES = ("periodic", "markov")
@@ -104,23 +106,41 @@ class SwitchingTopology(Perturbation):
         return self._graphs
 
     def allocate(self, engine) -> None:
-        self.current = np.zeros(engine.B, dtype=np.int64)
-        self.since = np.zeros(engine.B, dtype=np.int64)  # steps in the current graph
+        self.since = np.zeros(engine.B, dtype=np.int64)  # steps in the current graph (link.graph)
 
     def reset(self, engine, env_ids) -> None:
-        self.current[env_ids] = 0
         self.since[env_ids] = 0
 
-    def channel(self, engine, link) -> None:
-        k = engine.steps  # steps taken (the observation is at t_k)
+    def channel(self, engine, link, envs: slice) -> None:
         if self._cumulative is None:
-            self.current = (k // self._steps_per_graph) % len(self._graphs)
+            _periodic(engine.steps_of(envs), self._steps_per_graph, len(self._graphs), link.graph[envs])
         else:
-            self.since += 1
-            may = self.since >= max(self._dwell_steps, 1)
-            u = engine.uniform(self.stream, (1,))[:, 0]
-            nxt = np.minimum((u[:, None] >= self._cumulative[self.current]).sum(axis=1), len(self._graphs) - 1)
-            move = may & (nxt != self.current)
-            self.current = np.where(move, nxt, self.current)
-            self.since = np.where(move, 0, self.since)
-        link.graph[...] = self.current
+            _markov(engine.step_hashes[envs], self.stream, self._cumulative, max(self._dwell_steps, 1),
+                    link.graph[envs], self.since[envs])
+
+
+@kernel
+def _periodic(steps, steps_per_graph, n_graphs, current):
+    """current[b] = floor(k_b / steps_per_graph) mod G, k_b the steps taken (the observation is at t_k)."""
+    for b in range(steps.shape[0]):
+        current[b] = (steps[b] // steps_per_graph) % n_graphs
+
+
+@kernel
+def _markov(step_hashes, stream, cumulative, min_dwell, current, since):
+    """After at least ``min_dwell`` steps in graph g, move to the graph h with cumulative[g, h - 1] <= u <
+    cumulative[g, h] (u entry 0 of the stream); since[b] counts the steps in the current graph."""
+    G, offset = cumulative.shape[0], entry_offset(stream, 0)
+    for b in range(current.shape[0]):
+        since[b] += 1
+        if since[b] < min_dwell:
+            continue
+        u = uniform_at(step_hashes[b], offset)
+        g = current[b]
+        nxt = 0
+        for h in range(G):
+            nxt += u >= cumulative[g, h]
+        nxt = min(nxt, G - 1)
+        if nxt != g:
+            current[b] = nxt
+            since[b] = 0
