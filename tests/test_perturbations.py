@@ -11,11 +11,12 @@ import numpy as np
 import pytest
 
 import ftmas_env
+import ftmas_env.core as core_module
 from baselines import make_policy
 from ftmas_env.errors import ScenarioError
 from ftmas_env.policy import rollout
 from ftmas_env.scenario import load_scenario, scenario_from_dict
-from ftmas_env.seeding import episode_rng
+from ftmas_env.seeding import counter_normal, counter_uniform, episode_rng, step_hash
 
 PERTURBED = ["paper-noise-v0", "paper-delay-v0", "paper-loss-v0", "paper-switching-v0", "chain3-delay-v0"]
 SPLIT = [{"edges": [[0, 1], [2, 3]], "pinning": [1.0, 0.0, 0.0, 0.0]},
@@ -94,6 +95,44 @@ def test_bad_perturbations_are_clear_errors_and_nothing_is_applied(spec, match):
     with pytest.raises(ScenarioError, match="more than once"):
         ftmas_env.get_scenario("paper-rl-v0", perturbations=[ALL_FOUR[0], ALL_FOUR[0]])
     assert base.perturbations == () and ftmas_env.get_scenario("paper-rl-v0").to_dict() == base.to_dict()
+
+
+# ----- the random streams ----------------------------------------------------------------------------------
+M64 = 2**64 - 1
+
+
+def _splitmix(z: int) -> int:
+    z = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & M64
+    z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & M64
+    return z ^ (z >> 31)
+
+
+def test_uniform_streams_are_the_documented_hashes():
+    """Entry e of stream s at step k of an env with key c: splitmix(h ^ splitmix(s M1 + (e + 1) G)) >> 11
+    times 2^-53, h = splitmix(c ^ splitmix(k G)), in Python integers."""
+    keys, steps = np.array([0, 1, 2**63 + 5, M64], dtype=np.uint64), np.array([0, 1, 499, 10**6])
+    hashes = step_hash(keys, steps)
+    u = counter_uniform(hashes, 3, (2, 5))
+    for b, (c, k) in enumerate(zip(keys.tolist(), steps.tolist())):
+        h = _splitmix(c ^ _splitmix((k * 0x9E3779B97F4A7C15) & M64))
+        assert int(hashes[b]) == h
+        for e in range(10):
+            offset = _splitmix((3 * 0xBF58476D1CE4E5B9 + (e + 1) * 0x9E3779B97F4A7C15) & M64)
+            assert u[b].ravel()[e] == (_splitmix(h ^ offset) >> 11) * 2.0**-53
+
+
+def test_normal_streams_are_standard_normal_tails_included():
+    from scipy import stats
+
+    z = counter_normal(step_hash(np.arange(20_000, dtype=np.uint64), np.zeros(20_000, dtype=np.int64)), 1, (100,))
+    z = z.ravel()
+    assert stats.kstest(z, "norm").pvalue > 1e-3
+    for c in (1.0, 3.6541528853610088, 4.5):  # inside the base layer, the ziggurat's tail edge r, the tail
+        expected = 2 * stats.norm.sf(c)
+        assert abs(np.mean(np.abs(z) > c) - expected) < 5 * np.sqrt(expected / z.size)
+    assert abs(np.mean(z > 0) - 0.5) < 5 * 0.5 / np.sqrt(z.size)
+    assert np.array_equal(z[:100], counter_normal(step_hash(np.zeros(1, np.uint64), np.zeros(1, np.int64)), 1,
+                                                  (100,)).ravel())  # an env's numbers, not the batch's
 
 
 # ----- each family against its definition ----------------------------------------------------------------
@@ -255,6 +294,16 @@ def test_all_four_families_are_bit_identical_alone_and_in_a_batch_of_64():
         a = rng.uniform(-1, 1, (64, 4, 5))
         one, many = alone.step(a[21:22]), batch.step(a)
         assert np.array_equal(one[0][0], many[0][21]) and np.array_equal(one[1][0], many[1][21])
+
+
+def test_the_channel_and_sensing_stages_give_the_same_in_blocks_of_one_env(monkeypatch):
+    seeds = [3, 1, 4, 1, 5, 9, 2, 6]
+    _, whole = _engine("paper-rl-v0", batch=8, seeds=seeds, perturbations=ALL_FOUR)
+    monkeypatch.setattr(core_module, "BLOCK_BYTES", 1)
+    _, split = _engine("paper-rl-v0", batch=8, seeds=seeds, perturbations=ALL_FOUR)
+    assert len(split._blocks) == 8 and len(whole._blocks) == 1
+    for a, b in zip(_drive(whole, 300), _drive(split, 300)):
+        assert np.array_equal(a, b)
 
 
 def _digest(scenario_id, perturbations, steps):

@@ -119,12 +119,15 @@ class Perturbation:
 
     - ``action(engine, u)``: change the saturated input u (B, N, m) in place;
     - ``dynamics(engine)``: change the state after the exact step;
-    - ``channel(engine, link)``: set fields of ``link`` (``ftmas_env.channel.Link``): the current graph,
-      the per-link delays, the delivered mask;
-    - ``sensing(engine, obs)``: change the observations (B, N, obs_dim) in place.
+    - ``channel(engine, link, envs)``: set fields of ``link`` (``ftmas_env.core.Link``) for the envs of the
+      slice ``envs``: the current graph, the per-link delays, the delivered mask;
+    - ``sensing(engine, obs, envs)``: change the observations (b, N, obs_dim) of the envs ``envs`` in place.
 
-    ``allocate(engine)`` makes per-env state arrays, ``reset(engine, env_ids)`` resets them; random numbers
-    come from ``engine.normal(stream, shape)`` / ``engine.uniform(...)``, per-env counter-based streams.
+    The channel and sensing stages run block by block of envs (``envs`` a slice, ``BLOCK_BYTES`` in
+    ``ftmas_env.core``), so that a block stays in the processor's cache between them. ``allocate(engine)``
+    makes per-env state arrays, ``reset(engine, env_ids)`` resets them. Random numbers come from per-env
+    counter-based streams: ``engine.uniform(stream, shape, envs)`` / ``engine.normal(...)`` in numpy, or
+    ``uniform_at`` / ``normal_at`` of ``ftmas_env.seeding`` inside a compiled kernel.
     """
 
     kind: ClassVar[str]
