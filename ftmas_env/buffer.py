@@ -13,8 +13,8 @@ one gather:
 D is the largest degree of any communication graph. The channel state (only for kinds that need it:
 delay, packet loss) lives beside the buffer, per env:
 
-    ring      the last H = max_delay + 1 values of [y_j, m_j] of every follower         (B, H, N, p + k)
-    leader_ring   the last H values of the leader information (x_0 or y_0)            (B, H, n_leader)
+    ring      the last H = max_delay + 1 values of [y_j, m_j] of every follower         (H, B, N, p + k)
+    leader_ring   the last H values of the leader information (x_0 or y_0)            (H, B, n_leader)
     hold      the value each receiver slot holds (the last delivered one)             (B, N, D, p + k)
     sender    the follower that value came from (-1: none yet)                        (B, N, D)
     age       steps since that value was sent                                          (B, N, D)
@@ -81,8 +81,8 @@ class ChannelState:
 
     def __init__(self, B: int, N: int, D: int, width: int, leader_width: int, max_delay: int):
         self.H = H = max_delay + 1
-        self.ring = np.zeros((B, H, N, width))
-        self.leader_ring = np.zeros((B, H, leader_width))
+        self.ring = np.zeros((H, B, N, width))  # slot-major: a step writes one contiguous plane
+        self.leader_ring = np.zeros((H, B, leader_width))
         self.hold = np.zeros((B, N, D, width))
         self.sender = np.full((B, N, D), -1, dtype=np.int64)
         self.age = np.zeros((B, N, D))
@@ -98,35 +98,33 @@ class ChannelState:
         """Every ring slot holds the first values (what a delayed receiver sees before the episode), and
         every real slot holds its neighbour's first value, delivered, age 0. values (b, N, p + k), leader
         (b, n_leader), senders (N, D) of graph 0 (-1: a padding slot)."""
-        self.ring[env_ids] = values[:, None]
-        self.leader_ring[env_ids] = leader[:, None]
+        self.ring[:, env_ids] = values[None]
+        self.leader_ring[:, env_ids] = leader[None]
         real = senders >= 0  # (N, D) in graph 0
         self.hold[env_ids] = np.where(real[None, ..., None], values[:, np.maximum(senders, 0)], 0.0)
         self.sender[env_ids] = senders
         self.age[env_ids] = 0.0
         self.delivered[env_ids] = real
 
-    def advance(self, envs: slice, step: np.ndarray, source: np.ndarray, value_columns: np.ndarray,
-                leader_columns: np.ndarray, senders: np.ndarray, graph: np.ndarray, delay: np.ndarray,
-                delivered: np.ndarray, switching: bool) -> None:
-        """One channel step of the envs ``envs`` (b of them): write this step's values into ring slot step mod
-        H (read from their source rows (b, source_dim): value_columns (N, p + k) of each follower's
-        [y_j, m_j], leader_columns (n_leader,)), then update every receiver slot. senders (G, N, D) per graph,
-        graph (b,), delay and delivered (b, N, D) from the channel kinds. A delivered slot takes its sender's
-        value of ``delay`` steps ago (age min(delay, step)); an undelivered slot keeps its value and ages by
-        one step; with ``switching``, a slot whose sender changed and got nothing holds 0 and no sender (age
-        step + 1)."""
-        _advance(step, source, value_columns, leader_columns, senders, graph, delay, delivered, switching,
-                 self.ring[envs], self.leader_ring[envs], self.hold[envs], self.sender[envs], self.age[envs],
-                 self.delivered[envs])
+    def advance(self, envs: slice, source: np.ndarray, value_columns: np.ndarray, leader_columns: np.ndarray,
+                senders: np.ndarray, link, switching: bool) -> None:
+        """One channel step of the envs ``envs`` (a slice): write this step's values into ring slot step mod H
+        (read from the source buffer (B, source_dim): value_columns (N, p + k) of each follower's [y_j, m_j],
+        leader_columns (n_leader,)), then update every receiver slot. senders (G, N, D) per graph; ``link``
+        (``ftmas_env.core.Link``) gives each env's step, graph, delays and delivered slots. A delivered slot
+        takes its sender's value of ``delay`` steps ago (age min(delay, step)); an undelivered slot keeps its
+        value and ages by one step; with ``switching``, a slot whose sender changed and got nothing holds 0
+        and no sender (age step + 1)."""
+        _advance(link.step, source, value_columns, leader_columns, senders, link.graph, link.delay, link.delivered,
+                 switching, self.ring, self.leader_ring, self.hold, self.sender, self.age, self.delivered,
+                 envs.start, envs.stop)
 
-    def write(self, obs: np.ndarray, envs: slice, step: np.ndarray, leader_delay: np.ndarray,
-              columns: ChannelColumns) -> None:
-        """Write the receiver slots of the envs ``envs`` into their observations (b, N, obs_dim), and the
-        leader information of pinned followers whose leader_delay (b, N) is > 0 (that many steps late, at
-        most ``step``)."""
-        _write(obs, step, leader_delay, self.hold[envs], self.age[envs], self.delivered[envs],
-               self.leader_ring[envs], *columns)
+    def write(self, obs: np.ndarray, envs: slice, link, columns: ChannelColumns) -> None:
+        """Write the receiver slots of the envs ``envs`` into their observations obs[envs], and the leader
+        information of pinned followers whose link.leader_delay is > 0 (that many steps late, at most the
+        env's step)."""
+        _write(obs, link.step, link.leader_delay, self.hold, self.age, self.delivered, self.leader_ring, *columns,
+               envs.start, envs.stop)
 
 
 class ChannelColumns(NamedTuple):
@@ -144,18 +142,18 @@ class ChannelColumns(NamedTuple):
 
 @kernel
 def _advance(step, source, value_columns, leader_columns, senders, graph, delay, delivered_in, switching,
-             ring, leader_ring, hold, sender, age, delivered):
-    B, H, N, W = ring.shape
+             ring, leader_ring, hold, sender, age, delivered, start, stop):
+    H, _, N, W = ring.shape
     D = hold.shape[2]
-    for b in range(B):
+    for b in range(start, stop):
         k = step[b]
+        slot = k % H  # the only division of the env: the slot of a lag is slot - lag, wrapped once
         if H > 1:
-            slot = k % H
             for j in range(N):
                 for c in range(W):
-                    ring[b, slot, j, c] = source[b, value_columns[j, c]]
+                    ring[slot, b, j, c] = source[b, value_columns[j, c]]
             for c in range(leader_columns.shape[0]):
-                leader_ring[b, slot, c] = source[b, leader_columns[c]]
+                leader_ring[slot, b, c] = source[b, leader_columns[c]]
         g = graph[b]
         for i in range(N):
             for d in range(D):
@@ -173,9 +171,15 @@ def _advance(step, source, value_columns, leader_columns, senders, graph, delay,
                         hold[b, i, d, :] = 0.0
                         age[b, i, d] = k
                 if take:
-                    lag = min(delay[b, i, d], k) if H > 1 else 0
-                    for c in range(W):
-                        hold[b, i, d, c] = ring[b, (k - lag) % H, s, c] if H > 1 else source[b, value_columns[s, c]]
+                    if H > 1:
+                        lag = min(delay[b, i, d], k)
+                        read = slot - lag if slot >= lag else slot - lag + H
+                        for c in range(W):
+                            hold[b, i, d, c] = ring[read, b, s, c]
+                    else:
+                        lag = 0
+                        for c in range(W):
+                            hold[b, i, d, c] = source[b, value_columns[s, c]]
                     age[b, i, d] = lag
                 elif real:
                     age[b, i, d] += 1.0
@@ -184,10 +188,11 @@ def _advance(step, source, value_columns, leader_columns, senders, graph, delay,
 
 @kernel
 def _write(obs, step, leader_delay, hold, age, delivered, leader_ring, output, message, age_col, delivered_col,
-           leader, pinning_weight, p, k):
-    B, N, D, _ = hold.shape
-    H, L = leader_ring.shape[1], leader_ring.shape[2]
-    for b in range(B):
+           leader, pinning_weight, p, k, start, stop):
+    _, N, D, _ = hold.shape
+    H, L = leader_ring.shape[0], leader_ring.shape[2]
+    for b in range(start, stop):
+        now = step[b] % H
         for i in range(N):
             for d in range(D):
                 for c in range(p):
@@ -198,6 +203,7 @@ def _write(obs, step, leader_delay, hold, age, delivered, leader_ring, output, m
                 obs[b, i, age_col + d] = age[b, i, d]
                 obs[b, i, delivered_col + d] = delivered[b, i, d]
             if leader_delay[b, i] > 0 and obs[b, i, pinning_weight] > 0:
-                slot = (step[b] - min(leader_delay[b, i], step[b])) % H
+                lag = min(leader_delay[b, i], step[b])
+                slot = now - lag if now >= lag else now - lag + H
                 for c in range(L):
-                    obs[b, i, leader + c] = leader_ring[b, slot, c]
+                    obs[b, i, leader + c] = leader_ring[slot, b, c]

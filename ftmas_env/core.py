@@ -62,6 +62,8 @@ class Link:
     delay: np.ndarray
     delivered: np.ndarray
     leader_delay: np.ndarray
+    #: steps taken by each env (B,) int64, the step whose channel is decided
+    step: np.ndarray
 
 
 class BatchedFTMAS:
@@ -126,7 +128,8 @@ class BatchedFTMAS:
         #: (B,) uint64: the hash of each env's key and current step, from which the step's numbers come
         self.step_hashes = np.zeros(B, dtype=np.uint64)
         self.link = Link(graph=np.zeros(B, dtype=np.int64), delay=np.zeros((B, N, D), dtype=np.int64),
-                         delivered=np.ones((B, N, D), dtype=bool), leader_delay=np.zeros((B, N), dtype=np.int64))
+                         delivered=np.ones((B, N, D), dtype=bool), leader_delay=np.zeros((B, N), dtype=np.int64),
+                         step=np.zeros(B, dtype=np.int64))
         per_block = max(1, BLOCK_BYTES // (8 * N * self.obs_dim))
         #: slices of at most ``per_block`` envs: the blocks of the channel and sensing stages
         self._blocks = [slice(start, min(start + per_block, B)) for start in range(0, B, per_block)]
@@ -204,31 +207,25 @@ class BatchedFTMAS:
         The gather of the current graph, then the channel's receiver slots (with a delay or packet loss),
         then the sensing perturbations. Calling it twice at the same step gives the same array.
         """
-        return self._run_blocks(self.steps, advance=False)
+        return self._run_blocks(advance=False)
 
-    def _run_blocks(self, step: np.ndarray, advance: bool) -> np.ndarray:
+    def _run_blocks(self, advance: bool) -> np.ndarray:
         """Block by block of envs: the channel stage of this step if ``advance``, then the observations."""
         obs = np.empty((self.B, self.N, self.obs_dim))
         link, channel = self.link, self.channel
         for envs in self._blocks:
-            block = obs[envs]
             if advance:
                 for pert in self._stages["channel"]:
                     pert.channel(self, link, envs)
                 if channel is not None:
-                    channel.advance(envs, step[envs], self.buffer[envs], self._value_columns, self._leader_columns,
-                                    self.layout.senders, link.graph[envs], link.delay[envs], link.delivered[envs],
-                                    switching=self.layout.G > 1)
-            self.observer.build(self.buffer[envs], link.graph[envs], out=block)
+                    channel.advance(envs, self.buffer, self._value_columns, self._leader_columns, self.layout.senders,
+                                    link, switching=self.layout.G > 1)
+            self.observer.build(self.buffer, link.graph, obs, envs)
             if channel is not None:
-                channel.write(block, envs, step[envs], link.leader_delay[envs], self._channel_columns)
+                channel.write(obs, envs, link, self._channel_columns)
             for pert in self._stages["sensing"]:
-                pert.sensing(self, block, envs)
+                pert.sensing(self, obs, envs)
         return obs
-
-    def steps_of(self, envs: slice) -> np.ndarray:
-        """Steps taken by the envs of ``envs`` (a slice), int."""
-        return self._k[envs].astype(np.int64)
 
     def uniform(self, stream: int, shape: tuple[int, ...], env_ids=None) -> np.ndarray:
         """Per-env uniform numbers in [0, 1), (B, *shape) (or (len(env_ids), *shape)), for this step."""
@@ -278,6 +275,7 @@ class BatchedFTMAS:
         self._keys[ids] = perturbation_keys(rng, len(ids))
         self.step_hashes[ids] = step_hash(self._keys[ids], np.zeros(len(ids), dtype=np.int64))
         self.link.graph[ids] = 0
+        self.link.step[ids] = 0
         self.link.delay[ids] = 0
         self.link.leader_delay[ids] = 0
         self.link.delivered[ids] = True
@@ -375,6 +373,6 @@ class BatchedFTMAS:
         info = {"error": e, "ftb_value": V, "u": u * self._u_max, "time": self._t.copy()}
         if not self.perturbations:
             return self.observe(), reward, terminated, truncated, info
-        step = self.steps
-        step_hash(self._keys, step, out=self.step_hashes)
-        return self._run_blocks(step, advance=True), reward, terminated, truncated, info
+        np.copyto(self.link.step, self._k, casting="unsafe")
+        step_hash(self._keys, self.link.step, out=self.step_hashes)
+        return self._run_blocks(advance=True), reward, terminated, truncated, info

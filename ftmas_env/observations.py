@@ -131,19 +131,17 @@ class ObservationBuilder:
                         np.repeat(mask, k, axis=1))
         self.index.setflags(write=False)
 
-    def build(self, source: np.ndarray, graph: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-        """Observations (B, N, dim) from the source buffer (B, source_dim) and each env's graph (B,) int64,
-        written into ``out`` if given."""
-        out = np.empty((source.shape[0], *self.index.shape[1:])) if out is None else out
-        _gather(source, self.index, graph, out)
-        return out
+    def build(self, source: np.ndarray, graph: np.ndarray, out: np.ndarray, envs: slice) -> None:
+        """Write the observations out[envs] (b, N, dim) of the envs ``envs`` from the source buffer
+        (B, source_dim) and each env's graph (B,) int64."""
+        _gather(source, self.index, graph, out, envs.start, envs.stop)
 
 
 @kernel
-def _gather(source, index, graph, obs):
-    """obs[b, i, j] = source[b, index[graph[b], i, j]]."""
-    B, N, dim = obs.shape
-    for b in range(B):
+def _gather(source, index, graph, obs, start, stop):
+    """obs[b, i, j] = source[b, index[graph[b], i, j]] for start <= b < stop."""
+    _, N, dim = obs.shape
+    for b in range(start, stop):
         g = graph[b]
         for i in range(N):
             for j in range(dim):

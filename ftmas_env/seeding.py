@@ -152,7 +152,18 @@ def normal_at(step_hash, offset):
     The ziggurat (``_ziggurat``): a hash gives the layer (bits 0-7), the sign (bit 8) and a uniform (bits
     11-63); the 1.2 % of draws that fall outside the inner rectangle take further hashes of the SplitMix
     sequence that starts at the entry's hash. Exact in distribution, tails included."""
-    z0 = mix(step_hash ^ offset)
+    z = mix(step_hash ^ offset)
+    i = np.int64(z & _BYTE)
+    u = unit(z)
+    if u < _ZIG_RATIO[i]:  # inside the layer's rectangle: the common case, inlined into the kernels
+        x = u * _ZIG_X[i]
+        return -x if (z >> _S8) & np.uint64(1) else x
+    return _normal_beyond(z)
+
+
+@kernel
+def _normal_beyond(z0):
+    """The ziggurat's loop from the entry's hash z0 on (the wedges and the tail), called for 1.2 % of draws."""
     z, j = z0, np.uint64(0)
     while True:
         i = np.int64(z & _BYTE)

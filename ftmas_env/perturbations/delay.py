@@ -71,24 +71,25 @@ class Delay(Perturbation):
             link.leader_delay[env_ids] = p.steps if p.leader else 0
         elif p.mode == "random_per_link":
             drawn, leader = link.delay[env_ids], link.leader_delay[env_ids]
-            _draw_delays(engine.step_hashes[env_ids], self.stream, p.min_steps, p.max_steps, p.leader, drawn, leader)
+            _draw_delays(engine.step_hashes[env_ids], self.stream, p.min_steps, p.max_steps, p.leader, drawn, leader,
+                         0, len(drawn))
             link.delay[env_ids], link.leader_delay[env_ids] = drawn, leader
 
     def channel(self, engine, link, envs: slice) -> None:
         p = self.params
         if p.mode == "time_varying":
-            _draw_delays(engine.step_hashes[envs], self.stream, p.min_steps, p.max_steps, p.leader,
-                         link.delay[envs], link.leader_delay[envs])
+            _draw_delays(engine.step_hashes, self.stream, p.min_steps, p.max_steps, p.leader, link.delay,
+                         link.leader_delay, envs.start, envs.stop)
 
 
 @kernel
-def _draw_delays(step_hashes, stream, low, high, leader, delay, leader_delay):
+def _draw_delays(step_hashes, stream, low, high, leader, delay, leader_delay, start, stop):
     """delay[b, i, d] = low + floor(u (high - low + 1)) (at most high), u entry i * D + d of the stream;
-    with ``leader``, leader_delay[b, i] = delay[b, i, 0]."""
-    B, N, D = delay.shape
+    with ``leader``, leader_delay[b, i] = delay[b, i, 0]; for start <= b < stop."""
+    _, N, D = delay.shape
     span = high - low
     offsets = entry_offsets(stream, N * D)
-    for b in range(B):
+    for b in range(start, stop):
         for i in range(N):
             for d in range(D):
                 u = uniform_at(step_hashes[b], offsets[i * D + d])

@@ -64,32 +64,35 @@ class PacketLoss(Perturbation):
     def channel(self, engine, link, envs: slice) -> None:
         p = self.params
         if p.model == "bernoulli":
-            _bernoulli(engine.step_hashes[envs], self.stream, p.p, link.delivered[envs])
+            _bernoulli(engine.step_hashes, self.stream, p.p, link.delivered, envs.start, envs.stop)
         else:
-            _gilbert_elliott(engine.step_hashes[envs], self.stream, p.p_good_to_bad, p.p_bad_to_good, p.loss_good,
-                             p.loss_bad, self.bad[envs], link.delivered[envs])
+            _gilbert_elliott(engine.step_hashes, self.stream, p.p_good_to_bad, p.p_bad_to_good, p.loss_good,
+                             p.loss_bad, self.bad, link.delivered, envs.start, envs.stop)
 
 
 @kernel
-def _bernoulli(step_hashes, stream, p, delivered):
-    """delivered[b, i, d] = u >= p, u entry i * D + d of the stream."""
-    B, N, D = delivered.shape
+def _bernoulli(step_hashes, stream, p, delivered, start, stop):
+    """delivered[b, i, d] = u >= p, u entry i * D + d of the stream, for start <= b < stop."""
+    _, N, D = delivered.shape
     offsets = entry_offsets(stream, N * D)
-    for b in range(B):
-        for e in range(N * D):
-            delivered[b, e // D, e % D] = uniform_at(step_hashes[b], offsets[e]) >= p
+    for b in range(start, stop):
+        for i in range(N):
+            for d in range(D):
+                delivered[b, i, d] = uniform_at(step_hashes[b], offsets[i * D + d]) >= p
 
 
 @kernel
-def _gilbert_elliott(step_hashes, stream, p_good_to_bad, p_bad_to_good, loss_good, loss_bad, bad, delivered):
+def _gilbert_elliott(step_hashes, stream, p_good_to_bad, p_bad_to_good, loss_good, loss_bad, bad, delivered, start,
+                     stop):
     """Each link's chain moves first (entry N D + i D + d of the stream decides), then its packet is lost
-    with the loss probability of the new state (entry i D + d)."""
-    B, N, D = delivered.shape
+    with the loss probability of the new state (entry i D + d); for start <= b < stop."""
+    _, N, D = delivered.shape
     offsets = entry_offsets(stream, 2 * N * D)
-    for b in range(B):
-        for e in range(N * D):
-            i, d = e // D, e % D
-            flip = uniform_at(step_hashes[b], offsets[N * D + e])
-            bad[b, i, d] = flip >= p_bad_to_good if bad[b, i, d] else flip < p_good_to_bad
-            loss = loss_bad if bad[b, i, d] else loss_good
-            delivered[b, i, d] = uniform_at(step_hashes[b], offsets[e]) >= loss
+    for b in range(start, stop):
+        for i in range(N):
+            for d in range(D):
+                e = i * D + d
+                flip = uniform_at(step_hashes[b], offsets[N * D + e])
+                bad[b, i, d] = flip >= p_bad_to_good if bad[b, i, d] else flip < p_good_to_bad
+                loss = loss_bad if bad[b, i, d] else loss_good
+                delivered[b, i, d] = uniform_at(step_hashes[b], offsets[e]) >= loss

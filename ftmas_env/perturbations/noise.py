@@ -37,12 +37,12 @@ class NoiseParams:
 
 
 @kernel
-def _add_noise(obs, step_hashes, stream, columns, std, bias, gate):
+def _add_noise(obs, step_hashes, stream, columns, std, bias, gate, start, stop):
     """obs[b, i, columns[j]] += bias[j] + std[j] * normal, entry i * W + j of the stream (W = len(columns)),
-    where gate[j] < 0 or obs[b, i, gate[j]] > 0."""
+    where gate[j] < 0 or obs[b, i, gate[j]] > 0, for start <= b < stop."""
     W = columns.shape[0]
     offsets = entry_offsets(stream, obs.shape[1] * W)
-    for b in range(obs.shape[0]):
+    for b in range(start, stop):
         for i in range(obs.shape[1]):
             for j in range(W):
                 if gate[j] >= 0 and not obs[b, i, gate[j]] > 0:
@@ -88,5 +88,5 @@ class MeasurementNoise(Perturbation):
 
     def sensing(self, engine, obs: np.ndarray, envs: slice) -> None:
         if self._columns.size:
-            _add_noise(obs, engine.step_hashes[envs], self.stream, self._columns, self._std, self._bias,
-                       self._gate)
+            _add_noise(obs, engine.step_hashes, self.stream, self._columns, self._std, self._bias, self._gate,
+                       envs.start, envs.stop)

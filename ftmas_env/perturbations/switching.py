@@ -113,25 +113,27 @@ class SwitchingTopology(Perturbation):
 
     def channel(self, engine, link, envs: slice) -> None:
         if self._cumulative is None:
-            _periodic(engine.steps_of(envs), self._steps_per_graph, len(self._graphs), link.graph[envs])
+            _periodic(link.step, self._steps_per_graph, len(self._graphs), link.graph, envs.start, envs.stop)
         else:
-            _markov(engine.step_hashes[envs], self.stream, self._cumulative, max(self._dwell_steps, 1),
-                    link.graph[envs], self.since[envs])
+            _markov(engine.step_hashes, self.stream, self._cumulative, max(self._dwell_steps, 1), link.graph,
+                    self.since, envs.start, envs.stop)
 
 
 @kernel
-def _periodic(steps, steps_per_graph, n_graphs, current):
-    """current[b] = floor(k_b / steps_per_graph) mod G, k_b the steps taken (the observation is at t_k)."""
-    for b in range(steps.shape[0]):
+def _periodic(steps, steps_per_graph, n_graphs, current, start, stop):
+    """current[b] = floor(k_b / steps_per_graph) mod G, k_b the steps taken (the observation is at t_k), for
+    start <= b < stop."""
+    for b in range(start, stop):
         current[b] = (steps[b] // steps_per_graph) % n_graphs
 
 
 @kernel
-def _markov(step_hashes, stream, cumulative, min_dwell, current, since):
+def _markov(step_hashes, stream, cumulative, min_dwell, current, since, start, stop):
     """After at least ``min_dwell`` steps in graph g, move to the graph h with cumulative[g, h - 1] <= u <
-    cumulative[g, h] (u entry 0 of the stream); since[b] counts the steps in the current graph."""
+    cumulative[g, h] (u entry 0 of the stream); since[b] counts the steps in the current graph; for
+    start <= b < stop."""
     G, offset = cumulative.shape[0], entry_offset(stream, 0)
-    for b in range(current.shape[0]):
+    for b in range(start, stop):
         since[b] += 1
         if since[b] < min_dwell:
             continue
