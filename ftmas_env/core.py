@@ -28,7 +28,7 @@ from ftmas_env.validation import check_keys, check_memory, integer
 INITIAL_CONDITION_KEYS = ("leader_state", "follower_states", "disturbance_states")
 #: Observation bytes of one block of envs: the channel and sensing stages run block by block, so that a
 #: block's observations, receiver slots and ring stay in the processor's cache between the stages.
-BLOCK_BYTES = 256 * 1024
+BLOCK_BYTES = 1024 * 1024
 
 
 def state_slices(scenario: Scenario) -> dict[str, slice]:

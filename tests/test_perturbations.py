@@ -6,14 +6,17 @@ import json
 import pickle
 import subprocess
 import sys
+from dataclasses import dataclass
 
 import numpy as np
 import pytest
 
 import ftmas_env
 import ftmas_env.core as core_module
+import ftmas_env.perturbations.base as perturbation_base
 from baselines import make_policy
 from ftmas_env.errors import ScenarioError
+from ftmas_env.perturbations import Perturbation
 from ftmas_env.policy import rollout
 from ftmas_env.scenario import load_scenario, scenario_from_dict
 from ftmas_env.seeding import counter_normal, counter_uniform, episode_rng, step_hash
@@ -304,6 +307,47 @@ def test_the_channel_and_sensing_stages_give_the_same_in_blocks_of_one_env(monke
     assert len(split._blocks) == 8 and len(whole._blocks) == 1
     for a, b in zip(_drive(whole, 300), _drive(split, 300)):
         assert np.array_equal(a, b)
+
+
+@dataclass(frozen=True)
+class _JitterParams:
+    std: float = 0.0
+    bias: float = 0.0
+
+
+class _Jitter(Perturbation):
+    """A kind written in numpy, as a user would add one: noise on the time entry, a bias on every input."""
+
+    kind, stage, Params = "test_jitter", "sensing", _JitterParams
+
+    def sensing(self, engine, obs, envs):
+        column = engine.observer.layout.slices["time"].start
+        obs[envs, :, column] += self.params.std * engine.normal(self.stream, (engine.N,), envs)
+
+
+class _Bias(Perturbation):
+    kind, stage, Params = "test_bias", "action", _JitterParams
+
+    def action(self, engine, u):
+        u += self.params.bias
+
+
+def test_a_kind_written_in_numpy_plugs_into_the_seam(monkeypatch):
+    for cls in (_Jitter, _Bias):
+        monkeypatch.setitem(perturbation_base._KINDS, cls.kind, cls)
+    both = [{"kind": "test_jitter", "params": {"std": 0.1}}, {"kind": "test_bias", "params": {"bias": 0.5}}]
+    _, clean = _engine("paper-rl-v0", batch=4)
+    _, zero = _engine("paper-rl-v0", batch=4, perturbations=[{"kind": "test_jitter", "params": {}}])
+    assert all(np.array_equal(a, b) for a, b in zip(_drive(clean, 50), _drive(zero, 50)))
+    _, whole = _engine("paper-rl-v0", batch=4, perturbations=both)
+    monkeypatch.setattr(core_module, "BLOCK_BYTES", 1)
+    _, split = _engine("paper-rl-v0", batch=4, perturbations=both)
+    (o1, r1, _), (o2, r2, _) = _drive(whole, 50), _drive(split, 50)
+    assert np.array_equal(o1, o2) and np.array_equal(r1, r2)
+    time = whole.observer.layout.slices["time"].start
+    jitter = o1[1:, :, :, time] - whole.scenario.dt * np.arange(1, 51)[:, None, None]
+    assert 0.05 < jitter.std() < 0.2 and len(np.unique(jitter)) == jitter.size  # per env, agent and step
+    assert np.array_equal(whole.u_normalized, clean.u_normalized + 0.5)  # the same actions, biased after saturation
 
 
 def _digest(scenario_id, perturbations, steps):

@@ -121,7 +121,7 @@ class Perturbation:
     - ``dynamics(engine)``: change the state after the exact step;
     - ``channel(engine, link, envs)``: set fields of ``link`` (``ftmas_env.core.Link``) for the envs of the
       slice ``envs``: the current graph, the per-link delays, the delivered mask;
-    - ``sensing(engine, obs, envs)``: change the observations (b, N, obs_dim) of the envs ``envs`` in place.
+    - ``sensing(engine, obs, envs)``: change the observations obs[envs] in place (obs is (B, N, obs_dim)).
 
     The channel and sensing stages run block by block of envs (``envs`` a slice, ``BLOCK_BYTES`` in
     ``ftmas_env.core``), so that a block stays in the processor's cache between them. ``allocate(engine)``
