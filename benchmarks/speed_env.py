@@ -11,6 +11,7 @@ Run: ``python benchmarks/speed_env.py`` (needs the ``bench`` extra for mpe2).
 
 from __future__ import annotations
 
+import importlib.metadata
 import platform
 import time
 import warnings
@@ -49,10 +50,10 @@ def parallel_env_vs_mpe() -> dict:
     env = ftmas_env.parallel_env("paper-v0")
     env.reset(seed=0)
     act = {a: np.zeros(env.action_space(a).shape, np.float32) for a in env.agents}
-    ours = best_rate(lambda: env.step(act), 20_000)
-    theirs = best_rate(lambda: mpe.step(mpe_act), 2_000)
+    rates = best_rates({"ours": lambda: env.step(act), "theirs": lambda: mpe.step(mpe_act)}, 5_000, repeats=7)
+    ours, theirs = rates["ours"], rates["theirs"]
     return {"ftmas_paper_v0_steps_per_s": ours, "mpe2_simple_spread_v3_steps_per_s": theirs,
-            "ratio": ours / theirs, "target_ratio": 10.0}
+            "mpe2_version": importlib.metadata.version("mpe2"), "ratio": ours / theirs, "target_ratio": 10.0}
 
 
 def raw_batched_stepping(slots: int = 100_000) -> dict:
