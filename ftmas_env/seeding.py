@@ -198,19 +198,13 @@ def _step_hashes(keys, steps, out):
 
 
 @kernel
-def _fill_uniform(step_hashes, stream, out):
+def _fill(step_hashes, stream, normal, out):
+    """out[b, e]: entry e of ``stream`` in env b's step, standard normal if ``normal`` else uniform."""
     offsets = entry_offsets(stream, out.shape[1])
     for b in range(out.shape[0]):
         for e in range(out.shape[1]):
-            out[b, e] = uniform_at(step_hashes[b], offsets[e])
-
-
-@kernel
-def _fill_normal(step_hashes, stream, out):
-    offsets = entry_offsets(stream, out.shape[1])
-    for b in range(out.shape[0]):
-        for e in range(out.shape[1]):
-            out[b, e] = normal_at(step_hashes[b], offsets[e])
+            h = step_hashes[b]
+            out[b, e] = normal_at(h, offsets[e]) if normal else uniform_at(h, offsets[e])
 
 
 def step_hash(keys: np.ndarray, steps: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
@@ -230,7 +224,7 @@ def counter_uniform(step_hashes: np.ndarray, stream: int, shape: tuple[int, ...]
     ``uniform_at`` directly.
     """
     out = np.empty((len(step_hashes), int(np.prod(shape))))
-    _fill_uniform(np.ascontiguousarray(step_hashes, dtype=np.uint64), stream, out)
+    _fill(np.ascontiguousarray(step_hashes, dtype=np.uint64), stream, False, out)
     return out.reshape((len(step_hashes), *shape))
 
 
@@ -238,5 +232,5 @@ def counter_normal(step_hashes: np.ndarray, stream: int, shape: tuple[int, ...])
     """Standard normal numbers (B, *shape): entry e of env b is
     ``normal_at(step_hashes[b], entry_offset(stream, e))``."""
     out = np.empty((len(step_hashes), int(np.prod(shape))))
-    _fill_normal(np.ascontiguousarray(step_hashes, dtype=np.uint64), stream, out)
+    _fill(np.ascontiguousarray(step_hashes, dtype=np.uint64), stream, True, out)
     return out.reshape((len(step_hashes), *shape))
