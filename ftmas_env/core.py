@@ -27,7 +27,7 @@ from ftmas_env.validation import check_keys, check_memory, integer
 
 INITIAL_CONDITION_KEYS = ("leader_state", "follower_states", "disturbance_states")
 #: Observation bytes of one block of envs: the channel and sensing stages run block by block, so that a
-#: block's observations, receiver slots and ring stay in the processor's cache between the stages.
+#: block's source rows, receiver slots and observations stay in the processor's cache between the stages.
 BLOCK_BYTES = 1024 * 1024
 
 
@@ -134,7 +134,7 @@ class BatchedFTMAS:
         #: slices of at most ``per_block`` envs: the blocks of the channel and sensing stages
         self._blocks = [slice(start, min(start + per_block, B)) for start in range(0, B, per_block)]
         self.channel = None
-        if sc.uses_channel_state and D:
+        if sc.uses_channel_state:  # also without neighbour slots (D = 0): the leader information may be delayed
             a = sc.agent
             width, lead = a.p + self.k, a.n if sc.info.leader == "state" else a.p
             max_delay = max(p.max_delay for p in self.perturbations)
@@ -144,10 +144,10 @@ class BatchedFTMAS:
             self._value_columns, self._leader_columns = self.layout.channel_columns(
                 a.p, ("x0", a.n) if sc.info.leader == "state" else ("y0", a.p))
             sl = self.observer.layout.slices
-            start = {name: sl[name].start if name in sl else -1 for name in sl}
-            self._channel_columns = ChannelColumns(
-                start["neighbor_output"], start.get("neighbor_message", -1), start["neighbor_age"],
-                start["neighbor_delivered"], start["leader"], start["pinning_weight"], a.p, self.k)
+            start = {name: sl[name].start for name in sl}  # a block of size 0 (D = 0) is absent: -1
+            self._channel_columns = ChannelColumns(*(start.get(name, -1) for name in (
+                "neighbor_output", "neighbor_message", "neighbor_age", "neighbor_delivered", "leader",
+                "pinning_weight")), a.p, self.k)
         for pert in self.perturbations:
             pert.allocate(self)
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -166,14 +167,25 @@ class Scenario:
     def replace(self, **changes) -> Scenario:
         """A copy with top-level fields (dt, horizon, u_max, ftb, info, ...) or their sub-fields replaced.
 
-        Sub-fields are accepted by name too: ``message_size``, ``c2``, ``effort_weight``, ...
+        Sub-fields are accepted by name too: ``message_size``, ``c2``, ``effort_weight``, ... A section
+        (agent, leader, topology, ftb, info, init, reward) is replaced whole by its model object or by a
+        mapping in the scenario file's form (checked as a file is: unknown or missing keys, non-finite
+        numbers), e.g. ``topology={"n_agents": 3, "edges": [[0, 1], [1, 2]], "pinning": [1, 0, 0]}``.
         """
         sub = {"info": InformationModel, "init": InitialDistribution, "reward": RewardWeights, "ftb": FTBSpec}
+        models = {"agent": AgentModel, "leader": Leader, "topology": graphs.Topology, **sub}
         top = {f.name for f in dataclasses.fields(self)}
-        bad = [key for key, value in changes.items() if key in sub and not isinstance(value, sub[key])]
+        mapped = {key: value for key, value in changes.items() if key in models and isinstance(value, Mapping)}
+        if mapped:
+            rebuilt = scenario_from_dict({**self.to_dict(), **mapped})
+            return rebuilt.replace(**{k: v for k, v in changes.items() if k not in mapped})
+        bad = [key for key, value in changes.items() if key in models and not isinstance(value, models[key])]
         if bad:
-            raise ScenarioError(f"override {bad[0]!r} must be a {sub[bad[0]].__name__}; to change one of its "
-                                f"fields, pass that field by name (e.g. c2=..., message_size=...)")
+            keys = ", ".join(_section_keys()[bad[0]])
+            raise ScenarioError(f"override {bad[0]!r} must be a {models[bad[0]].__name__} or a mapping with the "
+                                f"keys of the scenario file's {bad[0]!r} section ({keys}), got "
+                                f"{type(changes[bad[0]]).__name__}; to change one field, pass it by name (e.g. "
+                                "c2=..., message_size=...)")
         direct = {k: v for k, v in changes.items() if k in top}
         nested: dict[str, dict] = {}
         for key, value in changes.items():

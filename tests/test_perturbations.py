@@ -183,6 +183,21 @@ def test_a_delay_of_d_steps_delivers_exactly_what_was_sent_d_steps_earlier(d):
         assert np.array_equal(v["leader"][0], leaders[src])  # follower 0 is pinned
 
 
+@pytest.mark.parametrize("mode", ["fixed", "random_per_link", "time_varying"])
+def test_the_leader_information_is_delayed_when_no_follower_has_a_neighbour(mode):
+    """N = 1: no neighbour slot at all (D = 0), yet the leader link is delayed in every mode."""
+    params = {"mode": mode, "steps": 3, "min_steps": 3, "max_steps": 3, "leader": True}
+    lone = {"n_agents": 1, "edges": [], "pinning": [1.0]}
+    sc, core = _engine("chain3-v0", topology=lone, perturbations=[{"kind": "delay", "params": params}])
+    assert core.layout.D == 0
+    leaders, seen = [core.x0[0].copy()], []
+    for _ in range(8):
+        seen.append(core.step(np.zeros((1, 1, sc.action_dim)))[0][0, 0, core.observer.layout.slices["leader"]])
+        leaders.append(core.x0[0].copy())
+    for k, value in enumerate(seen, start=1):
+        assert np.array_equal(value, leaders[max(k - 3, 0)])
+
+
 def test_random_and_time_varying_delays_stay_in_their_range():
     for mode in ("random_per_link", "time_varying"):
         pert = [{"kind": "delay", "params": {"mode": mode, "min_steps": 2, "max_steps": 5}}]

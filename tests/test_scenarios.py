@@ -72,6 +72,21 @@ def test_overrides():
         ftmas_env.get_scenario("paper-v0", dt=-1.0)
 
 
+def test_a_section_override_is_a_model_or_a_mapping_checked_like_a_file():
+    line = {"n_agents": 3, "edges": [[0, 1], [1, 2]], "pinning": [1.0, 0.0, 0.0]}
+    sc = ftmas_env.get_scenario("chain3-v0", topology=line, c2=50.0)
+    assert sc.n_agents == 3 and sc.topology.to_dict()["edges"] == [[0, 1, 1.0], [1, 2, 1.0]] and sc.ftb.c2 == 50.0
+    assert ftmas_env.get_scenario("paper-v0", info={"message_size": 2}).info.message_size == 2
+    assert ftmas_env.get_scenario("paper-v0", topology=sc.topology).n_agents == 3
+    for override, match in ((dict(leader=5), "'leader' must be a Leader or a mapping"),
+                            (dict(topology=[1]), "'topology' must be a Topology or a mapping"),
+                            (dict(agent={}), "section 'agent' lacks"),
+                            (dict(topology={**line, "pinning": [1.0, float("nan"), 0.0]}), r"topology.pinning\[1\]"),
+                            (dict(ftb={"c1": 1.0}), "section 'ftb' lacks")):
+        with pytest.raises(ScenarioError, match=match):
+            ftmas_env.get_scenario("paper-v0", **override)
+
+
 @pytest.mark.parametrize("suffix", [".json", ".yaml"])
 def test_round_trip_through_a_file(tmp_path, suffix, paper):
     d = paper.replace(id="mine-v0").to_dict()

@@ -5,8 +5,9 @@ Params:
              episode, uniform in [min_steps, max_steps]) or "time_varying" (drawn per link and step)
   steps      delay of the fixed mode, in steps of dt (integer >= 0)
   min_steps, max_steps   range of the random modes (integers, 0 <= min <= max)
-  leader     also delay the leader's information to pinned agents (by that agent's delay on its first link,
-             or ``steps`` in the fixed mode)
+  leader     also delay the leader's information to pinned agents (by that agent's delay on its first
+             neighbour slot, or ``steps`` in the fixed mode; without any neighbour slot, by a delay drawn
+             for the leader link alone)
 A delay of d steps shows, at time t_k, what was sent at t_{k-d} (before the episode: its first value). Each
 neighbour slot carries the age of its information in steps (``neighbor_age``).
 """
@@ -85,10 +86,11 @@ class Delay(Perturbation):
 @kernel
 def _draw_delays(step_hashes, stream, low, high, leader, delay, leader_delay, start, stop):
     """delay[b, i, d] = low + floor(u (high - low + 1)) (at most high), u entry i * D + d of the stream;
-    with ``leader``, leader_delay[b, i] = delay[b, i, 0]; for start <= b < stop."""
+    with ``leader``, leader_delay[b, i] = delay[b, i, 0], or with D = 0 drawn alike from entry i; for
+    start <= b < stop."""
     _, N, D = delay.shape
     span = high - low
-    offsets = entry_offsets(stream, N * D)
+    offsets = entry_offsets(stream, N * max(D, 1))
     for b in range(start, stop):
         for i in range(N):
             for d in range(D):
@@ -96,4 +98,6 @@ def _draw_delays(step_hashes, stream, low, high, leader, delay, leader_delay, st
                 delay[b, i, d] = low + min(np.int64(u * (span + 1)), span)
             if leader and D:
                 leader_delay[b, i] = delay[b, i, 0]
+            elif leader:
+                leader_delay[b, i] = low + min(np.int64(uniform_at(step_hashes[b], offsets[i]) * (span + 1)), span)
 
