@@ -365,6 +365,21 @@ def test_a_kind_written_in_numpy_plugs_into_the_seam(monkeypatch):
     assert np.array_equal(whole.u_normalized, clean.u_normalized + 0.5)  # the same actions, biased after saturation
 
 
+def test_an_env_reset_in_the_middle_of_a_batch_keeps_nothing_of_its_last_episode():
+    """Ring, receiver slots, loss chains, switching clocks and delays all start anew: env 2 of a running batch,
+    reset with seed 7, goes on exactly like a fresh env reset with seed 7."""
+    _, batch = _engine("paper-rl-v0", batch=4, seeds=[1, 2, 3, 4], perturbations=ALL_FOUR)
+    _drive(batch, 120, seed=5)
+    batch.reset(episode_rng(7), env_ids=[2])
+    _, fresh = _engine("paper-rl-v0", seeds=[7], perturbations=ALL_FOUR)
+    assert np.array_equal(batch.observe()[2], fresh.observe()[0])
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        a = rng.uniform(-1, 1, (4, 4, 5))
+        many, one = batch.step(a), fresh.step(a[2:3])
+        assert np.array_equal(many[0][2], one[0][0]) and np.array_equal(many[1][2], one[1][0])
+
+
 def _digest(scenario_id, perturbations, steps):
     _, core = _engine(scenario_id, batch=2, perturbations=perturbations)
     obs, rewards, _ = _drive(core, steps)
