@@ -5,7 +5,8 @@ With all four families active at moderate intensity (noise std 0.01 on every cha
 topology) against the same scenario without perturbations, side by side in one run:
 
 1. the ParallelEnv step on paper-rl-v0 (N = 4);
-2. the batched engine step at batch x agents = 1e5 (paper-rl-v0, 25,000 envs);
+2. the batched engine step at batch x agents = 1e5 (paper-rl-v0, 25,000 envs), and with all four at 1e3 and
+   1e4 agents (where the state fits the processor's cache);
 each also with one family at a time (cost ratio = unperturbed steps/s over perturbed steps/s). The configurations
 are timed in turn, round after round (best round of each), so that the machine's slow spells hit all alike.
 
@@ -56,9 +57,9 @@ def parallel_env_step() -> dict:
     return {"steps_per_s": rates, "cost_ratio": _ratios(rates), "target_at_most": 1.5}
 
 
-def batched_step(slots: int = 100_000) -> dict:
+def batched_step(slots: int = 100_000, configs=CONFIGS) -> dict:
     steps, channel_bytes = {}, 0
-    for name, perts in CONFIGS:
+    for name, perts in configs:
         sc = ftmas_env.get_scenario("paper-rl-v0", horizon=1e6, perturbations=perts)
         B = slots // sc.n_agents
         core = BatchedFTMAS(sc, batch_size=B)
@@ -69,7 +70,7 @@ def batched_step(slots: int = 100_000) -> dict:
         if name == "all_four":
             channel_bytes = ChannelState.nbytes(B, sc.n_agents, core.layout.D, sc.agent.p + sc.info.message_size,
                                                 sc.agent.n, 5)
-    rates = best_rates(steps, 10, repeats=7)
+    rates = best_rates(steps, max(10, 1_000_000 // slots), repeats=7)
     return {"slots": slots, "steps_per_s": rates, "cost_ratio": _ratios(rates),
             "target_at_most": 2.0, "delay_buffer_bytes": channel_bytes,
             "delay_buffer_formula": "8 B (H N (p + k) + H n_leader + N D (p + k + 2)) + B N D, H = max delay + 1"}
@@ -77,7 +78,9 @@ def batched_step(slots: int = 100_000) -> dict:
 
 def main() -> None:
     warnings.filterwarnings("ignore")
-    write_results("speed_perturbations", {"parallel_env": parallel_env_step(), "batched": batched_step()})
+    smaller = {slots: batched_step(slots, CONFIGS[:2])["cost_ratio"]["all_four"] for slots in (1_000, 10_000)}
+    write_results("speed_perturbations", {"parallel_env": parallel_env_step(), "batched": batched_step(),
+                                          "batched_all_four_cost_ratio_by_agents": smaller})
 
 
 if __name__ == "__main__":

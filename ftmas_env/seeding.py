@@ -146,6 +146,17 @@ _ZIG_R = _ZIG_X[1]
 
 
 @inline
+def _inner(z):
+    """The ziggurat's common case for the hash z: the normal number if z's point lies inside its layer's
+    rectangle (98.8 % of hashes), else NaN. Branch-free, so that loops over it vectorize."""
+    i = np.int64(z & _BYTE)
+    u = unit(z)
+    x = u * _ZIG_X[i]
+    x = -x if (z >> _S8) & np.uint64(1) else x
+    return x if u < _ZIG_RATIO[i] else np.nan
+
+
+@inline
 def normal_at(step_hash, offset):
     """A standard normal number: the entry with ``offset`` (``entry_offset``) in the step with ``step_hash``.
 
@@ -153,12 +164,21 @@ def normal_at(step_hash, offset):
     11-63); the 1.2 % of draws that fall outside the inner rectangle take further hashes of the SplitMix
     sequence that starts at the entry's hash. Exact in distribution, tails included."""
     z = mix(step_hash ^ offset)
-    i = np.int64(z & _BYTE)
-    u = unit(z)
-    if u < _ZIG_RATIO[i]:  # inside the layer's rectangle: the common case, inlined into the kernels
-        x = u * _ZIG_X[i]
-        return -x if (z >> _S8) & np.uint64(1) else x
-    return _normal_beyond(z)
+    x = _inner(z)
+    return x if x == x else _normal_beyond(z)
+
+
+@inline
+def normals_at(step_hash, offsets, hashes, out):
+    """out[e] = normal_at(step_hash, offsets[e]) for every e, in passes that vectorize: the hashes (into
+    the scratch array ``hashes``), the common case, then the rare rest."""
+    for e in range(offsets.shape[0]):
+        hashes[e] = mix(step_hash ^ offsets[e])
+    for e in range(offsets.shape[0]):
+        out[e] = _inner(hashes[e])
+    for e in range(offsets.shape[0]):
+        if out[e] != out[e]:
+            out[e] = _normal_beyond(hashes[e])
 
 
 @kernel

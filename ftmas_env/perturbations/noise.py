@@ -16,7 +16,7 @@ import numpy as np
 
 from ftmas_env.compiled import kernel
 from ftmas_env.perturbations.base import Perturbation, register_perturbation
-from ftmas_env.seeding import entry_offsets, normal_at
+from ftmas_env.seeding import entry_offsets, normals_at
 from ftmas_env.validation import real_number
 
 
@@ -39,18 +39,19 @@ class NoiseParams:
 @kernel
 def _add_noise(obs, step_hashes, stream, columns, std, bias, gate, start, stop):
     """obs[b, i, columns[j]] += bias[j] + std[j] * normal, entry i * W + j of the stream (W = len(columns)),
-    where gate[j] < 0 or obs[b, i, gate[j]] > 0, for start <= b < stop."""
+    where gate[j] < 0 or obs[b, i, gate[j]] > 0, for start <= b < stop. Each env draws all its N W normals
+    at once (``normals_at``), the gated-off ones too: an entry's number does not depend on the others."""
     W = columns.shape[0]
-    offsets = entry_offsets(stream, obs.shape[1] * W)
+    N = obs.shape[1]
+    offsets = entry_offsets(stream, N * W)
+    hashes, normal = np.empty(N * W, dtype=np.uint64), np.empty(N * W)
     for b in range(start, stop):
-        for i in range(obs.shape[1]):
+        normals_at(step_hashes[b], offsets, hashes, normal)
+        for i in range(N):
             for j in range(W):
                 if gate[j] >= 0 and not obs[b, i, gate[j]] > 0:
                     continue
-                noise = bias[j]
-                if std[j] != 0.0:
-                    noise += std[j] * normal_at(step_hashes[b], offsets[i * W + j])
-                obs[b, i, columns[j]] += noise
+                obs[b, i, columns[j]] += bias[j] + std[j] * normal[i * W + j]
 
 
 @register_perturbation
