@@ -119,25 +119,40 @@ class ChannelState:
                  switching, self.ring, self.leader_ring, self.hold, self.sender, self.age, self.delivered,
                  envs.start, envs.stop)
 
-    def write(self, obs: np.ndarray, envs: slice, link, columns: ChannelColumns) -> None:
-        """Write the receiver slots of the envs ``envs`` into their observations obs[envs], and the leader
-        information of pinned followers whose link.leader_delay is > 0 (that many steps late, at most the
-        env's step)."""
-        _write(obs, link.step, link.leader_delay, self.hold, self.age, self.delivered, self.leader_ring, *columns,
+    def write(self, obs: np.ndarray, envs: slice, link, targets: ChannelTargets) -> None:
+        """Write the receiver slots of the envs ``envs`` into their observations obs[envs] at ``targets``, and
+        the leader information of pinned followers whose link.leader_delay is > 0 (that many steps late, at
+        most the env's step)."""
+        _write(obs, link.step, link.leader_delay, self.hold, self.age, self.delivered, self.leader_ring, *targets,
                envs.start, envs.stop)
 
 
-class ChannelColumns(NamedTuple):
-    """Where the channel blocks start in an observation (-1: no such block); p and k are the widths."""
+class ChannelTargets(NamedTuple):
+    """Where the channel state shows in one env's observations, as flat indices into its (N * obs_dim)
+    entries: every receiver slot's [y_j, m_j] (N * D * (p + k),) in ``hold`` order, its age and delivered
+    flag (N * D,), and each follower's first leader entry and pinning weight (N,)."""
 
-    output: int
-    message: int
-    age: int
-    delivered: int
-    leader: int
-    pinning_weight: int
-    p: int
-    k: int
+    hold: np.ndarray
+    age: np.ndarray
+    delivered: np.ndarray
+    leader: np.ndarray
+    pinning_weight: np.ndarray
+
+    @classmethod
+    def of(cls, N: int, D: int, p: int, k: int, obs_dim: int, start: dict[str, int]) -> ChannelTargets:
+        """From the observation layout's block starts ``start`` (neighbor_output, neighbor_message,
+        neighbor_age, neighbor_delivered, leader, pinning_weight); the neighbour blocks are absent when
+        D = 0, and then no target points into them."""
+        row = np.arange(N)[:, None, None] * obs_dim
+        slot = np.arange(D)[None, :, None]
+        parts = [row + start.get("neighbor_output", 0) + slot * p + np.arange(p)]
+        if k:
+            parts.append(row + start.get("neighbor_message", 0) + slot * k + np.arange(k))
+        hold = np.concatenate(parts, axis=-1).ravel()
+        flags = row[..., 0] + np.arange(D)[None, :]
+        return cls(hold, (flags + start.get("neighbor_age", 0)).ravel(),
+                   (flags + start.get("neighbor_delivered", 0)).ravel(),
+                   np.arange(N) * obs_dim + start["leader"], np.arange(N) * obs_dim + start["pinning_weight"])
 
 
 @kernel
@@ -187,23 +202,22 @@ def _advance(step, source, value_columns, leader_columns, senders, graph, delay,
 
 
 @kernel
-def _write(obs, step, leader_delay, hold, age, delivered, leader_ring, output, message, age_col, delivered_col,
-           leader, pinning_weight, p, k, start, stop):
-    _, N, D, _ = hold.shape
-    H, L = leader_ring.shape[0], leader_ring.shape[2]
+def _write(obs, step, leader_delay, hold, age, delivered, leader_ring, hold_at, age_at, delivered_at, leader_at,
+           pinning_at, start, stop):
+    B = obs.shape[0]
+    view = obs.reshape((B, -1))  # one env's observations as a flat row: the targets are flat indices
+    held, aged, got = hold.reshape((B, -1)), age.reshape((B, -1)), delivered.reshape((B, -1))
+    H, _, L = leader_ring.shape
     for b in range(start, stop):
+        for e in range(hold_at.shape[0]):
+            view[b, hold_at[e]] = held[b, e]
+        for e in range(age_at.shape[0]):
+            view[b, age_at[e]] = aged[b, e]
+            view[b, delivered_at[e]] = got[b, e]
         now = step[b] % H
-        for i in range(N):
-            for d in range(D):
-                for c in range(p):
-                    obs[b, i, output + d * p + c] = hold[b, i, d, c]
-                if message >= 0:
-                    for c in range(k):
-                        obs[b, i, message + d * k + c] = hold[b, i, d, p + c]
-                obs[b, i, age_col + d] = age[b, i, d]
-                obs[b, i, delivered_col + d] = delivered[b, i, d]
-            if leader_delay[b, i] > 0 and obs[b, i, pinning_weight] > 0:
+        for i in range(leader_at.shape[0]):
+            if leader_delay[b, i] > 0 and view[b, pinning_at[i]] > 0:
                 lag = min(leader_delay[b, i], step[b])
                 slot = now - lag if now >= lag else now - lag + H
                 for c in range(L):
-                    obs[b, i, leader + c] = leader_ring[slot, b, c]
+                    view[b, leader_at[i] + c] = leader_ring[slot, b, c]

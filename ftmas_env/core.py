@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ftmas_env.buffer import BufferLayout, ChannelColumns, ChannelState
+from ftmas_env.buffer import BufferLayout, ChannelState, ChannelTargets
 from ftmas_env.errors import ActionError, OptionError
 from ftmas_env.observations import ObservationBuilder
 from ftmas_env.perturbations import STAGES, build_perturbations
@@ -144,10 +144,8 @@ class BatchedFTMAS:
             self._value_columns, self._leader_columns = self.layout.channel_columns(
                 a.p, ("x0", a.n) if sc.info.leader == "state" else ("y0", a.p))
             sl = self.observer.layout.slices
-            start = {name: sl[name].start for name in sl}  # a block of size 0 (D = 0) is absent: -1
-            self._channel_columns = ChannelColumns(*(start.get(name, -1) for name in (
-                "neighbor_output", "neighbor_message", "neighbor_age", "neighbor_delivered", "leader",
-                "pinning_weight")), a.p, self.k)
+            self._channel_targets = ChannelTargets.of(N, D, a.p, self.k, self.obs_dim,
+                                                      {name: sl[name].start for name in sl})
         for pert in self.perturbations:
             pert.allocate(self)
 
@@ -222,7 +220,7 @@ class BatchedFTMAS:
                                     link, switching=self.layout.G > 1)
             self.observer.build(self.buffer, link.graph, obs, envs)
             if channel is not None:
-                channel.write(obs, envs, link, self._channel_columns)
+                channel.write(obs, envs, link, self._channel_targets)
             for pert in self._stages["sensing"]:
                 pert.sensing(self, obs, envs)
         return obs
