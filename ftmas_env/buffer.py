@@ -214,10 +214,9 @@ def _write(obs, step, leader_delay, hold, age, delivered, leader_ring, hold_at, 
         for e in range(age_at.shape[0]):
             view[b, age_at[e]] = aged[b, e]
             view[b, delivered_at[e]] = got[b, e]
-        now = step[b] % H
         for i in range(leader_at.shape[0]):
             if leader_delay[b, i] > 0 and view[b, pinning_at[i]] > 0:
                 lag = min(leader_delay[b, i], step[b])
-                slot = now - lag if now >= lag else now - lag + H
+                slot = (step[b] - lag) % H
                 for c in range(L):
                     view[b, leader_at[i] + c] = leader_ring[slot, b, c]

@@ -136,13 +136,13 @@ class BatchedFTMAS:
         self.channel = None
         if sc.uses_channel_state:  # also without neighbour slots (D = 0): the leader information may be delayed
             a = sc.agent
-            width, lead = a.p + self.k, a.n if sc.info.leader == "state" else a.p
-            max_delay = max(p.max_delay for p in self.perturbations)
-            check_memory(ChannelState.nbytes(B, N, D, width, lead, max_delay), f"the delay buffer of {B} env(s)",
-                         "use a shorter delay, a smaller batch or fewer followers", error=OptionError)
-            self.channel = ChannelState(B, N, D, width, lead, max_delay)
-            self._value_columns, self._leader_columns = self.layout.channel_columns(
-                a.p, ("x0", a.n) if sc.info.leader == "state" else ("y0", a.p))
+            leader = ("x0", a.n) if sc.info.leader == "state" else ("y0", a.p)  # (source field, width)
+            width, max_delay = a.p + self.k, max(p.max_delay for p in self.perturbations)
+            check_memory(ChannelState.nbytes(B, N, D, width, leader[1], max_delay),
+                         f"the delay buffer of {B} env(s)", "use a shorter delay, a smaller batch or fewer followers",
+                         error=OptionError)
+            self.channel = ChannelState(B, N, D, width, leader[1], max_delay)
+            self._value_columns, self._leader_columns = self.layout.channel_columns(a.p, leader)
             sl = self.observer.layout.slices
             self._channel_targets = ChannelTargets.of(N, D, a.p, self.k, self.obs_dim,
                                                       {name: sl[name].start for name in sl})

@@ -222,8 +222,8 @@ def _fill(step_hashes, stream, normal, out):
     """out[b, e]: entry e of ``stream`` in env b's step, standard normal if ``normal`` else uniform."""
     offsets = entry_offsets(stream, out.shape[1])
     for b in range(out.shape[0]):
+        h = step_hashes[b]
         for e in range(out.shape[1]):
-            h = step_hashes[b]
             out[b, e] = normal_at(h, offsets[e]) if normal else uniform_at(h, offsets[e])
 
 
