@@ -114,7 +114,7 @@ class ChannelState:
         (``ftmas_env.core.Link``) gives each env's step, graph, delays and delivered slots. A delivered slot
         takes its sender's value of ``delay`` steps ago (age min(delay, step)); an undelivered slot keeps its
         value and ages by one step; with ``switching``, a slot whose sender changed and got nothing holds 0
-        and no sender (age step + 1)."""
+        and no sender (age step + 1), and a slot that is padding in the current graph holds 0 (age 0)."""
         _advance(link.step, source, value_columns, leader_columns, senders, link.graph, link.delay, link.delivered,
                  switching, self.ring, self.leader_ring, self.hold, self.sender, self.age, self.delivered,
                  envs.start, envs.stop)
@@ -176,8 +176,9 @@ def _advance(step, source, value_columns, leader_columns, senders, graph, delay,
                 real = s >= 0
                 take = real and delivered_in[b, i, d]
                 if switching:
-                    if not real:
+                    if not real:  # padding in this graph: shows nothing, whatever it held before
                         sender[b, i, d] = -1
+                        hold[b, i, d, :] = 0.0
                         age[b, i, d] = 0.0
                     elif take or sender[b, i, d] == s:
                         sender[b, i, d] = s

@@ -286,6 +286,36 @@ def test_only_current_neighbours_are_visible_under_switching():
         core.step(np.zeros((1, 4, 5)))
 
 
+UNEVEN = [{"edges": [[0, 1], [1, 2], [2, 3]], "pinning": [1.0, 0.0, 0.0, 0.0]},
+          {"edges": [[0, 1]], "pinning": [0.0, 0.0, 1.0, 1.0]}]
+
+
+@pytest.mark.parametrize("channel", [{"kind": "delay", "params": {"mode": "time_varying", "max_steps": 3}},
+                                     {"kind": "packet_loss", "params": {"p": 0.4}}])
+def test_a_slot_shows_only_what_its_current_neighbour_sent_under_switching(channel):
+    """Graphs of different degrees: a slot that is padding in the current graph shows zeros (not what the
+    neighbour of the last graph sent), and a real slot shows its current sender's [y_j, m_j] of age steps ago."""
+    switching = {"kind": "switching_topology", "params": {"graphs": UNEVEN, "period_s": 0.03}}
+    sc, core = _engine("paper-rl-v0", perturbations=[switching, channel])
+    lay, f = core.observer.layout, core.layout.row_fields
+    p = sc.agent.p
+    rng = np.random.default_rng(3)
+    sent = [np.concatenate([core.rows[0, :, f["y"]:f["y"] + p], core.messages[0]], axis=1)]
+    for k in range(1, 40):
+        core.step(rng.uniform(-1, 1, (1, 4, core.act_dim)))
+        sent.append(np.concatenate([core.rows[0, :, f["y"]:f["y"] + p], core.messages[0]], axis=1))
+        v = lay.unpack(core.observe()[0])
+        senders = core.layout.senders[core.graph[0]]
+        shown = np.concatenate([v["neighbor_output"], v["neighbor_message"]], axis=-1)
+        padding = senders < 0
+        assert not shown[padding].any() and not v["neighbor_age"][padding].any(), k
+        assert not v["neighbor_delivered"][padding].any(), k
+        for i, d in zip(*np.nonzero(core.channel.sender[0] >= 0)):
+            assert core.channel.sender[0, i, d] == senders[i, d], (k, i, d)
+            age = int(v["neighbor_age"][i, d])
+            assert np.array_equal(shown[i, d], sent[k - age][senders[i, d]]), (k, i, d)
+
+
 # ----- identities and invariance --------------------------------------------------------------------------
 
 
