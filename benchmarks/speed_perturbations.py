@@ -73,7 +73,8 @@ def batched_step(slots: int = 100_000, configs=CONFIGS) -> dict:
     rates = best_rates(steps, max(10, 1_000_000 // slots), repeats=7)
     return {"slots": slots, "steps_per_s": rates, "cost_ratio": _ratios(rates),
             "target_at_most": 2.0, "delay_buffer_bytes": channel_bytes,
-            "delay_buffer_formula": "8 B (H N (p + k) + H n_leader + N D (p + k + 2)) + B N D, H = max delay + 1"}
+            "delay_buffer_formula": "8 B (H N (p + k) + H n_leader + N D + N (D (p + k + 2) + n_leader)), "
+                                    "H = max delay + 1"}
 
 
 def main() -> None:

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ftmas_env.buffer import BufferLayout, ChannelState, ChannelTargets
+from ftmas_env.buffer import BufferLayout, ChannelState
 from ftmas_env.errors import ActionError, OptionError
 from ftmas_env.observations import ObservationBuilder
 from ftmas_env.perturbations import STAGES, build_perturbations
@@ -50,6 +50,8 @@ def engine_bytes(scenario: Scenario, batch_size: int) -> int:
     k = scenario.info.message_size
     obs_dim = 2 * a.n + a.r + 2 + a.m * scenario.leader.q + D * (2 + a.p + k)
     source = N * (a.n + a.r + a.m + a.p + k + 1 + 2 * D) + 64
+    if scenario.uses_channel_state:  # the receiver block
+        source += N * (D * (a.p + k + 2) + (a.n if scenario.info.leader == "state" else a.p))
     return 8 * (batch_size * source + N * obs_dim) + 12 * batch_size * N * obs_dim
 
 
@@ -134,18 +136,12 @@ class BatchedFTMAS:
         #: slices of at most ``per_block`` envs: the blocks of the channel and sensing stages
         self._blocks = [slice(start, min(start + per_block, B)) for start in range(0, B, per_block)]
         self.channel = None
-        if sc.uses_channel_state:  # also without neighbour slots (D = 0): the leader information may be delayed
-            a = sc.agent
-            leader = ("x0", a.n) if sc.info.leader == "state" else ("y0", a.p)  # (source field, width)
-            width, max_delay = a.p + self.k, max(p.max_delay for p in self.perturbations)
-            check_memory(ChannelState.nbytes(B, N, D, width, leader[1], max_delay),
+        if self.layout.has_receivers:  # also without neighbour slots (D = 0): the leader information may be delayed
+            lay, max_delay = self.layout, max(p.max_delay for p in self.perturbations)
+            check_memory(ChannelState.nbytes(B, N, D, lay.channel_width, lay.leader_info[1], max_delay),
                          f"the delay buffer of {B} env(s)", "use a shorter delay, a smaller batch or fewer followers",
                          error=OptionError)
-            self.channel = ChannelState(B, N, D, width, leader[1], max_delay)
-            self._value_columns, self._leader_columns = self.layout.channel_columns(a.p, leader)
-            sl = self.observer.layout.slices
-            self._channel_targets = ChannelTargets.of(N, D, a.p, self.k, self.obs_dim,
-                                                      {name: sl[name].start for name in sl})
+            self.channel = ChannelState(self.buffer, lay, max_delay)
         for pert in self.perturbations:
             pert.allocate(self)
 
@@ -202,8 +198,9 @@ class BatchedFTMAS:
     def observe(self) -> np.ndarray:
         """Local observations (B, N, obs_dim), float64: what each follower receives and measures now.
 
-        The gather of the current graph, then the channel's receiver slots (with a delay or packet loss),
-        then the sensing perturbations. Calling it twice at the same step gives the same array.
+        The gather of the current graph (with a delay or packet loss, the neighbour and leader blocks come
+        from the channel's receiver slots), then the sensing perturbations. Calling it twice at the same step
+        gives the same array.
         """
         return self._run_blocks(advance=False)
 
@@ -216,11 +213,8 @@ class BatchedFTMAS:
                 for pert in self._stages["channel"]:
                     pert.channel(self, link, envs)
                 if channel is not None:
-                    channel.advance(envs, self.buffer, self._value_columns, self._leader_columns, self.layout.senders,
-                                    link, switching=self.layout.G > 1)
+                    channel.advance(envs, self.buffer, self.layout.senders, link, switching=self.layout.G > 1)
             self.observer.build(self.buffer, link.graph, obs, envs)
-            if channel is not None:
-                channel.write(obs, envs, link, self._channel_targets)
             for pert in self._stages["sensing"]:
                 pert.sensing(self, obs, envs)
         return obs
@@ -280,9 +274,7 @@ class BatchedFTMAS:
         for pert in self.perturbations:
             pert.reset(self, ids)
         if self.channel is not None:
-            source = self.buffer[ids]
-            self.channel.reset(ids, source[:, self._value_columns], source[:, self._leader_columns],
-                               self.layout.senders[0])
+            self.channel.reset(ids, self.buffer[ids], self.layout.senders[0])
 
     def _env_ids(self, env_ids) -> np.ndarray:
         if env_ids is None:

@@ -93,7 +93,8 @@ class ObservationBuilder:
 
     Every observation entry is one source entry (``ftmas_env.buffer.BufferLayout``): obs[b, i, j] =
     src[b, index[g_b, i, j]] with g_b the current graph of env b; padding and unpinned leader slots read
-    the 0. The channel blocks (age, delivered) and channel values are written afterwards by the engine.
+    the 0. With channel state (a delay or packet loss), the neighbour blocks and the leader block of pinned
+    followers are read from the buffer's receiver block, which the channel stage writes.
     """
 
     def __init__(self, scenario: Scenario, buffer: BufferLayout):
@@ -104,6 +105,7 @@ class ObservationBuilder:
         D = buffer.D
         base = np.arange(N)[:, None] * fw
         sl = layout.slices
+        recv = buffer.receiver_index() if buffer.has_receivers else None  # with channel state
         self.index = np.full((buffer.G, N, layout.dim), zero, dtype=np.intp)
         for g, ((nbr, _, mask), pinning) in enumerate(zip(buffer.neighbors, buffer.pinning)):
             index = self.index[g]
@@ -117,18 +119,21 @@ class ObservationBuilder:
                 put("disturbance", base + row["w"] + np.arange(r))
             put("pinning_weight", const)
             pinned = (pinning > 0)[:, None]
-            put("leader", lead["x0"] + np.arange(n) if info.leader == "state" else lead["y0"] + np.arange(p),
-                pinned)
+            field, width = buffer.leader_info
+            put("leader", recv["leader"] if recv else lead[field] + np.arange(width), pinned)
             put("gamma", lead["gamma"] + np.arange(a.m * scenario.leader.q))
             put("time", lead["t"])
             if D:
                 put("neighbor_mask", const + 1 + np.arange(D))
                 put("neighbor_weight", const + 1 + D + np.arange(D))
-                put("neighbor_output", (nbr[..., None] * fw + row["y"] + np.arange(p)).reshape(N, -1),
-                    np.repeat(mask, p, axis=1))
+                output = recv["neighbor_output"] if recv else (nbr[..., None] * fw + row["y"] + np.arange(p))
+                put("neighbor_output", output.reshape(N, -1), np.repeat(mask, p, axis=1))
                 if k:
-                    put("neighbor_message", (buffer.msg0 + nbr[..., None] * k + np.arange(k)).reshape(N, -1),
-                        np.repeat(mask, k, axis=1))
+                    message = recv["neighbor_message"] if recv else buffer.msg0 + nbr[..., None] * k + np.arange(k)
+                    put("neighbor_message", message.reshape(N, -1), np.repeat(mask, k, axis=1))
+                for name in ("neighbor_age", "neighbor_delivered"):
+                    if name in sl:
+                        put(name, recv[name], mask)
         self.index.setflags(write=False)
 
     def build(self, source: np.ndarray, graph: np.ndarray, out: np.ndarray, envs: slice) -> None:

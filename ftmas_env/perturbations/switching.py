@@ -51,11 +51,14 @@ class SwitchingParams:
                                                          positive=True))
         object.__setattr__(self, "dwell_s", real_number(self.dwell_s, "switching_topology.dwell_s", minimum=0.0))
         if self.mode == "markov":
-            P = np.asarray(self.transition, dtype=float) if len(self.transition) else np.zeros((0, 0))
             G = len(self.graphs)
-            if P.shape != (G, G) or np.any(P < 0) or not np.allclose(P.sum(axis=1), 1.0):
+            try:
+                P = np.asarray(self.transition, dtype=float) if len(self.transition) else None
+            except (TypeError, ValueError):
+                P = None
+            if P is None or P.shape != (G, G) or np.any(P < 0) or not np.allclose(P.sum(axis=1), 1.0):
                 raise ScenarioError(f"switching_topology.transition must be a {G} x {G} matrix of probabilities "
-                                    f"whose rows sum to 1, got shape {P.shape}")
+                                    f"(each >= 0, each row summing to 1), got {self.transition!r}")
 
 
 def _topologies(params: SwitchingParams, n_agents: int, where: str) -> list[graph_lib.Topology]:
