@@ -8,22 +8,24 @@ one gather:
     msg       the messages each follower sent last step                               N * k
     const     per communication graph g (G of them: 1, or the switching list):
               per follower [g_i, neighbour mask (D), neighbour weights (D)]          G * N * (1 + 2 D)
-    recv      only for kinds that need channel state (delay, packet loss): what each follower's receiver
-              slots show, per follower and slot [y_j, m_j] (N D (p + k)), then the age of each slot
-              (N D), its delivered flag (N D), and the leader information each follower receives
-              (N n_leader; x_0 or y_0)                                            N (D (p + k + 2) + n_leader)
     zero      one 0, read by padding slots and by unpinned leader slots                1
 
-D is the largest degree of any communication graph. With a ``recv`` block the observation's neighbour
-and leader blocks are gathered from it, so the observation stays one gather. Beside the buffer, the
-channel state keeps per env:
+D is the largest degree of any communication graph. The channel state (only for kinds that need it:
+delay, packet loss) lives beside the buffer, per env:
 
-    ring      the last H = max_delay + 1 values of [y_j, m_j] of every follower         (H, B, N, p + k)
+    receivers     one row (receiver_dim,) per env: what each follower's receiver slots show, per follower
+                  and slot [y_j, m_j] (N D (p + k)), the age of each slot (N D), its delivered flag
+                  (N D), the leader information each follower receives (N n_leader; x_0 or y_0), and a 0
+    ring          the last H = max_delay + 1 values of [y_j, m_j] of every follower     (H, B, N, p + k)
     leader_ring   the last H values of the leader information                         (H, B, n_leader)
-    sender    the follower each receiver slot's value came from (-1: none)            (B, N, D)
+    sender        the follower each receiver slot's value came from (-1: none)        (B, N, D)
 
-Memory of the channel state: 8 B (H N (p + k) + H n_leader + N D + N (D (p + k + 2) + n_leader)) bytes,
-``recv`` included: O(batch * links * max delay), the ring.
+With channel state the observation's neighbour and leader blocks are gathered from the receivers row, the
+rest from the source row. The receivers are kept out of the source buffer so that the passes of the
+dynamics and the score over the source rows stream no more memory than without them.
+
+Memory of the channel state: 8 B (H N (p + k) + H n_leader + N D + N (D (p + k + 2) + n_leader) + 1) bytes
+per env: O(batch * links * max delay), the ring.
 """
 
 from __future__ import annotations
@@ -47,16 +49,15 @@ class BufferLayout:
         self.channel_width = a.p + k
         fw, lw = sim.follower_width, sim.leader_width
         self.per_graph = N * (1 + 2 * D)
-        sizes = [("rows", N * fw), ("leader", lw), ("msg", N * k), ("const", self.G * self.per_graph)]
-        if scenario.uses_channel_state:
-            sizes += [("recv_values", N * D * self.channel_width), ("recv_age", N * D), ("recv_delivered", N * D),
-                      ("recv_leader", N * self.leader_info[1])]
-        self.slices, start = {}, 0
-        for name, size in sizes:
-            self.slices[name] = slice(start, start + size)
-            start += size
-        self.dim = start + 1
-        self.zero = start
+        self.slices = consecutive_slices([("rows", N * fw), ("leader", lw), ("msg", N * k),
+                                          ("const", self.G * self.per_graph)])
+        self.dim = self.slices["const"].stop + 1
+        self.zero = self.dim - 1
+        #: the blocks of a receivers row, empty without channel state; its last entry is a 0
+        self.receiver_slices = consecutive_slices([
+            ("values", N * D * self.channel_width), ("age", N * D), ("delivered", N * D),
+            ("leader", N * self.leader_info[1])]) if scenario.uses_channel_state else {}
+        self.receiver_dim = self.receiver_slices["leader"].stop + 1 if self.receiver_slices else 0
         self.follower_width = fw
         self.row_fields = sim.follower_fields
         self.leader_fields = {name: N * fw + off for name, off in sim.leader_fields.items()}
@@ -71,8 +72,8 @@ class BufferLayout:
 
     @property
     def has_receivers(self) -> bool:
-        """Whether the buffer has the ``recv`` block (a kind needs channel state)."""
-        return "recv_values" in self.slices
+        """Whether there is channel state (a kind needs it), and with it a receivers row per env."""
+        return bool(self.receiver_slices)
 
     def channel_columns(self) -> tuple[np.ndarray, np.ndarray]:
         """Source columns of what each follower sends, [y_j, m_j] (N, p + k), and of the leader information
@@ -84,17 +85,17 @@ class BufferLayout:
         return np.concatenate([y, m], axis=1), self.leader_fields[field] + np.arange(width)
 
     def receiver_index(self) -> dict[str, np.ndarray]:
-        """Source index (N, ...) of what each follower's receivers show, by observation block:
+        """Index into the receivers row (N, ...) of what each follower's receivers show, by observation block:
         neighbor_output (N, D p), neighbor_message (N, D k), neighbor_age (N, D), neighbor_delivered (N, D)
         and leader (N, n_leader)."""
         N, D, W, p = self.N, self.D, self.channel_width, self.channel_width - self.k
-        sl = self.slices
-        slot = sl["recv_values"].start + (np.arange(N)[:, None] * D + np.arange(D)) * W  # (N, D)
+        sl = self.receiver_slices
+        slot = (np.arange(N)[:, None] * D + np.arange(D)) * W  # (N, D)
         flags = np.arange(N)[:, None] * D + np.arange(D)
         return {"neighbor_output": (slot[..., None] + np.arange(p)).reshape(N, -1),
                 "neighbor_message": (slot[..., None] + p + np.arange(self.k)).reshape(N, -1),
-                "neighbor_age": sl["recv_age"].start + flags, "neighbor_delivered": sl["recv_delivered"].start + flags,
-                "leader": sl["recv_leader"].start + np.arange(N)[:, None] * self.leader_info[1]
+                "neighbor_age": sl["age"].start + flags, "neighbor_delivered": sl["delivered"].start + flags,
+                "leader": sl["leader"].start + np.arange(N)[:, None] * self.leader_info[1]
                 + np.arange(self.leader_info[1])}
 
     def const_index(self, graph: int) -> np.ndarray:
@@ -105,26 +106,27 @@ class BufferLayout:
 class ChannelState:
     """History ring and receiver slots of the channel stage (see the module docstring). The receiver slots
     ``hold`` (B, N, D, p + k), ``age`` (B, N, D), ``delivered`` (B, N, D) (0 or 1) and ``leader_hold``
-    (B, N, n_leader) are views of the source buffer's ``recv`` block."""
+    (B, N, n_leader) are views of ``receivers`` (B, receiver_dim)."""
 
-    def __init__(self, buffer: np.ndarray, layout: BufferLayout, max_delay: int):
-        B, N, D, W, L = buffer.shape[0], layout.N, layout.D, layout.channel_width, layout.leader_info[1]
+    def __init__(self, B: int, layout: BufferLayout, max_delay: int):
+        N, D, W, L = layout.N, layout.D, layout.channel_width, layout.leader_info[1]
         self.H = H = max_delay + 1
         self.ring = np.zeros((H, B, N, W))  # slot-major: a step writes one contiguous plane
         self.leader_ring = np.zeros((H, B, L))
         self.sender = np.full((B, N, D), -1, dtype=np.int64)
-        sl = layout.slices
-        self.hold = buffer[:, sl["recv_values"]].reshape(B, N, D, W)
-        self.age = buffer[:, sl["recv_age"]].reshape(B, N, D)
-        self.delivered = buffer[:, sl["recv_delivered"]].reshape(B, N, D)
-        self.leader_hold = buffer[:, sl["recv_leader"]].reshape(B, N, L)
+        self.receivers = np.zeros((B, layout.receiver_dim))
+        sl = layout.receiver_slices
+        self.hold = self.receivers[:, sl["values"]].reshape(B, N, D, W)
+        self.age = self.receivers[:, sl["age"]].reshape(B, N, D)
+        self.delivered = self.receivers[:, sl["delivered"]].reshape(B, N, D)
+        self.leader_hold = self.receivers[:, sl["leader"]].reshape(B, N, L)
         self.value_columns, self.leader_columns = layout.channel_columns()
 
     @staticmethod
     def nbytes(B: int, N: int, D: int, width: int, leader_width: int, max_delay: int) -> int:
-        """Bytes of the channel state: the rings, the senders and the source buffer's ``recv`` block."""
+        """Bytes of the channel state: the rings, the senders and the receivers."""
         H = max_delay + 1
-        return 8 * B * (H * N * width + H * leader_width + N * D + N * (D * (width + 2) + leader_width))
+        return 8 * B * (H * N * width + H * leader_width + N * D + N * (D * (width + 2) + leader_width) + 1)
 
     def reset(self, env_ids, source: np.ndarray, senders: np.ndarray) -> None:
         """From the envs' source rows (b, source_dim): every ring slot holds the first values (what a delayed
@@ -152,6 +154,15 @@ class ChannelState:
         _advance(link.step, source, self.value_columns, self.leader_columns, senders, link.graph, link.delay,
                  link.delivered, link.leader_delay, switching, self.ring, self.leader_ring, self.hold, self.sender,
                  self.age, self.delivered, self.leader_hold, envs.start, envs.stop)
+
+
+def consecutive_slices(sizes) -> dict[str, slice]:
+    """Consecutive slices of the sizes [(name, size), ...] from 0 on, by name."""
+    out, start = {}, 0
+    for name, size in sizes:
+        out[name] = slice(start, start + size)
+        start += size
+    return out
 
 
 @kernel

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ftmas_env.buffer import BufferLayout, ChannelState
+from ftmas_env.buffer import BufferLayout, ChannelState, consecutive_slices
 from ftmas_env.errors import ActionError, OptionError
 from ftmas_env.observations import ObservationBuilder
 from ftmas_env.perturbations import STAGES, build_perturbations
@@ -34,13 +34,8 @@ BLOCK_BYTES = 1024 * 1024
 def state_slices(scenario: Scenario) -> dict[str, slice]:
     """Slices of the global state vector [x_0 (n), v (s), x (N n), w (N r), messages (N k), t (1)]."""
     a, N = scenario.agent, scenario.n_agents
-    sizes = (("x0", a.n), ("v", scenario.leader.s), ("x", N * a.n), ("w", N * a.r),
-             ("messages", N * scenario.info.message_size), ("t", 1))
-    out, start = {}, 0
-    for name, size in sizes:
-        out[name] = slice(start, start + size)
-        start += size
-    return out
+    return consecutive_slices([("x0", a.n), ("v", scenario.leader.s), ("x", N * a.n), ("w", N * a.r),
+                               ("messages", N * scenario.info.message_size), ("t", 1)])
 
 
 def engine_bytes(scenario: Scenario, batch_size: int) -> int:
@@ -50,8 +45,6 @@ def engine_bytes(scenario: Scenario, batch_size: int) -> int:
     k = scenario.info.message_size
     obs_dim = 2 * a.n + a.r + 2 + a.m * scenario.leader.q + D * (2 + a.p + k)
     source = N * (a.n + a.r + a.m + a.p + k + 1 + 2 * D) + 64
-    if scenario.uses_channel_state:  # the receiver block
-        source += N * (D * (a.p + k + 2) + (a.n if scenario.info.leader == "state" else a.p))
     return 8 * (batch_size * source + N * obs_dim) + 12 * batch_size * N * obs_dim
 
 
@@ -135,13 +128,13 @@ class BatchedFTMAS:
         per_block = max(1, BLOCK_BYTES // (8 * N * self.obs_dim))
         #: slices of at most ``per_block`` envs: the blocks of the channel and sensing stages
         self._blocks = [slice(start, min(start + per_block, B)) for start in range(0, B, per_block)]
-        self.channel = None
+        self.channel, self._no_receivers = None, np.zeros((B, 0))
         if self.layout.has_receivers:  # also without neighbour slots (D = 0): the leader information may be delayed
             lay, max_delay = self.layout, max(p.max_delay for p in self.perturbations)
             check_memory(ChannelState.nbytes(B, N, D, lay.channel_width, lay.leader_info[1], max_delay),
                          f"the delay buffer of {B} env(s)", "use a shorter delay, a smaller batch or fewer followers",
                          error=OptionError)
-            self.channel = ChannelState(self.buffer, lay, max_delay)
+            self.channel = ChannelState(B, lay, max_delay)
         for pert in self.perturbations:
             pert.allocate(self)
 
@@ -208,13 +201,14 @@ class BatchedFTMAS:
         """Block by block of envs: the channel stage of this step if ``advance``, then the observations."""
         obs = np.empty((self.B, self.N, self.obs_dim))
         link, channel = self.link, self.channel
+        receivers = self._no_receivers if channel is None else channel.receivers
         for envs in self._blocks:
             if advance:
                 for pert in self._stages["channel"]:
                     pert.channel(self, link, envs)
                 if channel is not None:
                     channel.advance(envs, self.buffer, self.layout.senders, link, switching=self.layout.G > 1)
-            self.observer.build(self.buffer, link.graph, obs, envs)
+            self.observer.build(self.buffer, receivers, link.graph, obs, envs)
             for pert in self._stages["sensing"]:
                 pert.sensing(self, obs, envs)
         return obs

@@ -28,7 +28,7 @@ from __future__ import annotations
 import numpy as np
 from gymnasium import spaces
 
-from ftmas_env.buffer import BufferLayout
+from ftmas_env.buffer import BufferLayout, consecutive_slices
 from ftmas_env.compiled import kernel
 from ftmas_env.scenario import Scenario
 
@@ -59,13 +59,8 @@ class ObservationLayout:
         ):
             if int(np.prod(shape)) > 0:
                 self.shapes[name] = shape
-        self.slices: dict[str, slice] = {}
-        start = 0
-        for name, shape in self.shapes.items():
-            size = int(np.prod(shape))
-            self.slices[name] = slice(start, start + size)
-            start += size
-        self.dim = start
+        self.slices = consecutive_slices([(name, int(np.prod(shape))) for name, shape in self.shapes.items()])
+        self.dim = max(sl.stop for sl in self.slices.values())
 
     def unpack(self, obs: np.ndarray) -> dict[str, np.ndarray]:
         """Views of obs (..., dim) per block, each reshaped to (..., *shape)."""
@@ -93,8 +88,9 @@ class ObservationBuilder:
 
     Every observation entry is one source entry (``ftmas_env.buffer.BufferLayout``): obs[b, i, j] =
     src[b, index[g_b, i, j]] with g_b the current graph of env b; padding and unpinned leader slots read
-    the 0. With channel state (a delay or packet loss), the neighbour blocks and the leader block of pinned
-    followers are read from the buffer's receiver block, which the channel stage writes.
+    the 0. With channel state (a delay or packet loss), the neighbour blocks and the leader block are read
+    from the receivers row instead, which the channel stage writes: obs[b, i, receiver_columns[q]] =
+    receivers[b, receiver_index[g_b, i, q]].
     """
 
     def __init__(self, scenario: Scenario, buffer: BufferLayout):
@@ -105,49 +101,65 @@ class ObservationBuilder:
         D = buffer.D
         base = np.arange(N)[:, None] * fw
         sl = layout.slices
-        recv = buffer.receiver_index() if buffer.has_receivers else None  # with channel state
+        recv = buffer.receiver_index() if buffer.has_receivers else {}  # with channel state
+        recv_zero = buffer.receiver_dim - 1
+        names = [name for name in sl if name in recv]
+        #: the observation columns read from the receivers row (empty without channel state)
+        self.receiver_columns = np.concatenate([np.arange(sl[nm].start, sl[nm].stop) for nm in names]
+                                               ) if names else np.zeros(0, dtype=np.intp)
         self.index = np.full((buffer.G, N, layout.dim), zero, dtype=np.intp)
+        self.receiver_index = np.full((buffer.G, N, self.receiver_columns.size), recv_zero, dtype=np.intp)
         for g, ((nbr, _, mask), pinning) in enumerate(zip(buffer.neighbors, buffer.pinning)):
-            index = self.index[g]
+            index, at = self.index[g], {}
             const = buffer.const_index(g)
 
-            def put(name, idx, keep=True, index=index):
-                index[:, sl[name]] = np.where(keep, idx, zero)
+            def put(name, idx, keep=True, index=index, at=at):
+                if name in recv:
+                    at[name] = np.where(keep, recv[name], recv_zero)
+                else:
+                    index[:, sl[name]] = np.where(keep, idx, zero)
 
             put("own", base + row["x"] + np.arange(n) if info.own == "state" else base + row["y"] + np.arange(p))
             if "disturbance" in sl:
                 put("disturbance", base + row["w"] + np.arange(r))
             put("pinning_weight", const)
-            pinned = (pinning > 0)[:, None]
             field, width = buffer.leader_info
-            put("leader", recv["leader"] if recv else lead[field] + np.arange(width), pinned)
+            put("leader", lead[field] + np.arange(width), (pinning > 0)[:, None])
             put("gamma", lead["gamma"] + np.arange(a.m * scenario.leader.q))
             put("time", lead["t"])
             if D:
                 put("neighbor_mask", const + 1 + np.arange(D))
                 put("neighbor_weight", const + 1 + D + np.arange(D))
-                output = recv["neighbor_output"] if recv else (nbr[..., None] * fw + row["y"] + np.arange(p))
-                put("neighbor_output", output.reshape(N, -1), np.repeat(mask, p, axis=1))
+                put("neighbor_output", (nbr[..., None] * fw + row["y"] + np.arange(p)).reshape(N, -1),
+                    np.repeat(mask, p, axis=1))
                 if k:
-                    message = recv["neighbor_message"] if recv else buffer.msg0 + nbr[..., None] * k + np.arange(k)
-                    put("neighbor_message", message.reshape(N, -1), np.repeat(mask, k, axis=1))
+                    put("neighbor_message", (buffer.msg0 + nbr[..., None] * k + np.arange(k)).reshape(N, -1),
+                        np.repeat(mask, k, axis=1))
                 for name in ("neighbor_age", "neighbor_delivered"):
                     if name in sl:
-                        put(name, recv[name], mask)
+                        put(name, None, mask)
+            if names:
+                self.receiver_index[g] = np.concatenate([at[nm] for nm in names], axis=1)
         self.index.setflags(write=False)
+        self.receiver_index.setflags(write=False)
 
-    def build(self, source: np.ndarray, graph: np.ndarray, out: np.ndarray, envs: slice) -> None:
+    def build(self, source: np.ndarray, receivers: np.ndarray, graph: np.ndarray, out: np.ndarray,
+              envs: slice) -> None:
         """Write the observations out[envs] (b, N, dim) of the envs ``envs`` from the source buffer
-        (B, source_dim) and each env's graph (B,) int64."""
-        _gather(source, self.index, graph, out, envs.start, envs.stop)
+        (B, source_dim), the receivers (B, receiver_dim) and each env's graph (B,) int64."""
+        _gather(source, self.index, receivers, self.receiver_index, self.receiver_columns, graph, out, envs.start,
+                envs.stop)
 
 
 @kernel
-def _gather(source, index, graph, obs, start, stop):
-    """obs[b, i, j] = source[b, index[graph[b], i, j]] for start <= b < stop."""
+def _gather(source, index, receivers, receiver_index, receiver_columns, graph, obs, start, stop):
+    """obs[b, i, j] = source[b, index[g, i, j]], then obs[b, i, receiver_columns[q]] =
+    receivers[b, receiver_index[g, i, q]], with g = graph[b], for start <= b < stop."""
     _, N, dim = obs.shape
     for b in range(start, stop):
         g = graph[b]
         for i in range(N):
             for j in range(dim):
                 obs[b, i, j] = source[b, index[g, i, j]]
+            for q in range(receiver_columns.shape[0]):
+                obs[b, i, receiver_columns[q]] = receivers[b, receiver_index[g, i, q]]
