@@ -37,21 +37,27 @@ class NoiseParams:
 
 
 @kernel
-def _add_noise(obs, step_hashes, stream, columns, std, bias, gate, start, stop):
-    """obs[b, i, columns[j]] += bias[j] + std[j] * normal, entry i * W + j of the stream (W = len(columns)),
-    where gate[j] < 0 or obs[b, i, gate[j]] > 0, for start <= b < stop. Each env draws all its N W normals
-    at once (``normals_at``), the gated-off ones too: an entry's number does not depend on the others."""
-    W = columns.shape[0]
-    N = obs.shape[1]
-    offsets = entry_offsets(stream, N * W)
-    hashes, normal = np.empty(N * W, dtype=np.uint64), np.empty(N * W)
+def _add_noise(obs, step_hashes, graph, stream, entries, counts, target, std, bias, start, stop):
+    """For start <= b < stop, with g = graph[b]: observation entry target[e] += bias[e] + std[e] * normal for
+    each entry e of the graph's list entries[g, :counts[g]], the normal being entry e of the stream; target
+    holds flat indices into one env's (N * obs_dim) observations. Only these entries are drawn (a list is
+    padded to the longest by repeating its last entry, whose extra draws are dropped): an entry's number does
+    not depend on which others are drawn."""
+    B = obs.shape[0]
+    G, E = entries.shape
+    view = obs.reshape((B, -1))
+    offsets = entry_offsets(stream, target.shape[0])
+    chosen = np.empty((G, E), dtype=np.uint64)
+    for g in range(G):
+        for q in range(E):
+            chosen[g, q] = offsets[entries[g, q]]
+    hashes, normal = np.empty(E, dtype=np.uint64), np.empty(E)
     for b in range(start, stop):
-        normals_at(step_hashes[b], offsets, hashes, normal)
-        for i in range(N):
-            for j in range(W):
-                if gate[j] >= 0 and not obs[b, i, gate[j]] > 0:
-                    continue
-                obs[b, i, columns[j]] += bias[j] + std[j] * normal[i * W + j]
+        g = graph[b]
+        normals_at(step_hashes[b], chosen[g], hashes, normal)
+        for q in range(counts[g]):
+            e = entries[g, q]
+            view[b, target[e]] += bias[e] + std[e] * normal[q]
 
 
 @register_perturbation
@@ -62,32 +68,42 @@ class MeasurementNoise(Perturbation):
     Params = NoiseParams
 
     def allocate(self, engine) -> None:
-        """Per noisy observation column: its std, its bias and the column that gates it (the leader block
-        counts for pinned followers only, a neighbour slot's output for real slots only; -1: always)."""
-        p, layout = self.params, engine.observer.layout
-        sl = layout.slices
-        columns, std, bias, gate = [], [], [], []
+        """The noisy entries of one env's (N, obs_dim) observations, agent-major (entry e = i W + j over the W
+        noisy columns): flat index, std and bias; and per communication graph the entries that are measured
+        in it (the leader block for pinned followers only, a neighbour slot's output for real slots only)."""
+        p, layout, lay = self.params, engine.observer.layout, engine.layout
+        sl, N = layout.slices, engine.N
+        columns, std, bias, agent_gate = [], [], [], []
         for name, s, b in (("own", p.std_own, p.bias_own), ("leader", p.std_leader, p.bias_leader),
                            ("neighbor_output", p.std_neighbor, p.bias_neighbor)):
             if name not in sl or (s == 0.0 and b == 0.0):
                 continue
-            cols = np.arange(sl[name].start, sl[name].stop)
+            size = sl[name].stop - sl[name].start
+            columns.append(np.arange(sl[name].start, sl[name].stop))
+            std.append(np.full(size, s))
+            bias.append(np.full(size, b))
+            # per graph, which followers measure each column: (G, N, size)
             if name == "own":
-                gates = np.full(cols.size, -1)
+                agent_gate.append(np.ones((lay.G, N, size), dtype=bool))
             elif name == "leader":
-                gates = np.full(cols.size, sl["pinning_weight"].start)
+                agent_gate.append(np.repeat(np.stack([g > 0 for g in lay.pinning])[..., None], size, axis=2))
             else:
-                D, width = layout.shapes["neighbor_output"]
-                gates = np.repeat(sl["neighbor_mask"].start + np.arange(D), width)
-            columns.append(cols)
-            gate.append(gates)
-            std.append(np.full(cols.size, s))
-            bias.append(np.full(cols.size, b))
-        self._columns, self._std, self._bias, self._gate = (
-            np.concatenate(v) if v else np.zeros(0, dtype=dt)
-            for v, dt in ((columns, np.intp), (std, float), (bias, float), (gate, np.intp)))
+                masks = np.stack([mask for _, _, mask in lay.neighbors])  # (G, N, D)
+                agent_gate.append(np.repeat(masks, size // lay.D, axis=2))
+        cols = np.concatenate(columns) if columns else np.zeros(0, dtype=np.intp)
+        self._target = (np.arange(N)[:, None] * layout.dim + cols).ravel()
+        self._std, self._bias = (np.tile(np.concatenate(v) if v else np.zeros(0), N) for v in (std, bias))
+        measured = (np.concatenate(agent_gate, axis=2) if agent_gate else np.zeros((lay.G, N, 0), dtype=bool)
+                    ).reshape(lay.G, -1)  # (G, N W)
+        self._counts = measured.sum(axis=1)
+        width = max(1, int(self._counts.max(initial=0)))
+        self._entries = np.zeros((lay.G, width), dtype=np.intp)
+        for g, row in enumerate(measured):
+            listed = np.flatnonzero(row)
+            if listed.size:
+                self._entries[g] = np.r_[listed, np.full(width - listed.size, listed[-1])]
 
     def sensing(self, engine, obs: np.ndarray, envs: slice) -> None:
-        if self._columns.size:
-            _add_noise(obs, engine.step_hashes, self.stream, self._columns, self._std, self._bias, self._gate,
-                       envs.start, envs.stop)
+        if self._counts.any():
+            _add_noise(obs, engine.step_hashes, engine.link.graph, self.stream, self._entries, self._counts,
+                       self._target, self._std, self._bias, envs.start, envs.stop)
