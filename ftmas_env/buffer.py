@@ -121,6 +121,7 @@ class ChannelState:
         self.delivered = self.receivers[:, sl["delivered"]].reshape(B, N, D)
         self.leader_hold = self.receivers[:, sl["leader"]].reshape(B, N, L)
         self.value_columns, self.leader_columns = layout.channel_columns()
+        self.pinned = np.stack([g > 0 for g in layout.pinning])  # (G, N): who sees the leader in each graph
 
     @staticmethod
     def nbytes(B: int, N: int, D: int, width: int, leader_width: int, max_delay: int) -> int:
@@ -149,11 +150,11 @@ class ChannelState:
         delivered slot takes its sender's value of ``delay`` steps ago (age min(delay, step)); an undelivered
         slot keeps its value and ages by one step; with ``switching``, a slot whose sender changed and got
         nothing holds 0 and no sender (age step + 1), and a slot that is padding in the current graph holds 0
-        (age 0). Each follower's leader information is that of link.leader_delay steps ago (at most the
-        env's step)."""
-        _advance(link.step, source, self.value_columns, self.leader_columns, senders, link.graph, link.delay,
-                 link.delivered, link.leader_delay, switching, self.ring, self.leader_ring, self.hold, self.sender,
-                 self.age, self.delivered, self.leader_hold, envs.start, envs.stop)
+        (age 0). Each pinned follower's leader information is that of link.leader_delay steps ago (at most
+        the env's step); an unpinned follower's is not shown and not updated."""
+        _advance(link.step, source, self.value_columns, self.leader_columns, senders, self.pinned, link.graph,
+                 link.delay, link.delivered, link.leader_delay, switching, self.ring, self.leader_ring, self.hold,
+                 self.sender, self.age, self.delivered, self.leader_hold, envs.start, envs.stop)
 
 
 def consecutive_slices(sizes) -> dict[str, slice]:
@@ -166,7 +167,7 @@ def consecutive_slices(sizes) -> dict[str, slice]:
 
 
 @kernel
-def _advance(step, source, value_columns, leader_columns, senders, graph, delay, delivered_in, leader_delay,
+def _advance(step, source, value_columns, leader_columns, senders, pinned, graph, delay, delivered_in, leader_delay,
              switching, ring, leader_ring, hold, sender, age, delivered, leader_hold, start, stop):
     H, _, N, W = ring.shape
     D, L = hold.shape[2], leader_ring.shape[2]
@@ -210,7 +211,8 @@ def _advance(step, source, value_columns, leader_columns, senders, graph, delay,
                 elif real:
                     age[b, i, d] += 1.0
                 delivered[b, i, d] = 1.0 if take else 0.0
-            lag = min(leader_delay[b, i], k) if H > 1 else 0
-            read = slot - lag if slot >= lag else slot - lag + H
-            for c in range(L):
-                leader_hold[b, i, c] = leader_ring[read, b, c] if H > 1 else source[b, leader_columns[c]]
+            if pinned[g, i]:  # only a pinned follower sees the leader
+                lag = min(leader_delay[b, i], k) if H > 1 else 0
+                read = slot - lag if slot >= lag else slot - lag + H
+                for c in range(L):
+                    leader_hold[b, i, c] = leader_ring[read, b, c] if H > 1 else source[b, leader_columns[c]]
