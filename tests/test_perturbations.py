@@ -322,6 +322,29 @@ def test_a_slot_shows_only_what_its_current_neighbour_sent_under_switching(chann
             assert np.array_equal(shown[i, d], sent[k - age][senders[i, d]]), (k, i, d)
 
 
+def test_noise_follows_the_current_graph_under_switching():
+    """The leader block is noisy for the followers pinned in the current graph and exactly 0 for the others;
+    a slot that is padding in the current graph stays exactly 0; real slots and pinned followers are noisy."""
+    noise = {"kind": "measurement_noise", "params": {"std_neighbor": 0.1, "std_leader": 0.1, "bias_neighbor": 0.3}}
+    switching = {"kind": "switching_topology", "params": {"graphs": UNEVEN, "period_s": 0.03}}
+    sc, core = _engine("paper-rl-v0", batch=2, perturbations=[switching, noise])
+    lay, f = core.observer.layout, core.layout.row_fields
+    rng = np.random.default_rng(5)
+    seen = set()
+    for _ in range(12):
+        core.step(rng.uniform(-1, 1, (2, 4, core.act_dim)))
+        for b in range(2):
+            g = int(core.graph[b])
+            seen.add(g)
+            v = lay.unpack(core.observe()[b])
+            pinned, mask = core.layout.pinning[g] > 0, core.layout.neighbors[g][2]
+            assert np.all(v["leader"][~pinned] == 0) and np.all(v["leader"][pinned] != core.x0[b])
+            assert np.all(v["neighbor_output"][~mask] == 0)
+            truth = core.rows[b, core.layout.senders[g], f["y"]:f["y"] + sc.agent.p]  # (N, D, p)
+            assert np.all(v["neighbor_output"][mask] != truth[mask])
+    assert seen == {0, 1}
+
+
 # ----- identities and invariance --------------------------------------------------------------------------
 
 
