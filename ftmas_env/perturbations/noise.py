@@ -71,8 +71,8 @@ class MeasurementNoise(Perturbation):
         """The noisy entries of one env's (N, obs_dim) observations, agent-major (entry e = i W + j over the W
         noisy columns): flat index, std and bias; and per communication graph the entries that are measured
         in it (the leader block for pinned followers only, a neighbour slot's output for real slots only)."""
-        p, layout, lay = self.params, engine.observer.layout, engine.layout
-        sl, N = layout.slices, engine.N
+        p, obs_layout, buffer_layout = self.params, engine.observer.layout, engine.layout
+        sl, N, G = obs_layout.slices, engine.N, engine.layout.G
         columns, std, bias, agent_gate = [], [], [], []
         for name, s, b in (("own", p.std_own, p.bias_own), ("leader", p.std_leader, p.bias_leader),
                            ("neighbor_output", p.std_neighbor, p.bias_neighbor)):
@@ -84,20 +84,20 @@ class MeasurementNoise(Perturbation):
             bias.append(np.full(size, b))
             # per graph, which followers measure each column: (G, N, size)
             if name == "own":
-                agent_gate.append(np.ones((lay.G, N, size), dtype=bool))
+                agent_gate.append(np.ones((G, N, size), dtype=bool))
             elif name == "leader":
-                agent_gate.append(np.repeat(np.stack([g > 0 for g in lay.pinning])[..., None], size, axis=2))
+                agent_gate.append(np.repeat(np.stack([g > 0 for g in buffer_layout.pinning])[..., None], size, axis=2))
             else:
-                masks = np.stack([mask for _, _, mask in lay.neighbors])  # (G, N, D)
-                agent_gate.append(np.repeat(masks, size // lay.D, axis=2))
+                masks = np.stack([mask for _, _, mask in buffer_layout.neighbors])  # (G, N, D)
+                agent_gate.append(np.repeat(masks, size // buffer_layout.D, axis=2))
         cols = np.concatenate(columns) if columns else np.zeros(0, dtype=np.intp)
-        self._target = (np.arange(N)[:, None] * layout.dim + cols).ravel()
+        self._target = (np.arange(N)[:, None] * obs_layout.dim + cols).ravel()
         self._std, self._bias = (np.tile(np.concatenate(v) if v else np.zeros(0), N) for v in (std, bias))
-        measured = (np.concatenate(agent_gate, axis=2) if agent_gate else np.zeros((lay.G, N, 0), dtype=bool)
-                    ).reshape(lay.G, -1)  # (G, N W)
+        measured = (np.concatenate(agent_gate, axis=2) if agent_gate else np.zeros((G, N, 0), dtype=bool)
+                    ).reshape(G, -1)  # (G, N W)
         self._counts = measured.sum(axis=1)
         width = max(1, int(self._counts.max(initial=0)))
-        self._entries = np.zeros((lay.G, width), dtype=np.intp)
+        self._entries = np.zeros((G, width), dtype=np.intp)
         for g, row in enumerate(measured):
             listed = np.flatnonzero(row)
             if listed.size:
