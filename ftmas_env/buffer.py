@@ -121,7 +121,9 @@ class ChannelState:
         self.delivered = self.receivers[:, sl["delivered"]].reshape(B, N, D)
         self.leader_hold = self.receivers[:, sl["leader"]].reshape(B, N, L)
         self.value_columns, self.leader_columns = layout.channel_columns()
+        self.senders = layout.senders  # (G, N, D)
         self.pinned = np.stack([g > 0 for g in layout.pinning])  # (G, N): who sees the leader in each graph
+        self.switching = layout.G > 1
 
     @staticmethod
     def nbytes(B: int, N: int, D: int, width: int, leader_width: int, max_delay: int) -> int:
@@ -129,11 +131,12 @@ class ChannelState:
         H = max_delay + 1
         return 8 * B * (H * N * width + H * leader_width + N * D + N * (D * (width + 2) + leader_width) + 1)
 
-    def reset(self, env_ids, source: np.ndarray, senders: np.ndarray) -> None:
+    def reset(self, env_ids, source: np.ndarray) -> None:
         """From the envs' source rows (b, source_dim): every ring slot holds the first values (what a delayed
-        receiver sees before the episode), every real slot holds its neighbour's first value, delivered,
-        age 0, and every follower the leader's first information. senders (N, D) of graph 0 (-1: padding)."""
+        receiver sees before the episode), every real slot of graph 0 holds its neighbour's first value,
+        delivered, age 0, and every follower the leader's first information."""
         values, leader = source[:, self.value_columns], source[:, self.leader_columns]
+        senders = self.senders[0]
         self.ring[:, env_ids] = values[None]
         self.leader_ring[:, env_ids] = leader[None]
         real = senders >= 0  # (N, D) in graph 0
@@ -143,18 +146,18 @@ class ChannelState:
         self.delivered[env_ids] = real
         self.leader_hold[env_ids] = leader[:, None, :]
 
-    def advance(self, envs: slice, source: np.ndarray, senders: np.ndarray, link, switching: bool) -> None:
+    def advance(self, envs: slice, source: np.ndarray, link) -> None:
         """One channel step of the envs ``envs`` (a slice): write this step's values into ring slot step mod H
-        (read from the source buffer (B, source_dim)), then update every receiver slot. senders (G, N, D) per
-        graph; ``link`` (``ftmas_env.core.Link``) gives each env's step, graph, delays and delivered slots. A
-        delivered slot takes its sender's value of ``delay`` steps ago (age min(delay, step)); an undelivered
-        slot keeps its value and ages by one step; with ``switching``, a slot whose sender changed and got
+        (read from the source buffer (B, source_dim)), then update every receiver slot. ``link``
+        (``ftmas_env.core.Link``) gives each env's step, graph, delays and delivered slots. A delivered slot
+        takes its sender's value of ``delay`` steps ago (age min(delay, step)); an undelivered slot keeps its
+        value and ages by one step; under switching graphs, a slot whose sender changed and got
         nothing holds 0 and no sender (age step + 1), and a slot that is padding in the current graph holds 0
         (age 0). Each pinned follower's leader information is that of link.leader_delay steps ago (at most
         the env's step); an unpinned follower's is not shown and not updated."""
-        _advance(link.step, source, self.value_columns, self.leader_columns, senders, self.pinned, link.graph,
-                 link.delay, link.delivered, link.leader_delay, switching, self.ring, self.leader_ring, self.hold,
-                 self.sender, self.age, self.delivered, self.leader_hold, envs.start, envs.stop)
+        _advance(link.step, source, self.value_columns, self.leader_columns, self.senders, self.pinned, link.graph,
+                 link.delay, link.delivered, link.leader_delay, self.switching, self.ring, self.leader_ring,
+                 self.hold, self.sender, self.age, self.delivered, self.leader_hold, envs.start, envs.stop)
 
 
 def consecutive_slices(sizes) -> dict[str, slice]:

@@ -207,7 +207,7 @@ class BatchedFTMAS:
                 for pert in self._stages["channel"]:
                     pert.channel(self, link, envs)
                 if channel is not None:
-                    channel.advance(envs, self.buffer, self.layout.senders, link, switching=self.layout.G > 1)
+                    channel.advance(envs, self.buffer, link)
             self.observer.build(self.buffer, receivers, link.graph, obs, envs)
             for pert in self._stages["sensing"]:
                 pert.sensing(self, obs, envs)
@@ -268,7 +268,7 @@ class BatchedFTMAS:
         for pert in self.perturbations:
             pert.reset(self, ids)
         if self.channel is not None:
-            self.channel.reset(ids, self.buffer[ids], self.layout.senders[0])
+            self.channel.reset(ids, self.buffer[ids])
 
     def _env_ids(self, env_ids) -> np.ndarray:
         if env_ids is None:
