@@ -68,12 +68,11 @@ def batched_step(slots: int = 100_000, configs=CONFIGS) -> dict:
         steps[name] = lambda core=core, a=a: core.step(a)
         steps[name]()
         if name == "all_four":
-            channel_bytes = ChannelState.nbytes(B, sc.n_agents, core.layout.D, sc.agent.p + sc.info.message_size,
-                                                sc.agent.n, 5)
+            channel_bytes = ChannelState.nbytes(B, core.layout, core.channel.H - 1)
     rates = best_rates(steps, max(10, 1_000_000 // slots), repeats=7)
     return {"slots": slots, "steps_per_s": rates, "cost_ratio": _ratios(rates),
             "target_at_most": 2.0, "delay_buffer_bytes": channel_bytes,
-            "delay_buffer_formula": "8 B (H N (p + k) + H n_leader + N D + N (D (p + k + 2) + n_leader)), "
+            "delay_buffer_formula": "8 B (H N (p + k) + H n_leader + N D + N (D (p + k + 2) + n_leader) + 1), "
                                     "H = max delay + 1"}
 
 

@@ -126,10 +126,10 @@ class ChannelState:
         self.switching = layout.G > 1
 
     @staticmethod
-    def nbytes(B: int, N: int, D: int, width: int, leader_width: int, max_delay: int) -> int:
-        """Bytes of the channel state: the rings, the senders and the receivers."""
-        H = max_delay + 1
-        return 8 * B * (H * N * width + H * leader_width + N * D + N * (D * (width + 2) + leader_width) + 1)
+    def nbytes(B: int, layout: BufferLayout, max_delay: int) -> int:
+        """Bytes of the channel state of B envs, before allocating it: the rings, the senders and the receivers."""
+        N, D, W, L = layout.N, layout.D, layout.channel_width, layout.leader_info[1]
+        return 8 * B * ((max_delay + 1) * (N * W + L) + N * D + layout.receiver_dim)
 
     def reset(self, env_ids, source: np.ndarray) -> None:
         """From the envs' source rows (b, source_dim): every ring slot holds the first values (what a delayed

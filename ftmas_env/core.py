@@ -131,7 +131,7 @@ class BatchedFTMAS:
         self.channel, self._no_receivers = None, np.zeros((B, 0))
         if self.layout.has_receivers:  # also without neighbour slots (D = 0): the leader information may be delayed
             lay, max_delay = self.layout, max(p.max_delay for p in self.perturbations)
-            check_memory(ChannelState.nbytes(B, N, D, lay.channel_width, lay.leader_info[1], max_delay),
+            check_memory(ChannelState.nbytes(B, lay, max_delay),
                          f"the delay buffer of {B} env(s)", "use a shorter delay, a smaller batch or fewer followers",
                          error=OptionError)
             self.channel = ChannelState(B, lay, max_delay)

@@ -204,6 +204,16 @@ def test_the_leader_information_is_delayed_when_no_follower_has_a_neighbour(mode
         assert np.array_equal(value, leaders[max(k - 3, 0)])
 
 
+def test_the_channel_memory_estimate_is_what_the_channel_allocates():
+    from ftmas_env.buffer import ChannelState
+
+    for scenario, perts in (("paper-rl-v0", ALL_FOUR), ("chain3-v0", [{"kind": "packet_loss", "params": {"p": 0.1}}])):
+        _, core = _engine(scenario, batch=5, perturbations=perts)
+        ch = core.channel
+        allocated = sum(a.nbytes for a in (ch.ring, ch.leader_ring, ch.sender, ch.receivers))
+        assert ChannelState.nbytes(5, core.layout, ch.H - 1) == allocated
+
+
 def test_random_and_time_varying_delays_stay_in_their_range():
     for mode in ("random_per_link", "time_varying"):
         pert = [{"kind": "delay", "params": {"mode": mode, "min_steps": 2, "max_steps": 5}}]
