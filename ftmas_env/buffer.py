@@ -66,6 +66,8 @@ class BufferLayout:
         self.pinning = [g.pinning for g in graphs]
         #: (G, N, D): the follower each neighbour slot hears from in each graph, -1 for a padding slot
         self.senders = np.stack([np.where(mask, nbr, -1) for nbr, _, mask in self.neighbors])
+        #: (G, N): which followers see the leader in each graph
+        self.pinned = np.stack([g > 0 for g in self.pinning])
         self.constants = np.concatenate([
             np.concatenate([g_pin[:, None], mask, weight], axis=1).ravel()
             for g_pin, (_, weight, mask) in zip(self.pinning, self.neighbors)])
@@ -122,7 +124,7 @@ class ChannelState:
         self.leader_hold = self.receivers[:, sl["leader"]].reshape(B, N, L)
         self.value_columns, self.leader_columns = layout.channel_columns()
         self.senders = layout.senders  # (G, N, D)
-        self.pinned = np.stack([g > 0 for g in layout.pinning])  # (G, N): who sees the leader in each graph
+        self.pinned = layout.pinned
         self.switching = layout.G > 1
 
     @staticmethod

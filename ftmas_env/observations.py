@@ -109,7 +109,7 @@ class ObservationBuilder:
                                                ) if names else np.zeros(0, dtype=np.intp)
         self.index = np.full((buffer.G, N, layout.dim), zero, dtype=np.intp)
         self.receiver_index = np.full((buffer.G, N, self.receiver_columns.size), recv_zero, dtype=np.intp)
-        for g, ((nbr, _, mask), pinning) in enumerate(zip(buffer.neighbors, buffer.pinning)):
+        for g, (nbr, _, mask) in enumerate(buffer.neighbors):
             index, at = self.index[g], {}
             const = buffer.const_index(g)
 
@@ -124,7 +124,7 @@ class ObservationBuilder:
                 put("disturbance", base + row["w"] + np.arange(r))
             put("pinning_weight", const)
             field, width = buffer.leader_info
-            put("leader", lead[field] + np.arange(width), (pinning > 0)[:, None])
+            put("leader", lead[field] + np.arange(width), buffer.pinned[g][:, None])
             put("gamma", lead["gamma"] + np.arange(a.m * scenario.leader.q))
             put("time", lead["t"])
             if D:

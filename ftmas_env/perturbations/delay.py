@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ftmas_env.compiled import kernel
+from ftmas_env.compiled import inline, kernel
 from ftmas_env.errors import ScenarioError
 from ftmas_env.perturbations.base import Perturbation, register_perturbation
 from ftmas_env.seeding import entry_offsets, uniform_at
@@ -94,10 +94,14 @@ def _draw_delays(step_hashes, stream, low, high, leader, delay, leader_delay, st
     for b in range(start, stop):
         for i in range(N):
             for d in range(D):
-                u = uniform_at(step_hashes[b], offsets[i * D + d])
-                delay[b, i, d] = low + min(np.int64(u * (span + 1)), span)
-            if leader and D:
-                leader_delay[b, i] = delay[b, i, 0]
-            elif leader:
-                leader_delay[b, i] = low + min(np.int64(uniform_at(step_hashes[b], offsets[i]) * (span + 1)), span)
+                delay[b, i, d] = low + _below(uniform_at(step_hashes[b], offsets[i * D + d]), span)
+            if leader:
+                leader_delay[b, i] = delay[b, i, 0] if D else low + _below(uniform_at(step_hashes[b], offsets[i]),
+                                                                            span)
+
+
+@inline
+def _below(u, span):
+    """A uniform u in [0, 1) as an integer in 0 .. span (each with probability 1 / (span + 1))."""
+    return min(np.int64(u * (span + 1)), span)
 

@@ -86,10 +86,9 @@ class MeasurementNoise(Perturbation):
             if name == "own":
                 agent_gate.append(np.ones((G, N, size), dtype=bool))
             elif name == "leader":
-                agent_gate.append(np.repeat(np.stack([g > 0 for g in buffer_layout.pinning])[..., None], size, axis=2))
-            else:
-                masks = np.stack([mask for _, _, mask in buffer_layout.neighbors])  # (G, N, D)
-                agent_gate.append(np.repeat(masks, size // buffer_layout.D, axis=2))
+                agent_gate.append(np.repeat(buffer_layout.pinned[..., None], size, axis=2))
+            else:  # the real slots (G, N, D), each p columns wide
+                agent_gate.append(np.repeat(buffer_layout.senders >= 0, size // buffer_layout.D, axis=2))
         cols = np.concatenate(columns) if columns else np.zeros(0, dtype=np.intp)
         self._target = (np.arange(N)[:, None] * obs_layout.dim + cols).ravel()
         self._std, self._bias = (np.tile(np.concatenate(v) if v else np.zeros(0), N) for v in (std, bias))
