@@ -24,6 +24,20 @@ def action_box(m: int, k: int, bound: float, copies: int = 1) -> spaces.Box:
     return spaces.Box(-high, high, dtype=np.float32)
 
 
+def check_action_dict(actions, agents: list[str], keys: frozenset[str]) -> None:
+    """The checks of a ParallelEnv step's ``actions`` that every face shares: an episode is running (``agents``,
+    the live agents, is not empty) and ``actions`` is a dict holding exactly the live agents; ActionError.
+    ``keys`` is the same agents as a set, kept by the caller so that a step builds none."""
+    if not agents:
+        raise ActionError("the episode is over (or reset() was never called): call reset() before step()")
+    if not isinstance(actions, dict):
+        raise ActionError(f"actions must be a dict {{agent: array}}, got {type(actions).__name__}")
+    if actions.keys() != keys:
+        missing = [agent for agent in agents if agent not in actions]
+        unknown = sorted(set(actions) - keys, key=str)
+        raise ActionError(f"actions must hold exactly the live agents; missing {missing}, unknown {unknown}")
+
+
 class FTMASParallelEnv(ParallelEnv):
     """Distributed finite-time tracking of a leader by N disturbed linear followers.
 
@@ -160,16 +174,7 @@ class FTMASParallelEnv(ParallelEnv):
         return a
 
     def _stack(self, actions: dict) -> np.ndarray:
-        if not self.agents:
-            raise ActionError("the episode is over (or reset() was never called): call reset() "
-                              "before step()")
-        if not isinstance(actions, dict):
-            raise ActionError(f"actions must be a dict {{agent: array}}, got {type(actions).__name__}")
-        if actions.keys() != self._agent_keys:
-            missing = sorted(self._agent_keys - set(actions), key=self.possible_agents.index)
-            unknown = sorted(set(actions) - self._agent_keys, key=str)
-            raise ActionError(f"actions must hold exactly the live agents; missing {missing}, "
-                              f"unknown {unknown}")
+        check_action_dict(actions, self.agents, self._agent_keys)  # live agents: all of them or none
         try:
             a = np.array([actions[agent] for agent in self.possible_agents])
         except (TypeError, ValueError):  # ragged: found and named below

@@ -14,7 +14,7 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from ftmas_env.env import FTMASParallelEnv
+from ftmas_env.env import FTMASParallelEnv, check_action_dict
 from ftmas_env.errors import ActionError
 from training.interface import PolicyInterface
 
@@ -43,6 +43,7 @@ class InterfaceParallelEnv(ParallelEnv):
         self._obs_space = spaces.Dict({"obs": feats, "state": state}) if with_state else feats
         self._act_space = spaces.Box(-1.0, 1.0, (self.interface.action_dim,), np.float32)
         self._start = np.ones(1, dtype=bool)
+        self._agent_keys = frozenset(self.possible_agents)
 
     def observation_space(self, agent: str):
         return self._obs_space
@@ -65,11 +66,7 @@ class InterfaceParallelEnv(ParallelEnv):
         return self._observations(), infos
 
     def step(self, actions: dict):
-        if not self.agents:
-            raise ActionError("the episode is over (or reset() was never called): call reset() before step()")
-        if not isinstance(actions, dict) or set(actions) != set(self.agents):
-            raise ActionError(f"actions must be a dict holding exactly the live agents {self.agents}, got "
-                              f"{sorted(actions) if isinstance(actions, dict) else type(actions).__name__}")
+        check_action_dict(actions, self.agents, self._agent_keys)
         try:
             net = np.array([actions[agent] for agent in self.possible_agents], dtype=np.float64)[None]
         except (TypeError, ValueError):
