@@ -316,10 +316,14 @@ def test_a_slot_shows_only_what_its_current_neighbour_sent_under_switching(chann
     lay, f = core.observer.layout, core.layout.row_fields
     p = sc.agent.p
     rng = np.random.default_rng(3)
-    sent = [np.concatenate([core.rows[0, :, f["y"]:f["y"] + p], core.messages[0]], axis=1)]
+
+    def sending():  # what every follower sends now, [y_j, m_j] (N, p + k)
+        return np.concatenate([core.rows[0, :, f["y"]:f["y"] + p], core.messages[0]], axis=1)
+
+    sent = [sending()]
     for k in range(1, 40):
         core.step(rng.uniform(-1, 1, (1, 4, core.act_dim)))
-        sent.append(np.concatenate([core.rows[0, :, f["y"]:f["y"] + p], core.messages[0]], axis=1))
+        sent.append(sending())
         v = lay.unpack(core.observe()[0])
         senders = core.layout.senders[core.graph[0]]
         shown = np.concatenate([v["neighbor_output"], v["neighbor_message"]], axis=-1)
