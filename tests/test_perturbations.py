@@ -484,3 +484,27 @@ def test_baselines_run_on_every_perturbed_scenario(scenario_id, policy):
     assert np.isfinite(m["return"]) and m["episode_length"] > 0
     if policy == "oracle":
         assert m["ftb_satisfied"]  # the ceiling reads the true global state: no perturbation reaches it
+
+
+def _periodic_graphs(scenario, period_s, steps, **overrides):
+    """The graph index of the first observation and after each of ``steps`` steps, read from the engine."""
+    switching = [{"kind": "switching_topology", "params": {"graphs": SPLIT, "period_s": period_s}}]
+    _, core = _engine(scenario, perturbations=switching, **overrides)
+    graphs = [int(core.graph[0])]
+    for _ in range(steps):
+        core.step(np.zeros((1, core.N, core.act_dim)))
+        graphs.append(int(core.graph[0]))
+    return graphs
+
+
+def test_periodic_switching_follows_floor_t_over_period_when_the_period_is_no_whole_number_of_steps():
+    graphs = _periodic_graphs("paper-rl-v0", 0.125, 200, dt=0.01)
+    assert graphs == [(k * 8 // 100) % 2 for k in range(201)]  # floor(k * 0.01 / 0.125) in exact integers
+    assert np.flatnonzero(np.diff(graphs))[:3].tolist() == [12, 24, 37]  # changes at steps 13, 25, 38
+
+
+def test_periodic_switching_of_whole_steps_is_unchanged():
+    graphs = _periodic_graphs("paper-switching-v0", 0.5, 400)
+    changes = (np.flatnonzero(np.diff(graphs)) + 1).tolist()
+    assert changes == [50, 100, 150, 200, 250, 300, 350, 400]
+    assert graphs == [(k // 50) % 2 for k in range(401)]

@@ -5,9 +5,11 @@ Params:
                "pinning": [g_1, ..., g_N]}`` (the pinning set may switch too). A graph may be disconnected
                or unpinned alone; the union of all graphs (with the union of the pinnings) must let every
                follower be reached from the leader.
-  mode         "periodic": graph floor(t / period_s) mod G; "markov": from the current graph g, after at
-               least dwell_s seconds in it, the next step moves to graph h with probability transition[g][h]
-  period_s     seconds per graph of the periodic mode (> 0)
+  mode         "periodic": graph floor(t / period_s) mod G, t = k dt the time of the observation after k
+               steps; "markov": from the current graph g, after at least dwell_s seconds in it, the next step
+               moves to graph h with probability transition[g][h]
+  period_s     seconds per graph of the periodic mode (> 0), not necessarily a whole number of steps dt: a
+               graph then lasts floor or ceil of period_s / dt steps (below dt some graphs are never seen)
   transition   G x G row-stochastic matrix of the Markov mode
   dwell_s      minimum time in a graph before the Markov chain may leave it (>= 0)
 Every episode starts in graph 0. Neighbour slots are padded to the largest degree of any graph, and
@@ -88,7 +90,7 @@ class SwitchingTopology(Perturbation):
     def __init__(self, params, scenario, stream: int):
         super().__init__(params, scenario, stream)
         self._graphs = _topologies(params, scenario.n_agents, "switching_topology")
-        self._steps_per_graph = max(1, int(round(params.period_s / scenario.dt)))
+        self._period_steps, self._whole_steps = _period_steps(params.period_s, scenario.dt)
         self._dwell_steps = int(np.ceil(params.dwell_s / scenario.dt - 1e-9))
         self._cumulative = np.cumsum(np.asarray(params.transition, dtype=float), axis=1) if params.mode == "markov" \
             else None
@@ -116,18 +118,34 @@ class SwitchingTopology(Perturbation):
 
     def channel(self, engine, link, envs: slice) -> None:
         if self._cumulative is None:
-            _periodic(link.step, self._steps_per_graph, len(self._graphs), link.graph, envs.start, envs.stop)
+            _periodic(link.step, self._period_steps, self._whole_steps, len(self._graphs), link.graph,
+                      envs.start, envs.stop)
         else:
             _markov(engine.step_hashes, self.stream, self._cumulative, max(self._dwell_steps, 1), link.graph,
                     self.since, envs.start, envs.stop)
 
 
+TOLERANCE = 1e-9  # relative: a step count this close to a whole number of periods has reached it
+
+
+def _period_steps(period_s: float, dt: float) -> tuple[float, int]:
+    """(period_s / dt, that ratio as an integer if it is within TOLERANCE of one, else 0)."""
+    ratio = period_s / dt
+    whole = round(ratio)
+    return ratio, whole if whole >= 1 and abs(ratio - whole) <= TOLERANCE * ratio else 0
+
+
 @kernel
-def _periodic(steps, steps_per_graph, n_graphs, current, start, stop):
-    """current[b] = floor(k_b / steps_per_graph) mod G, k_b the steps taken (the observation is at t_k), for
-    start <= b < stop."""
+def _periodic(steps, period_steps, whole_steps, n_graphs, current, start, stop):
+    """current[b] = floor(k_b / period_steps) mod G = floor(t_k / period_s) mod G, k_b the steps taken (the
+    observation is at t_k), for start <= b < stop: integer division by ``whole_steps`` when the period is a
+    whole number of steps, else the quotient floored with a relative TOLERANCE at the boundaries."""
     for b in range(start, stop):
-        current[b] = (steps[b] // steps_per_graph) % n_graphs
+        if whole_steps > 0:
+            index = steps[b] // whole_steps
+        else:
+            index = np.int64(np.floor(steps[b] / period_steps * (1.0 + TOLERANCE)))
+        current[b] = index % n_graphs
 
 
 @kernel
