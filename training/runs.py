@@ -14,13 +14,13 @@ import shutil
 from pathlib import Path
 
 from ftmas_env.errors import OptionError
-from ftmas_env.seeding import HELD_OUT_SEEDS, check_seeds
+from ftmas_env.seeding import HELD_OUT_SEEDS, SUITE_SEED_START, check_seeds
 from ftmas_env.validation import check_keys, integer, real_number
 from training.interface import FEATURES, MESSAGES, RESIDUAL_BASES, SETTINGS
 
 EVAL_SEEDS = tuple(HELD_OUT_SEEDS[:8])  # episode seeds; training draws from streams disjoint from them
 RUN_FILES = ("model.zip", "policy.pt2", "config.json", "eval.csv", "vecnormalize.pkl", "checkpoints", "final_eval.json",
-             "learning_curve.png")
+             "learning_curve.png", "train_time.json")
 COMMON = {"scenario": "paper-rl-v0", "overrides": {}, "num_envs": 16, "seed": 0, "eval_every": 20_000,
           "eval_seeds": list(EVAL_SEEDS), "progress_bar": True, "label": None, **SETTINGS}
 
@@ -55,19 +55,31 @@ def load_config(path: str | Path | None, defaults: dict, sections: tuple[str, ..
 
 def check_common(cfg: dict, counts: tuple[str, ...]) -> dict:
     """The shared settings, checked before anything is written: ``counts`` are integers >= 1, the seed >= 0,
-    the interface settings known."""
+    the eval seeds no suite seeds, the interface settings known."""
     for key in counts:
         cfg[key] = integer(cfg[key], key, minimum=1, error=OptionError)
     cfg["seed"] = integer(cfg["seed"], "seed", minimum=0, error=OptionError)
     cfg["message_scale"] = real_number(cfg["message_scale"], "message_scale", positive=True, error=OptionError)
     cfg["residual_scale"] = real_number(cfg["residual_scale"], "residual_scale", positive=True, error=OptionError)
-    cfg["eval_seeds"] = check_seeds(cfg["eval_seeds"])
+    cfg["eval_seeds"] = check_eval_seeds(cfg["eval_seeds"])
     for key, allowed in (("features", FEATURES), ("messages", MESSAGES), ("residual", RESIDUAL_BASES + (None,))):
         if cfg[key] not in allowed:
             raise OptionError(f"config key {key!r} must be one of {allowed}, got {cfg[key]!r}")
     if not isinstance(cfg["overrides"], dict):
         raise OptionError(f"config key 'overrides' must be a mapping of scenario fields, got {cfg['overrides']!r}")
     return cfg
+
+
+def check_eval_seeds(seeds) -> list[int]:
+    """The episode seeds of held-out evaluation during training: OptionError for any suite seed
+    (>= SUITE_SEED_START), which are the leaderboard's test data."""
+    seeds = check_seeds(seeds)
+    suite = [s for s in seeds if s >= SUITE_SEED_START]
+    if suite:
+        raise OptionError(f"eval_seeds must not hold the suites' episode seeds ({SUITE_SEED_START} and up, the "
+                          f"leaderboard's test data), got {suite}: evaluate during training on the held-out seeds "
+                          f"{HELD_OUT_SEEDS.start}..{HELD_OUT_SEEDS.stop - 1}")
+    return seeds
 
 
 ACTIVATIONS = ("tanh", "relu", "elu")
@@ -107,14 +119,17 @@ def start_run(cfg: dict, out, resume=None, force: bool = False):
 
 
 def trainer_parser(prog: str, module, extra=()):
-    """The command line of a trainer: --config, --scenario, --seed, ``extra`` (name, kwargs) pairs,
+    """The command line of a trainer: --config, --scenario, --seed or --seeds, ``extra`` (name, kwargs) pairs,
     --no-progress, --force, --out."""
     import argparse
 
     p = argparse.ArgumentParser(prog=prog, description=module.__doc__.splitlines()[0])
     p.add_argument("--config", help=f"YAML or JSON file of defaults (keys of {module.__name__}.DEFAULTS)")
     p.add_argument("--scenario")
-    p.add_argument("--seed", type=int)
+    seed = p.add_mutually_exclusive_group()
+    seed.add_argument("--seed", type=int)
+    seed.add_argument("--seeds", type=int, nargs="+", help="train one run per seed, one after another, into "
+                      "OUT/seed-S (the same config, only the seed changed)")
     for name, kwargs in extra:
         p.add_argument(name, **kwargs)
     p.add_argument("--no-progress", action="store_true", help="no progress output")
@@ -125,16 +140,47 @@ def trainer_parser(prog: str, module, extra=()):
 
 def run_from_args(cfg: dict, args, keys: tuple[str, ...], train, **train_kwargs) -> int:
     """The command line of a trainer: ``cfg`` updated by the given ``keys`` of ``args`` (and
-    ``--no-progress``), trained into ``args.out``, its final evaluation printed."""
+    ``--no-progress``), trained into ``args.out`` (with ``--seeds``: one run per seed into ``OUT/seed-S``,
+    one after another), each final evaluation printed."""
     for key in keys:
         value = getattr(args, key)
         if value is not None:
             cfg[key] = value
     if args.no_progress:
         cfg["progress_bar"] = False
-    train(cfg, args.out, force=args.force, **train_kwargs)
-    print(json.dumps(json.loads((Path(args.out) / "final_eval.json").read_text()), indent=2))
+    seeds = getattr(args, "seeds", None)
+    if seeds is None:
+        runs = [(cfg, Path(args.out))]
+    else:
+        seeds = list(dict.fromkeys(integer(s, "--seeds", minimum=0, error=OptionError) for s in seeds))
+        runs = [(dict(cfg, seed=s), Path(args.out) / f"seed-{s}") for s in seeds]
+    for run_cfg, out in runs:
+        timed_train(train, run_cfg, out, force=args.force, **train_kwargs)
+        print(json.dumps({"out": str(out), **json.loads((out / "final_eval.json").read_text())}, indent=2))
     return 0
+
+
+def timed_train(train, cfg: dict, out: Path, **train_kwargs):
+    """``train(cfg, out, ...)``, then OUT/train_time.json: wall and CPU seconds of this process and its
+    children, with the machine (the times of one run; alone on the machine only if nothing else ran)."""
+    import os
+    import platform
+    import time
+
+    wall, cpu = time.perf_counter(), _cpu_seconds()
+    result = train(cfg, out, **train_kwargs)
+    record = {"wall_s": round(time.perf_counter() - wall, 1), "cpu_s": round(_cpu_seconds() - cpu, 1),
+              "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
+                         f"Python {platform.python_version()}"}
+    (Path(out) / "train_time.json").write_text(json.dumps(record, indent=2))
+    return result
+
+
+def _cpu_seconds() -> float:
+    import resource
+
+    return sum(getattr(resource.getrusage(who), f) for who in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN)
+               for f in ("ru_utime", "ru_stime"))
 
 
 def guard_out(out: Path, resume, force: bool) -> None:

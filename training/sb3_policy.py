@@ -17,6 +17,10 @@ from ftmas_env.errors import OptionError
 MODEL_FILES = ("model.zip", "policy.pt2")  # an SB3 model, an exported actor (torch.export)
 
 
+class LayoutMismatch(OptionError):
+    """A model cannot act on a scenario: its observation or action layout differs from the training one."""
+
+
 def model_files(path: str | Path) -> tuple[Path, Path | None, Path | None]:
     """(the model file, vecnormalize.pkl or None, config.json or None): every file a model entry loads.
 
@@ -134,10 +138,10 @@ class SB3Policy:
     def _check(self) -> None:
         shape = self.model.observation_space.shape
         if shape != (self.interface.feature_dim,):
-            raise OptionError(f"the model observes {shape}, but its interface on {self.scenario.id} gives "
+            raise LayoutMismatch(f"the model observes {shape}, but its interface on {self.scenario.id} gives "
                               f"({self.interface.feature_dim},): it was trained on a different scenario layout")
         if self.model.action_space.shape != (self.interface.action_dim,):
-            raise OptionError(f"the model acts in {self.model.action_space.shape}, its interface on "
+            raise LayoutMismatch(f"the model acts in {self.model.action_space.shape}, its interface on "
                               f"{self.scenario.id} expects ({self.interface.action_dim},)")
 
     def reset(self, seeds) -> None:
