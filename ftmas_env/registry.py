@@ -44,7 +44,8 @@ def get_scenario(scenario: str | Path | Scenario, **overrides) -> Scenario:
     """A Scenario from a registered id, a .json/.yaml path, or a Scenario, with overrides applied.
 
     Overrides that are parameters of the id's factory (e.g. ``n_agents`` of a generator) go to the
-    factory; the rest replace Scenario fields or sub-fields (see ``Scenario.replace``).
+    factory; the rest replace Scenario fields or sub-fields (see ``Scenario.replace``). ``init_scale=s``
+    (any scenario) widens the initial box s times, with c1 and c2 scaled by s**2 (``Scenario.scaled_init``).
     """
     if isinstance(scenario, Scenario):
         return scenario.replace(**overrides) if overrides else scenario

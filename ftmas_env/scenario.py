@@ -164,6 +164,21 @@ class Scenario:
     def action_dim(self) -> int:
         return self.agent.m + self.info.message_size
 
+    def scaled_init(self, scale) -> Scenario:
+        """A copy whose initial box is ``scale`` (> 0, dimensionless) times as wide.
+
+        init.leader_halfwidth and init.follower_halfwidth are multiplied by scale, ftb.c1 and ftb.c2 by
+        scale**2: V = sum_i e_i^T R e_i is quadratic in the error, so a c1 that was the largest V(0) of the
+        box stays so. The disturbance's initial state (init.w0, init.w_spread), T, R and delta are unchanged;
+        the description says the box is scaled.
+        """
+        s = real_number(scale, "init_scale", positive=True)
+        init = dataclasses.replace(self.init, leader_halfwidth=s * self.init.leader_halfwidth,
+                                   follower_halfwidth=s * self.init.follower_halfwidth)
+        ftb = dataclasses.replace(self.ftb, c1=s**2 * self.ftb.c1, c2=s**2 * self.ftb.c2)
+        note = f"Initial box scaled by init_scale = {s:.12g}."
+        return dataclasses.replace(self, init=init, ftb=ftb, description=f"{self.description} {note}".strip())
+
     def replace(self, **changes) -> Scenario:
         """A copy with top-level fields (dt, horizon, u_max, ftb, info, ...) or their sub-fields replaced.
 
@@ -171,7 +186,12 @@ class Scenario:
         (agent, leader, topology, ftb, info, init, reward) is replaced whole by its model object or by a
         mapping in the scenario file's form (checked as a file is: unknown or missing keys, non-finite
         numbers), e.g. ``topology={"n_agents": 3, "edges": [[0, 1], [1, 2]], "pinning": [1, 0, 0]}``.
+        ``init_scale=s`` widens the initial box s times (``scaled_init``: halfwidths x s, c1 and c2 x s**2);
+        it is applied first, so a field given by name in the same call keeps the value given.
         """
+        if "init_scale" in changes:
+            scaled = self.scaled_init(changes.pop("init_scale"))
+            return scaled.replace(**changes) if changes else scaled
         sub = {"info": InformationModel, "init": InitialDistribution, "reward": RewardWeights, "ftb": FTBSpec}
         models = {"agent": AgentModel, "leader": Leader, "topology": graphs.Topology, **sub}
         top = {f.name for f in dataclasses.fields(self)}
@@ -194,7 +214,8 @@ class Scenario:
             owner = next((name for name, cls in sub.items()
                           if key in {f.name for f in dataclasses.fields(cls)}), None)
             if owner is None:
-                valid = sorted(top | {f.name for cls in sub.values() for f in dataclasses.fields(cls)})
+                sub_fields = {f.name for cls in sub.values() for f in dataclasses.fields(cls)}
+                valid = sorted(top | sub_fields | {"init_scale"})
                 raise ScenarioError(f"unknown scenario override {key!r}{suggest(key, valid)}; valid names: "
                                     f"{', '.join(valid)}")
             nested.setdefault(owner, {})[key] = value

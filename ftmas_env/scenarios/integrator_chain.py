@@ -6,11 +6,14 @@ F = 0.5 e_n (a matched gust, w_i = [sin(0.5 t + phi_i), cos(0.5 t + phi_i)]), le
 u_0 = theta0 . [sin t, cos t], theta0 = [0.5, 0.5]. Doing nothing lets the tracking error grow
 polynomially, so the zero policy violates the FTB bound well within T.
 
-Registered ids:
+Registered ids (``n_agents`` and ``graph`` of chain3-v0 and chain4-v0 are factory parameters, e.g.
+``get_scenario("chain3-v0", n_agents=12, graph="cycle")``; c1, c2 and delta = N follow from N):
   chain3-pinned-v0  chain3-v0 with every follower pinned: six decoupled tracking problems (the first rung
                     of the learning ladder, docs/LEARNING.md).
-  chain3-v0   third order, 6 followers on a path, follower 0 pinned.
-  chain4-v0   fourth order, 8 followers on a cycle, followers 0 and 4 pinned.
+  chain3-v0   third order, n_agents = 6 followers on a graph = "path" (or "cycle"), follower 0 pinned.
+  chain4-v0   fourth order, n_agents = 8 followers on a graph = "cycle" (or "path"), followers 0 and
+              N // 2 pinned.
+Both graphs have maximum degree 2 (for N >= 3), so a variant keeps the observation layout of its default.
 """
 
 from __future__ import annotations
@@ -18,11 +21,14 @@ from __future__ import annotations
 import numpy as np
 
 from ftmas_env import graphs
-from ftmas_env.errors import OptionError
+from ftmas_env.errors import OptionError, ScenarioError, suggest
 from ftmas_env.registry import register_scenario
 from ftmas_env.rewards import FTBSpec
-from ftmas_env.scenario import InformationModel, InitialDistribution, Scenario
+from ftmas_env.scenario import BYTES_PER_AGENT_MIN, InformationModel, InitialDistribution, Scenario
 from ftmas_env.systems import AgentModel, Leader
+from ftmas_env.validation import check_memory, integer
+
+CHAIN_GRAPHS = {"path": graphs.path, "cycle": graphs.cycle}
 
 
 def chain_agent(order: int, gust: float = 0.5, gust_frequency: float = 0.5) -> AgentModel:
@@ -63,13 +69,30 @@ def chain3_pinned_v0() -> Scenario:
                           description=chain3_pinned_v0.__doc__)
 
 
+def _check_chain_graph(n_agents, graph: str) -> int:
+    """n_agents as an int, refused unless ``graph`` is "path" or "cycle" and n_agents >= 2 (>= 3 on a cycle)."""
+    n_agents = integer(n_agents, "n_agents", minimum=2)
+    if not isinstance(graph, str) or graph not in CHAIN_GRAPHS:
+        raise ScenarioError(f"graph must be one of {', '.join(map(repr, CHAIN_GRAPHS))}, got {graph!r}"
+                            f"{suggest(graph, CHAIN_GRAPHS)}")
+    if graph == "cycle" and n_agents < 3:
+        raise ScenarioError(f"n_agents = {n_agents} is too few for graph='cycle' (a cycle needs 3 followers): "
+                            "raise n_agents or use graph='path'")
+    check_memory(n_agents * BYTES_PER_AGENT_MIN, f"a scenario of n_agents = {n_agents}", "use fewer followers")
+    return n_agents
+
+
 @register_scenario("chain3-v0")
-def chain3_v0() -> Scenario:
-    """Third-order integrator chains, 6 followers on a path, only follower 0 sees the leader."""
-    return chain_scenario("chain3-v0", 3, graphs.path(6, pinned=(0,)), description=chain3_v0.__doc__)
+def chain3_v0(n_agents: int = 6, graph: str = "path") -> Scenario:
+    """Third-order integrator chains, n_agents followers on a path or a cycle, only follower 0 pinned."""
+    N = _check_chain_graph(n_agents, graph)
+    return chain_scenario("chain3-v0", 3, CHAIN_GRAPHS[graph](N, pinned=(0,)), description=(
+        f"Third-order integrator chains, {N} followers on a {graph}, only follower 0 sees the leader."))
 
 
 @register_scenario("chain4-v0")
-def chain4_v0() -> Scenario:
-    """Fourth-order integrator chains, 8 followers on a cycle, followers 0 and 4 see the leader."""
-    return chain_scenario("chain4-v0", 4, graphs.cycle(8, pinned=(0, 4)), description=chain4_v0.__doc__)
+def chain4_v0(n_agents: int = 8, graph: str = "cycle") -> Scenario:
+    """Fourth-order integrator chains, n_agents followers on a cycle or a path, followers 0 and N // 2 pinned."""
+    N = _check_chain_graph(n_agents, graph)
+    return chain_scenario("chain4-v0", 4, CHAIN_GRAPHS[graph](N, pinned=(0, N // 2)), description=(
+        f"Fourth-order integrator chains, {N} followers on a {graph}, followers 0 and {N // 2} see the leader."))
