@@ -1,6 +1,7 @@
 """The native SB3 VecEnv, PPO training, and the SB3Policy adapter."""
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -205,3 +206,20 @@ def test_sb3_policy_runs_through_the_protocol_and_evaluate_cli(tmp_path, capsys)
         SB3Policy(tmp_path / "model.zip", scenario="chain3-v0")
     with pytest.raises(OptionError, match="no model at"):
         SB3Policy(tmp_path / "nothing.zip")
+
+
+@pytest.mark.parametrize("seeds", [[20000], [10000, 20003]])
+def test_suite_seeds_are_refused_as_eval_seeds_before_anything_is_written(tmp_path, capsys, seeds):
+    from ftmas_env.cli import main as ftmas
+    from training.runs import check_common
+
+    suite = [s for s in seeds if s >= 20000]
+    with pytest.raises(OptionError, match=rf"eval_seeds .* got {re.escape(str(suite))}: .* 10000\.\.19999"):
+        check_common(dict(DEFAULTS, eval_seeds=seeds), ("timesteps",))
+    cfg = tmp_path / "ars.yaml"
+    cfg.write_text(f"scenario: chain3-v0\niterations: 1\ndirections: 2\ntop: 1\neval_seeds: {seeds}\n")
+    out = tmp_path / "run"
+    assert ftmas(["train", "ars", "--config", str(cfg), "--no-progress", "--out", str(out)]) == 2
+    assert "eval_seeds" in capsys.readouterr().err
+    assert not out.exists()
+    assert check_common(dict(DEFAULTS, eval_seeds=[0, 19999]), ("timesteps",))["eval_seeds"] == [0, 19999]
