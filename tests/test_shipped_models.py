@@ -1,0 +1,112 @@
+"""The shipped learned models act as recorded, open loop: on the observations of MODEL_DIR/open_loop.npz
+they return the recorded actions to float32 precision, whatever the CPU.
+
+A closed-loop episode metric of a learned model is not compared with a number from another CPU: the
+episode amplifies the last-bit differences of torch's float32 kernels (benchmarks/record_model_checks.py).
+Re-record after retraining a model: ``python -m benchmarks.record_model_checks MODEL_DIR``.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from benchmarks.record_model_checks import MODELS, RECORD, action_error, load_model
+from training.sb3_policy import model_config, model_files
+
+# Tolerance on |action - recorded| in units of the network's action in [-1, 1] (the actions are bounded
+# by 1, so an absolute tolerance is a relative one of the full range). float32 resolves 2^-24 = 6e-8 at
+# that size; another CPU sums a layer's products in another order, with or without FMA, and rounds
+# tanh differently, an error of a few float32 ulps per layer that the layers carry to the output.
+# Moving every weight by one float32 ulp, all in the same direction (a bias that does not average out
+# as rounding does), moves the shipped models' actions by at most 1.7e-6 (the 128x128 imitation
+# network; 5e-7 for the others): ATOL leaves a factor of 6 over that, and is 70 times below what
+# scaling every weight by 1.001 does (at least 6.8e-4), let alone another model.
+ATOL = 1e-5
+MAX_BYTES = 1 << 20
+
+RECORDED = sorted(p.parent for p in MODELS.rglob(RECORD))
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _one_thread():
+    """One torch thread: a model acts on a dozen rows, where more threads only wait for each other (and
+    for a busy core), 30 times slower."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+def _name(folder) -> str:
+    return str(folder.relative_to(MODELS))
+
+
+def _record(folder) -> dict:
+    with np.load(folder / RECORD) as data:
+        return dict(data)
+
+
+def _changed(folder, change):
+    """The model of ``folder`` loaded afresh, every weight of its torch policy w replaced by change(w)."""
+    policy = load_model(folder)
+    with torch.no_grad():
+        for p in policy.model.policy.parameters():
+            p.copy_(torch.from_numpy(change(p.detach().numpy())))
+    return policy
+
+
+def _scenario_key(folder) -> str:
+    config = model_config(folder)
+    return json.dumps([config["scenario"], config.get("overrides", {})], sort_keys=True)
+
+
+def _same_scenario_pairs() -> list[tuple]:
+    """(recorded model, another recorded model on its scenario and overrides) for each such model."""
+    ordered = sorted(RECORDED, key=_scenario_key)
+    groups = [list(g) for _, g in itertools.groupby(ordered, key=_scenario_key)]
+    return [(a, g[(i + 1) % len(g)]) for g in groups if len(g) > 1 for i, a in enumerate(g)]
+
+
+def test_every_shipped_model_has_a_record():
+    shipped = sorted(p.parent for p in MODELS.glob("*/model.zip"))
+    assert shipped
+    missing = [_name(f) for f in shipped if not (f / RECORD).is_file()]
+    assert not missing, f"no {RECORD} in {missing}: run python -m benchmarks.record_model_checks"
+
+
+@pytest.mark.parametrize("folder", RECORDED, ids=_name)
+def test_record_describes_its_model(folder):
+    data, config = _record(folder), model_config(folder)
+    assert str(data["scenario"]) == config["scenario"]
+    assert json.loads(str(data["overrides"])) == config.get("overrides", {})
+    assert data["observations"].dtype == np.float64 and data["episode_start"][0].all()
+    assert not data["episode_start"][1:].any()
+    assert (folder / RECORD).stat().st_size < MAX_BYTES
+    assert folder / RECORD not in model_files(folder)  # not part of the leaderboard cache's fingerprint
+
+
+@pytest.mark.parametrize("folder", RECORDED, ids=_name)
+def test_actions_as_recorded(folder):
+    assert action_error(load_model(folder), _record(folder)) <= ATOL
+
+
+@pytest.mark.parametrize("folder", RECORDED, ids=_name)
+def test_actions_as_recorded_with_weights_one_ulp_off(folder):
+    policy = _changed(folder, lambda w: np.nextafter(w, np.float32(np.inf)))
+    assert action_error(policy, _record(folder)) <= ATOL
+
+
+@pytest.mark.parametrize("folder", RECORDED, ids=_name)
+def test_scaled_weights_fail(folder):
+    policy = _changed(folder, lambda w: w * np.float32(1.001))
+    assert action_error(policy, _record(folder)) > ATOL
+
+
+@pytest.mark.parametrize(("folder", "other"), _same_scenario_pairs(), ids=_name)
+def test_another_model_fails(folder, other):
+    assert action_error(load_model(other), _record(folder)) > ATOL
