@@ -1,13 +1,14 @@
-"""Where the leaderboard's cells run: isolated local worker processes, or a Ray cluster.
+"""Where the runner's chunks run: isolated local worker processes, or a Ray cluster.
 
-Every cell runs in a fresh process of its own, outside the process that writes the table, which ends
-it from outside when its hard deadline passes: nothing an entry does (catching every exception,
-``SystemExit``, ``os._exit``, a segfault, the OOM killer, changing the runner's own code in its process)
-can hang the run, reach another cell or lose the other cells. A cell whose worker dies or is killed
-becomes a failure row naming the cause. SIGINT and SIGTERM stop the run: the workers are
-killed and joined (no orphans), and every cell finished so far is already in the cache.
+A task is one chunk of a cell (``benchmarks.runner``): its ``seeds`` run as one batched rollout and give
+one row per seed. Every chunk runs in a fresh process of its own, outside the process that writes the
+table, which ends it from outside when its hard deadline passes: nothing an entry does (catching every
+exception, ``SystemExit``, ``os._exit``, a segfault, the OOM killer, changing the runner's own code in its
+process) can hang the run, reach another chunk or lose the other chunks. A chunk whose worker dies or is
+killed gives a failure row naming the cause for each of its episodes. SIGINT and SIGTERM stop the run:
+the workers are killed and joined (no orphans), and every chunk finished so far is already in the cache.
 
-A cell's deadline is its ``time_limit_s``, counted from the moment it is handed to a worker (loading the
+A chunk's deadline is its ``time_limit_s``, counted from the moment it is handed to a worker (loading the
 entry included).
 """
 
@@ -39,14 +40,15 @@ def describe_exit(exitcode: int | None) -> str:
     return f"WorkerDied: the entry ended its worker process with exit code {exitcode}"
 
 
-def failure_row(task: dict, error: str, seconds: float = math.nan) -> dict:
-    """The row of a cell that did not finish."""
-    return {"policy": task["policy"], "scenario": task["scenario"], "seed": task["seed"], "status": "failed",
-            "error": error, "seconds": seconds}
+def failure_rows(task: dict, error: str, seconds: float = math.nan) -> list[dict]:
+    """The rows of a chunk that did not finish: one failure row per seed."""
+    return [{"policy": task["policy"], "scenario": task["name"], "seed": seed, "status": "failed", "error": error,
+             "seconds": seconds} for seed in task["seeds"]]
 
 
 def timeout_error(task: dict, what: str) -> str:
-    return f"EpisodeTimeout: exceeded the per-episode time limit of {task['time_limit_s']:g} s ({what})"
+    return (f"ChunkTimeout: the chunk of {len(task['seeds'])} episode(s) exceeded its time limit of "
+            f"{task['time_limit_s']:g} s ({what})")
 
 
 def _die_with_parent() -> None:
@@ -60,7 +62,7 @@ def _die_with_parent() -> None:
 
 
 def _worker(conn, run_cell) -> None:
-    """Run the one cell the parent sends, send its row back, and end."""
+    """Run the one chunk the parent sends, send its rows back, and end."""
     faulthandler.disable()  # a crashing entry is reported by its failure row, not by a dump on stderr
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides when the run stops
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
@@ -70,14 +72,14 @@ def _worker(conn, run_cell) -> None:
     except EOFError:
         return
     try:
-        row = run_cell(task)
+        rows = run_cell(task)
     except BaseException as exc:  # SystemExit or KeyboardInterrupt raised by an entry: a failure, not a stop
-        row = failure_row(task, f"{type(exc).__name__}: {exc}")
-    conn.send(row)
+        rows = failure_rows(task, f"{type(exc).__name__}: {exc}")
+    conn.send(rows)
 
 
 class _Slot:
-    """One worker process and the one cell it runs."""
+    """One worker process and the one chunk it runs."""
 
     def __init__(self, ctx, run_cell):
         self.conn, child = ctx.Pipe()
@@ -93,21 +95,21 @@ class _Slot:
         self.deadline = self.started + task["time_limit_s"]
         self.conn.send(task)
 
-    def collect(self, ready: set) -> dict | None:
-        """The cell's row once it has ended (finished, died or timed out), else None."""
+    def collect(self, ready: set) -> list[dict] | None:
+        """The chunk's rows once it has ended (finished, died or timed out), else None."""
         elapsed = time.monotonic() - self.started
         ended = self.process.sentinel in ready or not self.process.is_alive()
         if self.conn in ready or ended:
             try:
-                if self.conn.poll():  # a row sent before the worker ended is read, whenever it ended
+                if self.conn.poll():  # rows sent before the worker ended are read, whenever it ended
                     return self.conn.recv()
             except (EOFError, OSError):
                 ended = True  # the pipe closed without a row
             if ended:
                 self.process.join(timeout=5)
-                return failure_row(self.task, describe_exit(self.process.exitcode), elapsed)
+                return failure_rows(self.task, describe_exit(self.process.exitcode), elapsed)
         if time.monotonic() > self.deadline:
-            return failure_row(self.task, timeout_error(self.task, "the worker was killed"), elapsed)
+            return failure_rows(self.task, timeout_error(self.task, "the worker was killed"), elapsed)
         return None
 
     def kill(self) -> None:
@@ -117,8 +119,8 @@ class _Slot:
         self.conn.close()
 
 
-def run_local(tasks: list[dict], workers: int, on_done: Callable[[dict, dict], None], run_cell) -> None:
-    """Run ``tasks`` on ``workers`` isolated processes; ``on_done(task, row)`` for each, in completion order.
+def run_local(tasks: list[dict], workers: int, on_done: Callable[[dict, list], None], run_cell) -> None:
+    """Run ``tasks`` on ``workers`` isolated processes; ``on_done(task, rows)`` for each, in completion order.
 
     Raises Stopped after SIGINT or SIGTERM, with every worker killed and joined.
     """
@@ -139,7 +141,7 @@ def run_local(tasks: list[dict], workers: int, on_done: Callable[[dict, dict], N
                 raise Stopped(f"stopped by {stop['signal']}")
             for i, slot in enumerate(slots):
                 if slot is None and pending:
-                    slots[i] = slot = _Slot(ctx, run_cell)  # every cell in a fresh process: no cell sees another
+                    slots[i] = slot = _Slot(ctx, run_cell)  # every chunk in a fresh process: none sees another
                     slot.give(pending.pop())
             busy = [s for s in slots if s is not None]
             if not busy:
@@ -163,7 +165,7 @@ def run_local(tasks: list[dict], workers: int, on_done: Callable[[dict, dict], N
             signal.signal(s, handler)
 
 
-def run_ray(tasks: list[dict], address: str | None, on_done: Callable[[dict, dict], None], run_cell) -> None:
+def run_ray(tasks: list[dict], address: str | None, on_done: Callable[[dict, list], None], run_cell) -> None:
     """Run ``tasks`` as Ray tasks; a task past its deadline is cancelled (its worker killed) and fails."""
     import ray
 
@@ -179,14 +181,14 @@ def run_ray(tasks: list[dict], address: str | None, on_done: Callable[[dict, dic
                 try:
                     row = ray.get(ref)
                 except Exception as exc:  # a crashed worker, or SystemExit and the like raised by an entry
-                    row = failure_row(task, f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}")
+                    row = failure_rows(task, f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}")
                 on_done(task, row)
             now = time.monotonic()
             for ref, (task, deadline) in list(pending.items()):
                 if now > deadline:
                     ray.cancel(ref, force=True)
                     pending.pop(ref)
-                    on_done(task, failure_row(task, timeout_error(task, "the Ray task was cancelled")))
+                    on_done(task, failure_rows(task, timeout_error(task, "the Ray task was cancelled")))
     finally:
         for ref in pending:
             ray.cancel(ref, force=True)

@@ -1,4 +1,5 @@
-"""Aggregates over seeds (mean, std, 95 % bootstrap CI, FTB success rate) and the leaderboard files."""
+"""Aggregates over episodes (rates with Wilson intervals, means and IQMs with bootstrap intervals, paired
+comparisons, the spread of a learned method across training seeds) and the leaderboard files."""
 
 from __future__ import annotations
 
@@ -12,30 +13,21 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks.cache import library_versions, write_atomic
+from benchmarks.stats import interval_estimates, paired_probabilities, wilson_interval
 from ftmas_env.metrics import AVERAGED_METRICS, format_metric
 
-BOOTSTRAP_SAMPLES = 2000
 CENTRALIZED_MARK = "[centralized]"
-
-
-def bootstrap_ci(values: np.ndarray, level: float = 0.95, seed: int = 0) -> tuple[float, float]:
-    """Percentile bootstrap CI of the mean (fixed generator: the same numbers every run)."""
-    values = np.asarray(values, dtype=float)
-    if values.size == 0:
-        return math.nan, math.nan
-    if not np.all(np.isfinite(values)):
-        return (math.inf, math.inf) if np.all(np.isinf(values)) else (math.nan, math.nan)
-    means = np.random.default_rng(seed).choice(values, (BOOTSTRAP_SAMPLES, values.size)).mean(axis=1)
-    lo, hi = np.quantile(means, [(1 - level) / 2, (1 + level) / 2])
-    return float(lo), float(hi)
+REFERENCE = "observer-smc"  # the paper's controller: every entry is compared with it on common seeds
 
 
 def aggregate(rows: list[dict]) -> list[dict]:
-    """One aggregate per (scenario, policy) over its seeds.
+    """One aggregate per (scenario, policy) over its episodes.
 
     Honest rates: a failed episode (an exception, a crash, NaN, a timeout) counts as an FTB failure and as
-    'never' settled, so an entry cannot improve its rate by failing; the other metrics average the episodes
-    that finished, and ``failed`` says how many did not.
+    'never' settled, so an entry cannot improve its rate by failing; the rate comes with its n and its
+    Wilson 95 % interval. Every other metric: mean, std, IQM and bootstrap 95 % intervals of the mean and
+    of the IQM over the episodes that finished (``failed`` says how many did not); the peak of V/c2 also
+    as the worst episode's (``max_ftb_ratio_worst``).
     """
     groups: dict[tuple[str, str], list[dict]] = {}
     for r in rows:
@@ -45,20 +37,81 @@ def aggregate(rows: list[dict]) -> list[dict]:
         ok = [r for r in group if r["status"] == "ok"]
         failed = sum(r["status"] == "failed" for r in group)
         counted = len(ok) + failed
+        successes = sum(bool(r["ftb_satisfied"]) for r in ok)
+        na = [r for r in group if r["status"] == "n/a"]
         agg = {"scenario": scenario, "policy": policy, "episodes": len(group), "ok": len(ok), "failed": failed,
-               "not_applicable": all(r["status"] == "n/a" for r in group),
+               "not_applicable": len(na) == len(group), "na_reason": na[0].get("error", "") if na else "",
                "centralized": any(r.get("centralized", False) for r in group),
-               "uses": next((r["uses"] for r in group if r.get("uses")), "")}
-        agg["ftb_success_rate"] = sum(bool(r["ftb_satisfied"]) for r in ok) / counted if counted else math.nan
-        for key in AVERAGED_METRICS:
-            vals = np.array([math.nan if r.get(key) is None else r[key] for r in ok], dtype=float)
-            vals = vals[~np.isnan(vals)]
-            agg[f"{key}_mean"] = float(vals.mean()) if vals.size else math.nan
+               "uses": next((r["uses"] for r in group if r.get("uses")), ""),
+               "successes": successes, "counted": counted,
+               "ftb_success_rate": successes / counted if counted else math.nan}
+        agg["ftb_success_ci_low"], agg["ftb_success_ci_high"] = wilson_interval(successes, counted)
+        scores = np.array([[math.nan if r.get(key) is None else r[key] for key in AVERAGED_METRICS] for r in ok],
+                          dtype=float).reshape(len(ok), len(AVERAGED_METRICS))
+        est = interval_estimates(scores) if ok else None
+        for j, key in enumerate(AVERAGED_METRICS):
+            vals = scores[:, j][~np.isnan(scores[:, j])]
             agg[f"{key}_std"] = float(vals.std()) if vals.size > 1 and np.all(np.isfinite(vals)) else math.nan
-            agg[f"{key}_ci_low"], agg[f"{key}_ci_high"] = bootstrap_ci(vals)
             agg[f"{key}_never"] = int(np.isinf(vals).sum())
+            for name, field in (("mean", "mean"), ("ci_low", "mean_low"), ("ci_high", "mean_high"), ("iqm", "iqm"),
+                                ("iqm_ci_low", "iqm_low"), ("iqm_ci_high", "iqm_high")):
+                agg[f"{key}_{name}"] = float(est[field][j]) if est is not None else math.nan
+        peaks = scores[:, AVERAGED_METRICS.index("max_ftb_ratio")]
+        agg["max_ftb_ratio_worst"] = float(np.nanmax(peaks)) if np.any(~np.isnan(peaks)) else math.nan
         agg["settling_time_never"] += failed
         out.append(agg)
+    return out
+
+
+def add_paired(aggregates: list[dict], rows: list[dict], reference: str = REFERENCE) -> None:
+    """Each aggregate gains ``beats_reference`` (P(the entry beats ``reference`` on the same episode)),
+    its interval and n, per scenario (NaN where the reference did not run)."""
+    by_cell: dict[tuple[str, str], list[dict]] = {}
+    for r in rows:
+        by_cell.setdefault((r["scenario"], r["policy"]), []).append(r)
+    for scenario in dict.fromkeys(a["scenario"] for a in aggregates):
+        ref = by_cell.get((scenario, reference), [])
+        aggs = [a for a in aggregates if a["scenario"] == scenario]
+        pairs = {a["policy"]: (by_cell[scenario, a["policy"]], ref) for a in aggs if a["policy"] != reference}
+        paired = paired_probabilities(pairs) if ref else {}
+        for a in aggs:
+            p = paired.get(a["policy"], {"p": math.nan, "low": math.nan, "high": math.nan, "n": 0})
+            a.update(beats_reference=p["p"], beats_reference_ci_low=p["low"], beats_reference_ci_high=p["high"],
+                     beats_reference_n=p["n"])
+
+
+def training_spread(suite, rows: list[dict]) -> list[dict]:
+    """Per shipped model with other training runs and per scenario: the method across its runs.
+
+    The runs' FTB success and tail RMS as (runs, episodes) matrices on the episodes every run finished or
+    failed; their mean over runs and episodes with rliable's stratified bootstrap interval (runs
+    resampled within each episode), each run's rate, the worst run, and the shipped model's rate."""
+    from benchmarks.stats import across_runs
+
+    by_cell: dict[tuple[str, str], dict[int, dict]] = {}
+    for r in rows:
+        by_cell.setdefault((r["scenario"], r["policy"]), {})[r["seed"]] = r
+    out = []
+    for model, others in suite.training_runs:
+        runs = (model, *others)
+        for scenario in dict.fromkeys(r["scenario"] for r in rows):
+            cells = [by_cell.get((scenario, run), {}) for run in runs]
+            if not all(cells) or any(r["status"] == "n/a" for c in cells for r in c.values()):
+                continue
+            seeds = sorted(set.intersection(*(set(c) for c in cells)))
+            kept = np.array([[float(c[s]["status"] == "ok" and bool(c[s]["ftb_satisfied"])) for s in seeds]
+                             for c in cells])
+            tail = np.array([[c[s].get("tail_rms", math.nan) if c[s]["status"] == "ok" else math.nan for s in seeds]
+                             for c in cells], dtype=float)
+            rate, tail_est = across_runs(kept), across_runs(tail)
+            per_run = kept.mean(axis=1)
+            out.append({"model": model, "scenario": scenario, "runs": len(runs), "episodes": len(seeds),
+                        "run_entries": list(runs), "ftb_success_per_run": per_run.tolist(),
+                        "ftb_success_mean": rate["mean"], "ftb_success_ci_low": rate["low"],
+                        "ftb_success_ci_high": rate["high"], "ftb_success_worst_run": float(per_run.min()),
+                        "worst_run": runs[int(np.argmin(per_run))], "shipped_ftb_success": float(per_run[0]),
+                        "tail_rms_mean": tail_est["mean"], "tail_rms_ci_low": tail_est["low"],
+                        "tail_rms_ci_high": tail_est["high"]})
     return out
 
 
@@ -81,73 +134,138 @@ def machine_info() -> dict:
             "versions": library_versions()}
 
 
-def markdown(suite, aggregates: list[dict], info: dict, command: str, seeds: list[int], problems: list[str]) -> str:
+def format_seeds(seeds: list[int]) -> str:
+    """A list of seeds for a table: written out when short, as a range when consecutive."""
+    if len(seeds) > 10 and seeds == list(range(seeds[0], seeds[-1] + 1)):
+        return f"{seeds[0]}..{seeds[-1]} ({len(seeds)} seeds)"
+    return str(seeds)
+
+
+def _interval(a: dict, metric: str, statistic: str, fmt: str) -> str:
+    """'value [low, high]' of ``metric``'s ``statistic`` (mean or iqm)."""
+    prefix = f"{metric}_" if statistic == "mean" else f"{metric}_iqm_"
+    return (f"{format_metric(a[f'{metric}_{statistic}'], fmt)} [{format_metric(a[prefix + 'ci_low'], fmt)}, "
+            f"{format_metric(a[prefix + 'ci_high'], fmt)}]")
+
+
+def _rate(a: dict) -> str:
+    return (f"{a['successes']}/{a['counted']} = {format_metric(a['ftb_success_rate'], '.0%')} "
+            f"[{format_metric(a['ftb_success_ci_low'], '.0%')}, {format_metric(a['ftb_success_ci_high'], '.0%')}] "
+            f"({a['failed']})")
+
+
+def _row(a: dict) -> str:
+    paired = "" if a["policy"] == REFERENCE or not a.get("beats_reference_n") else (
+        f"{format_metric(a['beats_reference'], '.2f')} [{format_metric(a['beats_reference_ci_low'], '.2f')}, "
+        f"{format_metric(a['beats_reference_ci_high'], '.2f')}]")
+    settle = format_metric(a["settling_time_iqm"]) + (f" ({a['settling_time_never']} never)"
+                                                      if a["settling_time_never"] else "")
+    cells = [label(a), a["uses"], _rate(a),
+             f"{format_metric(a['max_ftb_ratio_worst'])} / {format_metric(a['max_ftb_ratio_mean'])}",
+             _interval(a, "tail_rms", "mean", ".4g"), _interval(a, "tail_rms", "iqm", ".4g"), settle,
+             _interval(a, "return", "mean", ".4g"), format_metric(a["control_energy_mean"]),
+             format_metric(a["chattering_mean"]), paired]
+    return "| " + " | ".join(cells) + " |"
+
+
+EXPLANATION = (
+    "Per scenario, local entries first, sorted by FTB success rate, then mean tail RMS; entries marked "
+    f"{CENTRALIZED_MARK} use the global state (the oracle: a ceiling, not a distributed controller) and are "
+    "ranked after the local ones. 'uses' says what an entry is built on: scripted (an analytic controller), "
+    "learned (trained from scratch: no base controller, no teacher), residual on <base> (a learned correction "
+    "of a scripted controller), imitation of <teacher> (trained to copy a teacher), user code (a "
+    "module:factory entry), floor (the zero and random policies), global state (centralized).\n\n"
+    "FTB kept: episodes that kept V < c2 over [0, T] out of every episode that ran, with the Wilson 95 % "
+    "interval; a failed episode (an exception, a crash, NaN, a timeout) counts as not kept, and the failed "
+    "count is in brackets. Peak V/c2: the worst episode's peak / the mean of the episodes' peaks (< 1 inside "
+    "the bound). Tail RMS over the last 20 % of the horizon: mean and IQM (the mean of the middle 50 % of "
+    "the episodes), each with its stratified bootstrap 95 % interval (rliable, 2000 resamples). Settling "
+    "time to 0.1 in the max-norm: IQM, with the episodes that never settle (or failed) counted in brackets. "
+    "Return: mean [95 % interval]; energy = int ||u||^2 dt and chattering = total variation of u, means. "
+    f"P(beats {REFERENCE}): the probability that the entry does better than the paper's controller on the "
+    "same episode seed (it keeps the bound where the other does not; both keeping it, the lower tail RMS; "
+    "ties count half), with its bootstrap 95 % interval. An entry that cannot run a scenario's variant (its "
+    "observation layout differs) is listed as n/a with the reason: neither a success nor a failure.\n\n"
+    "Reproducibility: scripted entries compute in float64 with numpy and reproduce to 1e-9 relative (bit for "
+    "bit on one machine, whatever the chunking of a cell). Learned entries (model files) run torch's float32 "
+    "kernels with one thread; those kernels differ between CPUs, and a closed loop amplifies the last bits, "
+    "so their closed-loop numbers can differ on another CPU; their actions on recorded observations are "
+    "checked to float32 precision (tests/test_shipped_models.py). Each row of episodes.csv says which "
+    "(`arithmetic`).")
+
+
+def markdown(suite, aggregates: list[dict], spread: list[dict], info: dict, command: str, seeds: list[int],
+             problems: list[str]) -> str:
     lines = [f"# Leaderboard: {suite.id}", "",
-             f"Regenerate with `{command}`. Episode seeds that ran: {seeds} (disjoint from training: see "
-             "`ftmas_env.seeding`).",
+             f"Regenerate with `{command}`. Episode seeds that ran: {format_seeds(seeds)} (disjoint from training "
+             "and its held-out evaluation: see `ftmas_env.seeding`).",
              f"Machine: Python {info['python']}, {info['platform']}, {info['cpus']} CPUs; "
-             + ", ".join(f"{k} {v}" for k, v in info["versions"].items()) + ".", "",
-             "Per scenario, local entries first, sorted by FTB success rate, then tail RMS; entries marked "
-             f"{CENTRALIZED_MARK} use the global state (the oracle: a ceiling, not a distributed controller) and "
-             "are ranked after the local ones. 'uses' says what an entry is built on: scripted (an analytic "
-             "controller), learned (trained from scratch: no base controller, no teacher), residual on <base> (a "
-             "learned correction of a scripted controller), imitation of <teacher> (trained to copy a teacher), "
-             "user code (a module:factory entry), floor (the zero and random policies), global state "
-             "(centralized). FTB success counts every episode that ran: a failed episode (an exception, a crash, "
-             "NaN, a timeout) is an FTB failure, and the failed count stands beside the rate. Other cells: mean +-"
-             " std [95 % bootstrap CI] over the episodes that finished. max V/c2 = max_ftb_ratio, the peak of V/c2"
-             " over [0, T] (< 1 inside the bound); settling time to 0.1 in the max-norm ('never' when it never "
-             "settles or the episode failed, counted in brackets); tail RMS over "
-             "the last 20 % of the horizon; energy = int ||u||^2 dt; chattering = total variation of u.", "",
-             "Reproducibility: scripted entries compute in float64 with numpy and reproduce to 1e-9 relative (bit "
-             "for bit on one machine). Learned entries (model files) run torch's float32 kernels with one thread; "
-             "those kernels differ between CPUs, so their numbers reproduce to float32 precision (checked to 1e-4 "
-             "relative over a whole episode), not to the bit. Each row of episodes.csv says which "
-             "(`arithmetic`).", ""]
+             + ", ".join(f"{k} {v}" for k, v in info["versions"].items()) + ".", "", EXPLANATION, ""]
     if problems:
         lines += ["Notes of this run:", ""] + [f"- {p}" for p in problems] + [""]
+    hidden = {run for _, runs in suite.training_runs for run in runs}  # in the training-seed table
     by_scenario: dict[str, list[dict]] = {}
     for a in aggregates:
-        by_scenario.setdefault(a["scenario"], []).append(a)
-    order = [s for s, _ in suite.scenarios if s in by_scenario]
-    for scenario in order:
-        rows = sorted((a for a in by_scenario[scenario] if not a["not_applicable"]), key=rank_key)
-        lines += [f"## {scenario}", "",
-                  "| policy | uses | FTB success (failed) | max V/c2 | tail RMS | settling time [s] | return "
-                  "| energy | chattering | episodes (failed) |", "|---|---|---|---|---|---|---|---|---|---|"]
-        for a in rows:
-            tail = (f"{format_metric(a['tail_rms_mean'], '.4g')} +- {format_metric(a['tail_rms_std'], '.2g')} "
-                    f"[{format_metric(a['tail_rms_ci_low'], '.4g')}, {format_metric(a['tail_rms_ci_high'], '.4g')}]")
-            settle = format_metric(a["settling_time_mean"]) + (f" ({a['settling_time_never']} never)"
-                                                      if a["settling_time_never"] else "")
-            cells = [label(a), a["uses"], f"{format_metric(a['ftb_success_rate'], '.0%')} ({a['failed']})",
-                     format_metric(a["max_ftb_ratio_mean"]), tail, settle, format_metric(a["return_mean"], ".4g"),
-                     format_metric(a["control_energy_mean"]), format_metric(a["chattering_mean"]),
-                     f"{a['episodes']} ({a['failed']})"]
-            lines.append("| " + " | ".join(cells) + " |")
+        if a["policy"] not in hidden:
+            by_scenario.setdefault(a["scenario"], []).append(a)
+    about = {v.label: v.about for v in suite.variants}
+    for scenario in [v.label for v in suite.variants if v.label in by_scenario]:
+        ranked = sorted((a for a in by_scenario[scenario] if not a["not_applicable"]), key=rank_key)
+        unable = [a for a in by_scenario[scenario]
+                  if a["not_applicable"] and not a["na_reason"].startswith("trained on")]
+        title = f"## {scenario}" + (f" ({about[scenario]})" if about.get(scenario) else "")
+        lines += [title, "",
+                  f"| policy | uses | FTB kept [95 % CI] (failed) | peak V/c2 worst / mean | tail RMS mean [CI] | "
+                  f"tail RMS IQM [CI] | settling time IQM [s] | return mean [CI] | energy | chattering | "
+                  f"P(beats {REFERENCE}) [CI] |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+        lines += [_row(a) for a in ranked]
+        lines += [f"| {label(a)} | {a['uses']} | n/a: {a['na_reason']} |" + " |" * 8 for a in unable]
+        lines.append("")
+    if spread:
+        lines += ["## Learned methods across training seeds", "",
+                  "Each shipped model is the run with seed 0 of its config (the only run when it was shipped: it "
+                  "was not selected among several); the same config was trained again with seeds 1 and 2 "
+                  "(`models/seeds/`). Per scenario where every run applies: FTB kept over all runs and episodes "
+                  "with rliable's stratified bootstrap 95 % interval (runs resampled within each episode seed), "
+                  "each run's rate (seed 0, 1, 2), the worst run, and the tail RMS over runs and episodes.", "",
+                  "| method (shipped model) | scenario | runs x episodes | FTB kept over runs [CI] | per run "
+                  "(seed 0, 1, 2) | worst run | tail RMS over runs [CI] |", "|---|---|---|---|---|---|---|"]
+        for t in spread:
+            per_run = ", ".join(format_metric(x, ".0%") for x in t["ftb_success_per_run"])
+            lines.append(f"| {t['model']} | {t['scenario']} | {t['runs']} x {t['episodes']} | "
+                         f"{format_metric(t['ftb_success_mean'], '.1%')} "
+                         f"[{format_metric(t['ftb_success_ci_low'], '.1%')}, "
+                         f"{format_metric(t['ftb_success_ci_high'], '.1%')}] | {per_run} | "
+                         f"{format_metric(t['ftb_success_worst_run'], '.0%')} ({t['worst_run']}) | "
+                         f"{format_metric(t['tail_rms_mean'], '.4g')} [{format_metric(t['tail_rms_ci_low'], '.4g')}, "
+                         f"{format_metric(t['tail_rms_ci_high'], '.4g')}] |")
         lines.append("")
     return "\n".join(lines)
 
 
 def write_outputs(out: Path, suite, rows: list[dict], command: str, seeds: list[int],
                   problems: list[str] = ()) -> list[dict]:
-    """LEADERBOARD.md, episodes.csv, aggregates.csv, results.json and plots/ in ``out`` (each written atomically)."""
+    """LEADERBOARD.md, episodes.csv, aggregates.csv, training_seeds.csv, results.json and plots/ in ``out``
+    (each written atomically)."""
     out.mkdir(parents=True, exist_ok=True)
     aggregates = aggregate(rows)
+    add_paired(aggregates, rows)
+    spread = training_spread(suite, rows)
     info = machine_info()
     episodes = [{k: v for k, v in r.items() if k != "trace"} for r in rows]
     write_atomic(out / "results.json", json.dumps({"suite": suite.id, "command": command, "seeds": seeds,
-                                                   "machine": info, "episodes": episodes, "aggregates": aggregates},
-                                                  indent=1, default=str))
-    for name, data in (("episodes.csv", episodes), ("aggregates.csv", aggregates)):
+                                                   "machine": info, "episodes": episodes, "aggregates": aggregates,
+                                                   "training_seeds": spread}, indent=1, default=str))
+    for name, data in (("episodes.csv", episodes), ("aggregates.csv", aggregates), ("training_seeds.csv", spread)):
         keys = sorted({k for d in data for k in d})
         buffer = io.StringIO()
         writer = csv.DictWriter(buffer, fieldnames=keys)
         writer.writeheader()
         writer.writerows(data)
         write_atomic(out / name, buffer.getvalue())
-    write_atomic(out / "LEADERBOARD.md", markdown(suite, aggregates, info, command, seeds, list(problems)))
-    plot(out / "plots", suite, rows, aggregates)
+    write_atomic(out / "LEADERBOARD.md", markdown(suite, aggregates, spread, info, command, seeds, list(problems)))
+    plot(out / "plots", suite, rows, [a for a in aggregates
+                                      if a["policy"] not in {r for _, rs in suite.training_runs for r in rs}])
     return aggregates
 
 

@@ -2,7 +2,11 @@
 
 Episode seeds are disjoint from training by construction (``ftmas_env.seeding``): training draws from
 keyed streams that no episode seed produces, evaluation during training uses the held-out episode seeds
-10,000 .. 19,999, and the suites use 20,000 and up.
+10,000 .. 19,999 (a training config that names a suite seed is refused), and the suites use 20,000 and up.
+
+``suite-v0`` (5 seeds per cell) is kept as it was, so that its table can be made again. ``suite-v1`` is
+the benchmark: 100 seeds per cell, the perturbed scenarios, out-of-distribution variants of the hard
+scenarios, and every learned method trained from three seeds.
 """
 
 from __future__ import annotations
@@ -13,44 +17,94 @@ from ftmas_env.errors import OptionError, suggest
 
 
 @dataclass(frozen=True)
+class Variant:
+    """A scenario of a suite: the registered id, its overrides, and the name its table goes by."""
+
+    scenario: str
+    overrides: tuple[tuple[str, object], ...] = ()
+    name: str = ""
+    about: str = ""  # what the variant changes, for the tables
+
+    @property
+    def label(self) -> str:
+        return self.name or self.scenario
+
+
+@dataclass(frozen=True)
 class Suite:
-    """scenarios: (scenario id, overrides) pairs; seeds: the episode seeds; quick_*: the --quick subset."""
+    """variants: the scenarios; seeds: the episode seeds; quick_*: the --quick subset (variant labels);
+    policies: the default entries; training_runs: per shipped model, the folders of the other training
+    seeds of the same config (the method's spread across seeds); time_limit_s: per chunk of a cell."""
 
     id: str
-    scenarios: tuple[tuple[str, tuple[tuple[str, object], ...]], ...]
+    variants: tuple[Variant, ...]
     seeds: tuple[int, ...]
     quick_scenarios: tuple[str, ...]
     quick_seeds: tuple[int, ...]
     policies: tuple[str, ...]
     time_limit_s: float = 600.0
+    training_runs: tuple[tuple[str, tuple[str, ...]], ...] = ()
 
-    def scenario_overrides(self, scenario_id: str) -> dict:
-        for sid, overrides in self.scenarios:
-            if sid == scenario_id:
-                return dict(overrides)
-        raise OptionError(f"{scenario_id} is not in {self.id}; its scenarios: {[s for s, _ in self.scenarios]}")
+    def variant(self, label: str) -> Variant:
+        for v in self.variants:
+            if v.label == label:
+                return v
+        raise OptionError(f"{label} is not in {self.id}{suggest(label, [v.label for v in self.variants])}; its "
+                          f"scenarios: {[v.label for v in self.variants]}")
 
-    def cells(self, quick: bool = False) -> list[tuple[str, dict, int]]:
-        """(scenario id, overrides, seed) of every episode of the suite (or of its quick subset)."""
-        names = self.quick_scenarios if quick else [s for s, _ in self.scenarios]
-        seeds = self.quick_seeds if quick else self.seeds
-        return [(sid, self.scenario_overrides(sid), seed) for sid in names for seed in seeds]
+    def cells(self, quick: bool = False) -> list[tuple[Variant, tuple[int, ...]]]:
+        """(variant, seeds) of every scenario of the suite (or of its quick subset)."""
+        if quick:
+            return [(self.variant(label), self.quick_seeds) for label in self.quick_scenarios]
+        return [(v, self.seeds) for v in self.variants]
 
+    def entries(self) -> list[str]:
+        """The default entries and the other training runs of each shipped model."""
+        return list(self.policies) + [run for _, runs in self.training_runs for run in runs]
+
+
+SHIPPED_MODELS = ("models/paper-rl-v0", "models/chain3-ars-v0", "models/chain4-ars-v0", "models/chain3-residual-v0",
+                  "models/chain4-residual-v0", "models/chain3-dagger-v0", "models/chain4-dagger-v0",
+                  "models/chain3-large-ars-v0")
+BASELINE_ENTRIES = ("oracle", "observer-smc", "static-consensus", "zero", "random")
+TRAINING_SEEDS = (1, 2)  # beside seed 0, the shipped model: models/seeds/<name>/seed-S
+
+
+def _ood(scenario: str, n_agents: int, graph: str) -> tuple[Variant, ...]:
+    """The out-of-distribution variants of a hard scenario: the initial box scaled by 2 and 4 (c1 and c2
+    by 4 and 16), another N of the same graph family, another graph of the same maximum degree."""
+    return (Variant(scenario, (("init_scale", 2.0),), f"{scenario}+init-x2", "initial box x2"),
+            Variant(scenario, (("init_scale", 4.0),), f"{scenario}+init-x4", "initial box x4"),
+            Variant(scenario, (("n_agents", n_agents),), f"{scenario}+n{n_agents}", f"N = {n_agents}"),
+            Variant(scenario, (("graph", graph),), f"{scenario}+{graph}", f"a {graph} of the same max degree"))
+
+
+SUITE_V0_SCENARIOS = (Variant("paper-v0"), Variant("paper-distributed-v0"), Variant("paper-matched-v0"),
+                      Variant("paper-rl-v0"), Variant("chain3-v0"), Variant("chain4-v0"),
+                      Variant("chain3-large-v0", (("n_agents", 400),)))
 
 SUITES = {
     "suite-v0": Suite(
         id="suite-v0",
-        scenarios=(
-            ("paper-v0", ()), ("paper-distributed-v0", ()), ("paper-matched-v0", ()), ("paper-rl-v0", ()),
-            ("chain3-v0", ()), ("chain4-v0", ()), ("chain3-large-v0", (("n_agents", 400),)),
-        ),
+        variants=SUITE_V0_SCENARIOS,
         seeds=tuple(range(20_000, 20_005)),
         quick_scenarios=("paper-rl-v0", "chain3-v0"),
         quick_seeds=(20_000, 20_001),
-        policies=("oracle", "observer-smc", "static-consensus", "zero", "random",
-                  "models/paper-rl-v0", "models/chain3-ars-v0", "models/chain4-ars-v0",
-                  "models/chain3-residual-v0", "models/chain4-residual-v0", "models/chain3-dagger-v0",
-                  "models/chain4-dagger-v0", "models/chain3-large-ars-v0"),
+        policies=BASELINE_ENTRIES + SHIPPED_MODELS,
+    ),
+    "suite-v1": Suite(
+        id="suite-v1",
+        variants=SUITE_V0_SCENARIOS
+        + (Variant("paper-noise-v0"), Variant("paper-delay-v0"), Variant("paper-loss-v0"),
+           Variant("paper-switching-v0"), Variant("chain3-delay-v0"))
+        + _ood("chain3-v0", 12, "cycle") + _ood("chain4-v0", 16, "path"),
+        seeds=tuple(range(20_100, 20_200)),
+        quick_scenarios=("paper-rl-v0", "chain3-v0"),
+        quick_seeds=(20_100, 20_101),
+        policies=BASELINE_ENTRIES + SHIPPED_MODELS,
+        time_limit_s=1800.0,
+        training_runs=tuple((model, tuple(f"models/seeds/{model.split('/')[-1]}/seed-{s}" for s in TRAINING_SEEDS))
+                            for model in SHIPPED_MODELS),
     ),
 }
 

@@ -28,15 +28,24 @@ import numpy as np
 
 from benchmarks.cache import CellCache, write_atomic
 from benchmarks.executors import Stopped
-from benchmarks.leaderboard import check_options, entry_list, make_task, resolve_entry, run_tasks, scenario_digests
-from benchmarks.report import aggregate, bootstrap_ci, machine_info
+from benchmarks.report import aggregate, format_seeds, machine_info
+from benchmarks.runner import (
+    check_options,
+    entry_list,
+    make_cell,
+    resolve_entry,
+    run_cells,
+    scenario_facts,
+    variant_key,
+)
 from benchmarks.suite import get_suite
 from ftmas_env.errors import OptionError
 from ftmas_env.metrics import format_metric
 from ftmas_env.perturbations import perturbed_overrides
 from ftmas_env.seeding import check_seeds
 
-SWEEP_SUITE = "sweep-v0"
+SWEEP_SUITE = "sweep-v1"
+SWEEP_SEEDS = 20  # the first seeds of suite-v1 by default
 BASELINES = ("observer-smc", "static-consensus", "oracle")
 
 
@@ -70,29 +79,28 @@ SHIPPED = (
 def run_sweep(scenario: str, kind: str, param: str, values, policies=BASELINES, seeds=None,
               out: str | Path = "sweep", workers: int = 2, executor: str = "local", address: str | None = None,
               time_limit_s: float | None = None, progress: bool = True, unit: str = "", shipped: bool = False):
-    """Run every (value, policy, seed) and write the sweep files into ``out``; returns (rows, per-value rows).
+    """Run every (value, policy) cell over the seeds and write the sweep files into ``out``; returns (rows,
+    per-value rows).
 
     ``shipped``: the entries are the project's own (model paths resolve inside the project)."""
     workers, time_limit_s = check_options(workers, time_limit_s, executor)
-    values = list({json.dumps(v, sort_keys=True): v for v in values}.values())  # each value once, in order
-    if not values:
-        raise OptionError("--values needs at least one value")
-    suite = get_suite("suite-v0")
-    seeds = list(dict.fromkeys(check_seeds(suite.seeds if seeds is None else seeds)))
+    values = distinct_values(values)
+    suite = get_suite("suite-v1")
+    seeds = list(dict.fromkeys(check_seeds(suite.seeds[:SWEEP_SEEDS] if seeds is None else seeds)))
     limit = suite.time_limit_s if time_limit_s is None else time_limit_s
     entries = entry_list(policies)
     paths = {entry: resolve_entry(entry, shipped=shipped) for entry in entries}
-    cells = [(scenario, perturbed_overrides(scenario, kind, param, v), seed) for v in values for seed in seeds]
-    digests = scenario_digests(cells)
-    tasks = [make_task(SWEEP_SUITE, entry, paths[entry], sc, overrides, seed, False, limit,
-                       digests[json.dumps([sc, overrides], sort_keys=True)])
-             for sc, overrides, seed in cells for entry in entries]
+    variants = [(scenario, perturbed_overrides(scenario, kind, param, v)) for v in values]
+    facts = scenario_facts(variants)
+    cells = [make_cell(SWEEP_SUITE, entry, paths[entry], json.dumps(v), sc, overrides, seeds, None, limit,
+                       facts[variant_key(sc, overrides)])
+             for v, (sc, overrides) in zip(values, variants) for entry in entries]
     out = Path(out)
     cache = CellCache(out / ".cache")
-    rows = run_tasks(tasks, cache, workers, executor, address, progress)
-    per_value = len(seeds) * len(entries)
+    rows = run_cells(cells, cache, workers, executor, address, progress)
     for i, row in enumerate(rows):
-        row["value"] = values[i // per_value]
+        row["value"] = values[i // (len(seeds) * len(entries))]
+        row["scenario"] = scenario
     table = summarize(rows, values, entries)
     command = shlex.join(["ftmas", "sweep", "--scenario", scenario, "--perturbation", kind, "--param", param,
                           "--values", *map(json.dumps, values), *[a for e in entries for a in ("--policy", e)],
@@ -102,21 +110,34 @@ def run_sweep(scenario: str, kind: str, param: str, values, policies=BASELINES, 
     return rows, table
 
 
+def distinct_values(values) -> list:
+    """The values, each once, in order: numbers that are equal (1 and 1.0) are one value, the first given;
+    OptionError for an empty list."""
+    out: dict[str, object] = {}
+    for v in values:
+        is_number = isinstance(v, (int, float)) and not isinstance(v, bool)
+        out.setdefault(repr(float(v)) if is_number else json.dumps(v, sort_keys=True), v)
+    if not out:
+        raise OptionError("--values needs at least one value")
+    return list(out.values())
+
+
 def summarize(rows: list[dict], values: list, entries: list[str]) -> list[dict]:
-    """One row per (value, policy): the leaderboard's aggregate, plus a bootstrap CI of the FTB success rate
-    (a failed episode counts as a failure)."""
+    """One row per (value, policy): the leaderboard's aggregate (its FTB success rate with the Wilson
+    interval; a failed episode counts as a failure)."""
     out = []
-    for value in values:
-        group = [dict(r, scenario=json.dumps(value)) for r in rows if r["value"] == value]
+    for i, value in enumerate(values):
+        group = [dict(r, scenario=str(i)) for r in rows if r["value"] is value]
         for agg in aggregate(group):
-            counted = [r for r in group if r["policy"] == agg["policy"] and r["status"] in ("ok", "failed")]
-            success = np.array([r["status"] == "ok" and bool(r["ftb_satisfied"]) for r in counted], dtype=float)
-            lo, hi = bootstrap_ci(success)
-            agg.update(value=value, ftb_success_ci_low=lo, ftb_success_ci_high=hi)
+            agg.update(value=value)
             del agg["scenario"]
             out.append(agg)
     order = {e: i for i, e in enumerate(entries)}
-    return sorted(out, key=lambda a: (order.get(a["policy"], 0), values.index(a["value"])))
+    return sorted(out, key=lambda a: (order.get(a["policy"], 0), _index(values, a["value"])))
+
+
+def _index(values: list, value) -> int:
+    return next(i for i, v in enumerate(values) if v is value)
 
 
 def breaking_points(table: list[dict]) -> dict[str, object]:
@@ -135,8 +156,9 @@ def write_sweep(out: Path, rows: list[dict], table: list[dict], meta: dict) -> N
     info = machine_info()
     write_atomic(out / "sweep.json", json.dumps({**meta, "machine": info, "breaking_points": breaks,
                                                  "table": table, "episodes": rows}, indent=1, default=str))
-    keys = ["value", "policy", "episodes", "failed", "ftb_success_rate", "ftb_success_ci_low", "ftb_success_ci_high",
-            "tail_rms_mean", "tail_rms_ci_low", "tail_rms_ci_high", "max_ftb_ratio_mean", "centralized"]
+    keys = ["value", "policy", "episodes", "failed", "successes", "counted", "ftb_success_rate", "ftb_success_ci_low",
+            "ftb_success_ci_high", "tail_rms_mean", "tail_rms_ci_low", "tail_rms_ci_high", "max_ftb_ratio_worst",
+            "max_ftb_ratio_mean", "centralized"]
     buffer = io.StringIO()
     writer = csv.DictWriter(buffer, fieldnames=keys, extrasaction="ignore")
     writer.writeheader()
@@ -144,63 +166,78 @@ def write_sweep(out: Path, rows: list[dict], table: list[dict], meta: dict) -> N
     write_atomic(out / "sweep.csv", buffer.getvalue())
     unit = f" ({meta['unit']})" if meta["unit"] else ""
     lines = [f"# Sweep: {meta['kind']}.{meta['param']} on {meta['scenario']}", "",
-             f"Regenerate with `{meta['command']}`. Episode seeds: {meta['seeds']}.",
+             f"Regenerate with `{meta['command']}`. Episode seeds: {format_seeds(meta['seeds'])}.",
              f"Machine: Python {info['python']}, {info['platform']}; "
              + ", ".join(f"{k} {v}" for k, v in info["versions"].items()) + ".", "",
-             "FTB success counts a failed episode as a failure; tail RMS averages the episodes that finished "
-             "(mean [95 % bootstrap CI]).", ""]
+             "FTB kept: episodes that kept the bound out of every episode that ran (a failed episode counts as "
+             "not kept), with the Wilson 95 % interval; tail RMS: mean over the episodes that finished, with its "
+             "stratified bootstrap 95 % interval (rliable); peak V/c2: the worst episode's / the mean.", ""]
     if meta["problems"]:
         lines += ["Notes of this run:", ""] + [f"- {p}" for p in meta["problems"]] + [""]
     first = [f"{p}: {'never in this grid' if v is None else str(meta['param']) + ' = ' + str(v)}"
              for p, v in breaks.items()]
     lines += ["Where each controller first loses FTB: " + "; ".join(first), "",
-              f"| {meta['param']}{unit} | policy | FTB success [CI] (failed) | tail RMS [CI] | max V/c2 |",
+              f"| {meta['param']}{unit} | policy | FTB kept [95 % CI] (failed) | tail RMS [CI] | "
+              "peak V/c2 worst / mean |",
               "|---|---|---|---|---|"]
     for a in sorted(table, key=lambda a: (_order(a["value"]), a["policy"])):
         lines.append(f"| {a['value']} | {a['policy']}{' [centralized]' if a['centralized'] else ''} | "
-                     f"{format_metric(a['ftb_success_rate'], '.0%')} [{format_metric(a['ftb_success_ci_low'], '.0%')}, "
+                     f"{a['successes']}/{a['counted']} [{format_metric(a['ftb_success_ci_low'], '.0%')}, "
                      f"{format_metric(a['ftb_success_ci_high'], '.0%')}] ({a['failed']}) | "
                      f"{format_metric(a['tail_rms_mean'], '.4g')} [{format_metric(a['tail_rms_ci_low'], '.4g')}, "
-                     f"{format_metric(a['tail_rms_ci_high'], '.4g')}] | {format_metric(a['max_ftb_ratio_mean'])} |")
+                     f"{format_metric(a['tail_rms_ci_high'], '.4g')}] | {format_metric(a['max_ftb_ratio_worst'])} / "
+                     f"{format_metric(a['max_ftb_ratio_mean'])} |")
     write_atomic(out / "SWEEP.md", "\n".join(lines) + "\n")
     plot_sweep(out / "sweep.png", table, meta)
 
 
 def plot_sweep(path: Path, table: list[dict], meta: dict) -> None:
+    """FTB success rate and tail RMS against the value, one series per policy with its 95 % intervals; a
+    series without a finite point in a panel is left out of it (a policy whose episodes all failed has no
+    tail RMS); values that are not numbers are placed in order."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    values = list(dict.fromkeys(json.dumps(a["value"], sort_keys=True) for a in table))
+    numeric = all(_order(json.loads(v))[0] == 0 for v in values)
+
+    def position(value) -> float:
+        return float(value) if numeric else float(values.index(json.dumps(value, sort_keys=True)))
+
     fig, (ax_f, ax_r) = plt.subplots(1, 2, figsize=(10, 3.8))
     for policy in dict.fromkeys(a["policy"] for a in table):
         aggs = [a for a in table if a["policy"] == policy]
-        x = np.array([float(a["value"]) for a in aggs])
+        x = np.array([position(a["value"]) for a in aggs])
         label = policy + (" [centralized]" if aggs[0]["centralized"] else "")
-        rate = np.array([a["ftb_success_rate"] for a in aggs])
-        lo = np.array([a["ftb_success_ci_low"] for a in aggs])
-        hi = np.array([a["ftb_success_ci_high"] for a in aggs])
-        ax_f.errorbar(x, rate, yerr=[np.nan_to_num(rate - lo), np.nan_to_num(hi - rate)], marker="o", capsize=3,
-                      label=label)
-        rms = np.array([a["tail_rms_mean"] for a in aggs])
-        rlo = np.array([a["tail_rms_ci_low"] for a in aggs])
-        rhi = np.array([a["tail_rms_ci_high"] for a in aggs])
-        finite = np.isfinite(rms)
-        ax_r.errorbar(x[finite], rms[finite], yerr=[np.nan_to_num(rms - rlo)[finite], np.nan_to_num(rhi - rms)[finite]],
-                      marker="o", capsize=3, label=label)
+        for ax, key, low, high in ((ax_f, "ftb_success_rate", "ftb_success_ci_low", "ftb_success_ci_high"),
+                                   (ax_r, "tail_rms_mean", "tail_rms_ci_low", "tail_rms_ci_high")):
+            y = np.array([a[key] for a in aggs], dtype=float)
+            shown = np.isfinite(y)
+            if not shown.any():
+                continue
+            below = np.clip(np.nan_to_num(y - np.array([a[low] for a in aggs], dtype=float)), 0, None)
+            above = np.clip(np.nan_to_num(np.array([a[high] for a in aggs], dtype=float) - y), 0, None)
+            ax.errorbar(x[shown], y[shown], yerr=[below[shown], above[shown]], marker="o", capsize=3, label=label)
     xlabel = f"{meta['kind']}.{meta['param']}" + (f" ({meta['unit']})" if meta["unit"] else "")
+    positive = sorted({position(a["value"]) for a in table if position(a["value"]) > 0})
     for ax in (ax_f, ax_r):
         ax.set_xlabel(xlabel)
         ax.grid(alpha=0.3)
-        if all(float(a["value"]) > 0 for a in table):
+        if not numeric:
+            ax.set_xticks(range(len(values)), values, rotation=30, ha="right", fontsize=7)
+        elif positive and len(positive) == len(values):
             ax.set_xscale("log")
-        elif len({float(a["value"]) for a in table}) > 2:
-            ax.set_xscale("symlog", linthresh=min(float(a["value"]) for a in table if float(a["value"]) > 0))
+        elif len(positive) > 1:
+            ax.set_xscale("symlog", linthresh=positive[0])
     ax_f.set_ylim(-0.05, 1.05)
     ax_f.set_ylabel("FTB success rate")
     ax_r.set_ylabel("tail RMS tracking error")
-    ax_r.set_yscale("log")
-    ax_f.legend(fontsize=7)
+    if ax_r.has_data():
+        ax_r.set_yscale("log")
+    if ax_f.has_data():
+        ax_f.legend(fontsize=7)
     fig.suptitle(f"{meta['scenario']}: {meta['kind']}.{meta['param']}")
     fig.tight_layout()
     fig.savefig(path, dpi=90)

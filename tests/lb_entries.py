@@ -87,6 +87,21 @@ class _FailsOnSeed(ZeroPolicy):
         return super().act(obs, episode_start)
 
 
+class _NaNOnSeed(ZeroPolicy):
+    """A zero policy whose actions are NaN in the env of seed 20001 (and only there) after ten steps."""
+
+    def reset(self, seeds):
+        self.seeds = list(seeds)
+        self.steps = 0
+
+    def act(self, obs, episode_start, state=None):
+        actions = super().act(obs, episode_start)
+        self.steps += 1
+        if self.steps > 10 and 20001 in self.seeds:
+            actions[self.seeds.index(20001)] = np.nan
+        return actions
+
+
 class _ReadsGlobalState(ZeroPolicy):
     uses_global_state = True
 
@@ -117,6 +132,10 @@ def segfaults(scenario):
 
 def fails_on_seed(scenario):
     return _FailsOnSeed(scenario)
+
+
+def nan_on_seed(scenario):
+    return _NaNOnSeed(scenario)
 
 
 def reads_global_state(scenario):

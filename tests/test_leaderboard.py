@@ -1,16 +1,21 @@
-"""The leaderboard: reproducible numbers, failure rows, caching, worker-independence, the Ray executor."""
+"""The leaderboard: reproducible numbers, batched cells, failure rows, caching, worker-independence, the
+statistics, the Ray executor."""
 
 import json
+import math
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 import benchmarks.leaderboard as lb
-from benchmarks.report import aggregate, bootstrap_ci
+import benchmarks.runner as runner
+from benchmarks.report import aggregate
 from benchmarks.suite import get_suite
 
-CHECKED_IN = Path(__file__).resolve().parents[1] / "leaderboard" / "results.json"
+ROOT = Path(__file__).resolve().parents[1]
+CHECKED_IN = {"suite-v1": ROOT / "leaderboard" / "results.json",
+              "suite-v0": ROOT / "leaderboard" / "suite-v0" / "results.json"}
 VOLATILE = {"seconds", "traceback", "trace"}
 
 
@@ -24,28 +29,92 @@ def _same(a: dict, b: dict) -> bool:
                                                                                  sort_keys=True)
 
 
-def test_quick_run_reproduces_the_checked_in_leaderboard(tmp_path):
-    rows, _ = lb.run_leaderboard(quick=True, out=tmp_path, workers=2, progress=False)
+@pytest.mark.parametrize("suite_id", ["suite-v1", "suite-v0"])
+def test_quick_run_reproduces_the_checked_in_leaderboard(tmp_path, suite_id):
+    """The scripted entries' episodes of the checked-in tables (suite-v0's were run one episode per
+    process, so this also checks the batched cells against them). Float64 closed loops reproduce bit for
+    bit on one machine, but libm and BLAS round the last bit differently on other CPUs and the unstable
+    chains amplify it: up to 4e-9 relative between an AMD EPYC and the machine that wrote suite-v0, so the
+    tolerance is 1e-6, far below any change of a controller. A learned entry's closed-loop numbers depend
+    on the CPU's float32 kernels far beyond that; its actions on recorded observations are checked in
+    tests/test_shipped_models.py, so here only its status is."""
+    rows, _ = lb.run_leaderboard(suite_id, quick=True, out=tmp_path, workers=2, progress=False)
     assert all(r["status"] in ("ok", "n/a") for r in rows), [(r["policy"], r["scenario"], r["seed"], r["error"])
                                                              for r in rows if r["status"] not in ("ok", "n/a")]
-    checked = _episodes(json.loads(CHECKED_IN.read_text())["episodes"])
+    checked = _episodes(json.loads(CHECKED_IN[suite_id].read_text())["episodes"])
     mine = _episodes(rows)
     assert set(mine) <= set(checked)
     for key, row in mine.items():
-        # Scripted entries run numpy in float64 and reproduce to 1e-9; a learned entry runs torch's float32
-        # kernels, which differ between CPUs, so its numbers reproduce to float32 precision (run through
-        # the closed loop of a whole episode).
-        rel = 1e-4 if row["arithmetic"] == "float32" else 1e-9
+        if row["arithmetic"] == "float32":
+            assert row["status"] == checked[key]["status"], key
+            continue
         for name, value in row.items():
             ref = checked[key][name]
             if isinstance(value, float):
-                assert value == pytest.approx(ref, rel=rel, abs=1e-12) or (np.isnan(value) and np.isnan(ref)), \
+                assert value == pytest.approx(ref, rel=1e-6, abs=1e-12) or (np.isnan(value) and np.isnan(ref)), \
                     (key, name)
             else:
                 assert value == ref, (key, name)
     md = (tmp_path / "LEADERBOARD.md").read_text()
     assert "## paper-rl-v0" in md and "Python" in md and (tmp_path / "episodes.csv").exists()
     assert list((tmp_path / "plots").glob("*_tail_rms.png")) and list((tmp_path / "plots").glob("*_tracking_error.png"))
+
+
+def _cell(entry, path=None, scenario="chain3-v0", seeds=(20000, 20001, 20002), overrides=None):
+    overrides = overrides or {}
+    facts = runner.scenario_facts([(scenario, overrides)])
+    return runner.make_cell("test", entry, path, scenario, scenario, overrides, seeds, None, 600.0,
+                            facts[runner.variant_key(scenario, overrides)])
+
+
+@pytest.mark.parametrize("entry, path", [
+    ("observer-smc", None), ("static-consensus", None), ("random", None), ("oracle", None),
+    ("models/chain3-dagger-v0", ROOT / "models/chain3-dagger-v0"),
+    ("models/chain3-residual-v0", ROOT / "models/chain3-residual-v0")])
+def test_a_batched_cell_gives_the_numbers_of_one_episode_at_a_time(entry, path):
+    """Bit for bit for scripted entries; to float32 precision for learned ones (torch may round a batch
+    differently from a single row)."""
+    cell = _cell(entry, None if path is None else str(path))
+    batch = runner.run_cell(cell)
+    alone = [runner.run_cell(dict(cell, seeds=[seed]))[0] for seed in cell["seeds"]]
+    assert [r["seed"] for r in batch] == list(cell["seeds"]) and all(r["status"] == "ok" for r in batch)
+    for a, b in zip(batch, alone):
+        for name, value in a.items():
+            if name in VOLATILE:
+                continue
+            if isinstance(value, float) and a["arithmetic"] == "float32":
+                assert value == pytest.approx(b[name], rel=1e-4, abs=1e-9) or (math.isnan(value) and math.isnan(
+                    b[name])), name
+            else:
+                assert json.dumps(value) == json.dumps(b[name]), name
+
+
+def test_cells_run_in_chunks_give_the_same_table(tmp_path, monkeypatch):
+    entries = ["observer-smc", "tests.lb_entries:fails_on_seed"]
+    whole, _ = lb.run_leaderboard("suite-v0", policies=entries, out=tmp_path / "a", quick=True, workers=1,
+                                  progress=False)
+    monkeypatch.setattr(runner, "CHUNK_BYTES", 1)  # one env per chunk
+    split, _ = lb.run_leaderboard("suite-v0", policies=entries, out=tmp_path / "b", quick=True, workers=2,
+                                  progress=False)
+    assert _same(_episodes(whole), _episodes(split))
+
+
+def test_an_episode_that_fails_in_a_chunk_fails_alone():
+    """A NaN action in one env of the batch: the entry is re-run episode by episode, only that one fails."""
+    rows = runner.run_cell(_cell("tests.lb_entries:nan_on_seed", scenario="paper-rl-v0"))
+    status = {r["seed"]: r["status"] for r in rows}
+    assert status == {20000: "ok", 20001: "failed", 20002: "ok"}
+    assert "ActionError" in rows[1]["error"]
+    ok = runner.run_cell(_cell("zero", scenario="paper-rl-v0"))
+    assert json.dumps(rows[0]["return"]) == json.dumps(ok[0]["return"])
+
+
+def test_a_shipped_entry_that_is_missing_is_an_error_up_front(monkeypatch, tmp_path):
+    from ftmas_env.errors import OptionError
+
+    monkeypatch.setattr(runner, "PROJECT_ROOT", tmp_path)
+    with pytest.raises(OptionError, match="missing from this installation"):
+        runner.resolve_entry("models/chain3-ars-v0", shipped=True)
 
 
 def test_failing_entries_give_failure_rows_and_the_rest_goes_on(tmp_path):
@@ -68,28 +137,31 @@ def test_finished_cells_are_cached_and_workers_do_not_change_results(tmp_path, m
     two, _ = lb.run_leaderboard(policies=entries, out=tmp_path / "b", quick=True, workers=2, progress=False)
     assert _same(_episodes(one), _episodes(two))
     calls = []
-    monkeypatch.setattr(lb, "run_cell", lambda task: calls.append(task))
+    monkeypatch.setattr(runner, "run_cell", lambda task: calls.append(task))
     again, _ = lb.run_leaderboard(policies=entries, out=tmp_path / "a", quick=True, workers=1, progress=False)
     assert calls == [] and _same(_episodes(again), _episodes(one))
 
 
 def test_model_entries_run_only_where_they_were_trained(tmp_path):
-    rows, _ = lb.run_leaderboard(policies=["models/paper-rl-v0"], out=tmp_path, quick=True, workers=1,
+    rows, _ = lb.run_leaderboard(policies=[str(ROOT / "models/paper-rl-v0")], out=tmp_path, quick=True, workers=1,
                                  progress=False)
     status = {r["scenario"]: r["status"] for r in rows}
     assert status == {"paper-rl-v0": "ok", "chain3-v0": "n/a"}
 
 
-def test_aggregates_and_bootstrap():
-    lo, hi = bootstrap_ci(np.array([1.0, 2.0, 3.0, 4.0]))
-    assert lo < 2.5 < hi and bootstrap_ci(np.array([1.0, 2.0])) == bootstrap_ci(np.array([1.0, 2.0]))
+def test_aggregates():
     rows = [{"scenario": "s", "policy": "p", "seed": i, "status": "ok", "ftb_satisfied": i < 3, "return": -i,
-             "max_ftb_ratio": 0.5, "tail_rms": 0.1 * i, "settling_time": np.inf if i == 0 else 1.0,
+             "max_ftb_ratio": 0.1 * i, "tail_rms": 0.1 * i, "settling_time": np.inf if i == 0 else 1.0,
              "observer_settling_time": None, "control_energy": 1.0, "chattering": 0.0, "episode_length": 10}
             for i in range(4)]
     (agg,) = aggregate(rows)
     assert agg["ftb_success_rate"] == 0.75 and agg["settling_time_never"] == 1
+    assert (agg["successes"], agg["counted"]) == (3, 4)
     assert agg["tail_rms_mean"] == pytest.approx(0.15) and agg["tail_rms_ci_low"] <= 0.15 <= agg["tail_rms_ci_high"]
+    assert agg["max_ftb_ratio_worst"] == pytest.approx(0.3) and agg["max_ftb_ratio_mean"] == pytest.approx(0.15)
+    assert agg["tail_rms_iqm"] == pytest.approx(0.15)  # the middle two of 0, 0.1, 0.2, 0.3
+    assert math.isnan(agg["observer_settling_time_mean"]) and math.isnan(agg["observer_settling_time_ci_low"])
+    assert json.dumps(agg) == json.dumps(aggregate(rows)[0])  # the bootstrap's generator is fixed
     with pytest.raises(ValueError, match="unknown suite"):
         get_suite("suite-v9")
 

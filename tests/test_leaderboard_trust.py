@@ -13,12 +13,13 @@ import pytest
 
 import benchmarks.cache as cache_mod
 import benchmarks.leaderboard as lb
+import benchmarks.runner as runner
 from benchmarks.report import aggregate
-from benchmarks.suite import SUITES, Suite
+from benchmarks.suite import SUITES, Suite, Variant
 from ftmas_env.errors import OptionError
 
 ROOT = Path(__file__).resolve().parents[1]
-HOSTILE = {"tests.lb_entries:catches_everything": "EpisodeTimeout", "tests.lb_entries:exits": "SystemExit: 3",
+HOSTILE = {"tests.lb_entries:catches_everything": "ChunkTimeout", "tests.lb_entries:exits": "SystemExit: 3",
            "tests.lb_entries:kills_itself": "killed by SIGKILL", "tests.lb_entries:hard_exit": "exit code 7",
            "tests.lb_entries:segfaults": "SIGSEGV"}
 
@@ -33,8 +34,8 @@ def _by_policy(rows):
 def test_hostile_entries_give_failure_rows_and_the_rest_of_the_table_completes(tmp_path):
     entries = list(HOSTILE) + ["tests.lb_entries:fails_on_seed", "tests.lb_entries:reads_global_state", "zero"]
     start = time.monotonic()
-    rows, aggs = lb.run_leaderboard(policies=entries, out=tmp_path, quick=True, workers=2, time_limit_s=8.0,
-                                    progress=False)
+    rows, aggs = lb.run_leaderboard("suite-v0", policies=entries, out=tmp_path, quick=True, workers=2,
+                                    time_limit_s=8.0, progress=False)
     assert time.monotonic() - start < 120
     by = _by_policy(rows)
     for entry, cause in HOSTILE.items():
@@ -56,7 +57,7 @@ def test_hostile_entries_give_failure_rows_and_the_rest_of_the_table_completes(t
     names = [line.split("|")[1].strip() for line in lines]
     assert names.index("zero") < names.index("tests.lb_entries:fails_on_seed")
     assert names[-1] == "tests.lb_entries:reads_global_state [centralized]"  # ranked after every local entry
-    assert "50% (1)" in section
+    assert "1/2 = 50% [9%, 91%] (1)" in section  # the Wilson interval of 1 in 2
 
 
 def test_failures_count_against_the_rate():
@@ -73,16 +74,16 @@ def test_failures_count_against_the_rate():
 
 
 def _counting(monkeypatch, tmp_path):
-    """Replace run_cell by one that records each cell it runs in a file (workers are other processes)."""
+    """Replace run_cell by one that records each episode it runs in a file (workers are other processes)."""
     log = tmp_path / "ran.log"
-    real = lb.run_cell
+    real = runner.run_cell
 
     def counted(task):
         with log.open("a") as f:
-            f.write(f"{task['policy']} {task['scenario']} {task['seed']}\n")
+            f.writelines(f"{task['policy']} {task['scenario']} {seed}\n" for seed in task["seeds"])
         return real(task)
 
-    monkeypatch.setattr(lb, "run_cell", counted)
+    monkeypatch.setattr(runner, "run_cell", counted)
 
     def ran():
         text = log.read_text() if log.exists() else ""
@@ -100,7 +101,7 @@ def tiny_suite(monkeypatch, tmp_path):
                                      capture_output=True, text=True, check=True).stdout)
     data["horizon"] = 1.0
     scenario.write_text(json.dumps(data))
-    suite = Suite(id="tiny-v0", scenarios=((str(scenario), ()),), seeds=(20_000,), quick_scenarios=(str(scenario),),
+    suite = Suite(id="tiny-v0", variants=(Variant(str(scenario)),), seeds=(20_000,), quick_scenarios=(str(scenario),),
                   quick_seeds=(20_000,), policies=("zero",), time_limit_s=60.0)
     monkeypatch.setitem(SUITES, "tiny-v0", suite)
     return scenario
@@ -207,10 +208,10 @@ def test_default_entries_resolve_only_to_the_project_and_loading_a_model_warns(m
     planted.mkdir(parents=True)
     (planted / "model.zip").write_text("planted")
     monkeypatch.chdir(tmp_path)
-    assert lb.resolve_entry("models/paper-rl-v0", shipped=True) == str(ROOT / "models" / "paper-rl-v0")
-    assert lb.resolve_entry("models/paper-rl-v0") == "models/paper-rl-v0"  # a path the user names
+    assert runner.resolve_entry("models/paper-rl-v0", shipped=True) == str(ROOT / "models" / "paper-rl-v0")
+    assert runner.resolve_entry("models/paper-rl-v0") == "models/paper-rl-v0"  # a path the user names
     with pytest.raises(OptionError, match="does not exist"):
-        lb.resolve_entry("models/nothing-here")
+        runner.resolve_entry("models/nothing-here")
     from training import SB3Policy
 
     with pytest.warns(UserWarning, match="unpickles"):
@@ -233,9 +234,9 @@ def test_bad_options_are_clear_errors(args, text, tmp_path):
 def test_the_tables_say_how_to_regenerate_them(tmp_path):
     lb.run_leaderboard(policies=["zero"], out=tmp_path, quick=True, workers=1, progress=False)
     md = (tmp_path / "LEADERBOARD.md").read_text()
-    assert f"`ftmas leaderboard --suite suite-v0 --quick --policy zero --out {tmp_path}`" in md
-    assert "seeds that ran: [20000, 20001]" in md
-    assert json.loads((tmp_path / "results.json").read_text())["seeds"] == [20000, 20001]
+    assert f"`ftmas leaderboard --suite suite-v1 --quick --policy zero --out {tmp_path}`" in md
+    assert "seeds that ran: [20100, 20101]" in md
+    assert json.loads((tmp_path / "results.json").read_text())["seeds"] == [20100, 20101]
 
 
 def _children(pid: int) -> list[int]:
@@ -309,3 +310,26 @@ def test_a_learned_entry_runs_in_a_sweep_and_values_sort_as_numbers(tmp_path):
     assert all(r["status"] == "ok" and r["arithmetic"] == "float32" for r in rows)
     lines = [line for line in (tmp_path / "SWEEP.md").read_text().splitlines() if line.startswith("| 0")]
     assert [line.split("|")[1].strip() for line in lines] == ["0", "0.1"]
+
+
+def test_equal_sweep_values_are_one_value_and_its_episodes_count_once(tmp_path):
+    from benchmarks.sweep import distinct_values, run_sweep
+
+    assert distinct_values([1, 1.0, 0.5, True, "a", "a"]) == [1, 0.5, True, "a"]
+    rows, table = run_sweep("paper-rl-v0", "measurement_noise", "std_own", [1, 1.0], policies=["zero"],
+                            seeds=[20_000, 20_001], out=tmp_path, workers=1, progress=False)
+    assert len(rows) == 2 and len(table) == 1 and table[0]["episodes"] == 2 and table[0]["counted"] == 2
+
+
+def test_a_sweep_whose_policy_never_finishes_an_episode_still_plots(tmp_path):
+    from benchmarks.sweep import main
+
+    code = main(["--scenario", "paper-rl-v0", "--perturbation", "measurement_noise", "--param", "std_own",
+                 "--values", "0", "0.1", "--policy", "tests.lb_entries:broken", "--seeds", "20000",
+                 "--workers", "1", "--out", str(tmp_path / "a")])
+    assert code == 0 and (tmp_path / "a" / "sweep.png").stat().st_size > 0
+    assert "0/1 [0%, 79%] (1)" in (tmp_path / "a" / "SWEEP.md").read_text()
+    code = main(["--scenario", "paper-rl-v0", "--perturbation", "measurement_noise", "--param", "std_own",
+                 "--values", "0", "0.1", "--policy", "tests.lb_entries:broken", "--policy", "zero", "--seeds",
+                 "20000", "--workers", "1", "--out", str(tmp_path / "b")])
+    assert code == 0 and (tmp_path / "b" / "sweep.png").stat().st_size > 0
