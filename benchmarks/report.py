@@ -288,7 +288,7 @@ def plot(folder: Path, suite, rows: list[dict], aggregates: list[dict]) -> None:
             mean = np.array([a["tail_rms_mean"] for a in aggs])
             lo = np.array([a["tail_rms_ci_low"] for a in aggs])
             hi = np.array([a["tail_rms_ci_high"] for a in aggs])
-            err = [mean - np.nan_to_num(lo, nan=0.0), np.nan_to_num(hi, nan=0.0) - mean]
+            err = np.clip(np.nan_to_num([mean - lo, hi - mean]), 0, None)  # no interval: none drawn
             ax.bar(np.arange(len(aggs)), mean, yerr=err, capsize=4, color="tab:blue")
             ax.set_xticks(range(len(names)), names, rotation=30, ha="right", fontsize=8)
             ax.set_ylabel("tail RMS tracking error")
