@@ -177,3 +177,28 @@ def test_ray_executor_gives_the_local_table(tmp_path):
     finally:
         ray.shutdown()
     assert _same(_episodes(remote), _episodes(local))
+
+
+@pytest.mark.parametrize("suite_id", ["suite-v0", "suite-v1"])
+def test_suite_seeds_are_test_data_only(suite_id):
+    from ftmas_env import get_scenario
+    from ftmas_env.seeding import HELD_OUT_SEEDS, SUITE_SEED_START
+    from training.runs import EVAL_SEEDS, check_eval_seeds
+
+    suite = get_suite(suite_id)
+    assert min(suite.seeds) >= SUITE_SEED_START and not set(suite.seeds) & set(HELD_OUT_SEEDS)
+    assert set(suite.quick_seeds) <= set(suite.seeds) and not set(EVAL_SEEDS) & set(suite.seeds)
+    with pytest.raises(ValueError, match="eval_seeds"):
+        check_eval_seeds(list(suite.seeds[:3]))
+    for variant in suite.variants:
+        get_scenario(variant.scenario, **dict(variant.overrides))  # every variant builds
+    if suite_id == "suite-v1":
+        assert len(suite.seeds) >= 100 and all((ROOT / run).parent.parent.name == "seeds"
+                                               for _, runs in suite.training_runs for run in runs)
+
+
+def test_a_model_on_a_variant_of_another_layout_is_not_applicable():
+    """chain3-v0 with two agents on a path has max degree 1: the models trained at degree 2 cannot act."""
+    rows = runner.run_cell(_cell("models/chain3-ars-v0", str(ROOT / "models/chain3-ars-v0"), seeds=(20000,),
+                                 overrides={"n_agents": 2}))
+    assert rows[0]["status"] == "n/a" and "layout" in rows[0]["error"]

@@ -20,7 +20,7 @@ from training.interface import FEATURES, MESSAGES, RESIDUAL_BASES, SETTINGS
 
 EVAL_SEEDS = tuple(HELD_OUT_SEEDS[:8])  # episode seeds; training draws from streams disjoint from them
 RUN_FILES = ("model.zip", "policy.pt2", "config.json", "eval.csv", "vecnormalize.pkl", "checkpoints", "final_eval.json",
-             "learning_curve.png", "train_time.json")
+             "learning_curve.png", "train_time.json", "open_loop.npz")
 COMMON = {"scenario": "paper-rl-v0", "overrides": {}, "num_envs": 16, "seed": 0, "eval_every": 20_000,
           "eval_seeds": list(EVAL_SEEDS), "progress_bar": True, "label": None, **SETTINGS}
 
