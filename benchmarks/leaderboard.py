@@ -74,9 +74,10 @@ def run_leaderboard(suite_id: str = "suite-v1", policies: list[str] | None = Non
     cache = CellCache(out / ".cache")
     plan = suite.cells(quick)
     facts = scenario_facts((v.scenario, dict(v.overrides)) for v, _ in plan)
+    skip = suite.other_runs() if shipped else set()
     cells = [make_cell(suite.id, entry, paths[entry], v.label, v.scenario, dict(v.overrides), seeds, seeds[0], limit,
                        facts[variant_key(v.scenario, dict(v.overrides))])
-             for v, seeds in plan for entry in entries]
+             for v, seeds in plan for entry in entries if not (v.out_of_distribution and entry in skip)]
     rows = run_cells(cells, cache, workers, executor, address, progress)
     ordered = sorted(rows, key=lambda r: (r["scenario"], r["policy"], r["seed"]))
     seeds = sorted({seed for _, s in plan for seed in s})

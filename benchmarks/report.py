@@ -203,7 +203,7 @@ def markdown(suite, aggregates: list[dict], spread: list[dict], info: dict, comm
              + ", ".join(f"{k} {v}" for k, v in info["versions"].items()) + ".", "", EXPLANATION, ""]
     if problems:
         lines += ["Notes of this run:", ""] + [f"- {p}" for p in problems] + [""]
-    hidden = {run for _, runs in suite.training_runs for run in runs}  # in the training-seed table
+    hidden = suite.other_runs()  # in the training-seed table
     by_scenario: dict[str, list[dict]] = {}
     for a in aggregates:
         if a["policy"] not in hidden:
@@ -264,8 +264,7 @@ def write_outputs(out: Path, suite, rows: list[dict], command: str, seeds: list[
         writer.writerows(data)
         write_atomic(out / name, buffer.getvalue())
     write_atomic(out / "LEADERBOARD.md", markdown(suite, aggregates, spread, info, command, seeds, list(problems)))
-    plot(out / "plots", suite, rows, [a for a in aggregates
-                                      if a["policy"] not in {r for _, rs in suite.training_runs for r in rs}])
+    plot(out / "plots", suite, rows, [a for a in aggregates if a["policy"] not in suite.other_runs()])
     return aggregates
 
 

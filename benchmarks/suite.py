@@ -23,11 +23,15 @@ class Variant:
     scenario: str
     overrides: tuple[tuple[str, object], ...] = ()
     name: str = ""
-    about: str = ""  # what the variant changes, for the tables
+    about: str = ""  # what an out-of-distribution variant changes, for the tables
 
     @property
     def label(self) -> str:
         return self.name or self.scenario
+
+    @property
+    def out_of_distribution(self) -> bool:
+        return bool(self.about)
 
 
 @dataclass(frozen=True)
@@ -61,6 +65,11 @@ class Suite:
     def entries(self) -> list[str]:
         """The default entries and the other training runs of each shipped model."""
         return list(self.policies) + [run for _, runs in self.training_runs for run in runs]
+
+    def other_runs(self) -> set[str]:
+        """The other training runs of the shipped models: they measure the spread of a method across
+        training seeds, on the scenarios it was trained for, so they skip the out-of-distribution variants."""
+        return {run for _, runs in self.training_runs for run in runs}
 
 
 SHIPPED_MODELS = ("models/paper-rl-v0", "models/chain3-ars-v0", "models/chain4-ars-v0", "models/chain3-residual-v0",
