@@ -508,3 +508,81 @@ def test_periodic_switching_of_whole_steps_is_unchanged():
     changes = (np.flatnonzero(np.diff(graphs)) + 1).tolist()
     assert changes == [50, 100, 150, 200, 250, 300, 350, 400]
     assert graphs == [(k // 50) % 2 for k in range(401)]
+
+
+# ----- specs refused at validation: wrong types, overflowing values, parameters of another mode ------------
+MARKOV = {"graphs": SPLIT, "mode": "markov", "transition": [[0.5, 0.5], [0.5, 0.5]]}
+
+
+@pytest.mark.parametrize("spec, match", [
+    ({"kind": ["delay"], "params": {}}, r"kind must be a string, one of delay, .*got \['delay'\] \(list\)"),
+    ({"kind": 5, "params": {}}, r"kind must be a string.*got 5 \(int\)"),
+    ({"kind": None}, r"kind must be a string.*got None \(NoneType\)"),
+    ({"kind": "switching_topology", "params": {"graphs": SPLIT, "period_s": 1e300}},
+     r"period_s = 1e\+300 s is 2e\+301 steps of dt = 0.05 s, more than a step counter holds"),
+    ({"kind": "switching_topology", "params": {**MARKOV, "dwell_s": 1e300}}, r"dwell_s = 1e\+300 s is 2e\+301 steps"),
+    ({"kind": "measurement_noise", "params": {"bias_own": 3.5e38}}, r"bias_own = 3.5e\+38 .*half the largest float32"),
+    ({"kind": "measurement_noise", "params": {"std_neighbor": 1e308}}, r"std_neighbor = 1e\+308 .*float32"),
+    ({"kind": "measurement_noise", "params": {"bias_leader": -1e308}}, r"bias_leader = -1e\+308 .*float32"),
+    ({"kind": "switching_topology", "params": {**MARKOV, "transition": [["0.5", "0.5"], ["0.5", "0.5"]]}},
+     "transition must be a 2 x 2 matrix"),
+    ({"kind": "switching_topology", "params": {**MARKOV, "transition": [[True, False], [False, True]]}},
+     "transition must be a 2 x 2 matrix"),
+    ({"kind": "delay", "params": {"max_steps": 50}},
+     r"\(delay\): max_steps is a parameter of mode 'random_per_link' or 'time_varying', not of mode 'fixed' "
+     r"\(the default\): set mode to 'random_per_link' or 'time_varying', or remove max_steps"),
+    ({"kind": "delay", "params": {"mode": "fixed", "steps": 2, "min_steps": 0}},
+     r"min_steps is a parameter of mode 'random_per_link' or 'time_varying', not of mode 'fixed':"),
+    ({"kind": "delay", "params": {"mode": "random_per_link", "steps": 3, "max_steps": 5}},
+     r"steps is a parameter of mode 'fixed', not of mode 'random_per_link': set mode to 'fixed', or remove steps"),
+    ({"kind": "delay", "params": {"mode": "time_varying", "steps": 0, "max_steps": 3}},
+     "steps is a parameter of mode 'fixed', not of mode 'time_varying'"),
+    ({"kind": "switching_topology", "params": {"graphs": SPLIT, "transition": [[0.5, 0.5], [0.5, 0.5]]}},
+     r"transition is a parameter of mode 'markov', not of mode 'periodic' \(the default\)"),
+    ({"kind": "switching_topology", "params": {"graphs": SPLIT, "mode": "periodic", "dwell_s": 0.0}},
+     "dwell_s is a parameter of mode 'markov', not of mode 'periodic':"),
+    ({"kind": "switching_topology", "params": {**MARKOV, "period_s": 1.0}},
+     "period_s is a parameter of mode 'periodic', not of mode 'markov'"),
+    ({"kind": "packet_loss", "params": {"p_bad_to_good": 0.5}},
+     r"p_bad_to_good is a parameter of model 'gilbert_elliott', not of model 'bernoulli' \(the default\)"),
+    ({"kind": "packet_loss", "params": {"model": "bernoulli", "p": 0.1, "loss_bad": 1.0}},
+     "loss_bad is a parameter of model 'gilbert_elliott'"),
+    ({"kind": "packet_loss", "params": {"model": "gilbert_elliott", "p": 0.2}},
+     "p is a parameter of model 'bernoulli', not of model 'gilbert_elliott': set model to 'bernoulli', or remove p"),
+])
+def test_bad_values_and_parameters_of_another_mode_are_refused_when_the_scenario_is_built(spec, match):
+    with pytest.raises(ScenarioError, match=match):
+        ftmas_env.get_scenario("paper-rl-v0", perturbations=[spec])
+
+
+def test_a_parameter_of_another_mode_is_refused_in_a_sweep_before_anything_runs():
+    with pytest.raises(ScenarioError, match="max_steps is a parameter of mode 'random_per_link'"):
+        perturbation_base.perturbed_overrides("chain3-delay-v0", "delay", "max_steps", 5)
+    with pytest.raises(ScenarioError, match="p_good_to_bad is a parameter of model 'gilbert_elliott'"):
+        perturbation_base.perturbed_overrides("chain3-v0", "packet_loss", "p_good_to_bad", 0.2)
+    overrides = perturbation_base.perturbed_overrides("chain3-v0", "packet_loss", "p", 0.2)  # bernoulli by default
+    assert overrides == {"perturbations": [{"kind": "packet_loss", "params": {"p": 0.2}}]}
+
+
+def test_the_noise_bound_follows_the_observation_dtype_and_what_it_admits_stays_finite():
+    loud = [{"kind": "measurement_noise", "params": {"bias_own": 1e37, "std_own": 1e36, "std_leader": 1e36}}]
+    _, core = _engine("paper-rl-v0", perturbations=loud)
+    assert np.all(np.isfinite(_drive(core, 5)[0].astype(np.float32)))
+    louder = [{"kind": "measurement_noise", "params": {"bias_own": 2e38}}]
+    with pytest.raises(ScenarioError, match=r"half the largest float32 \(1.7e\+38\)"):
+        ftmas_env.get_scenario("paper-rl-v0", perturbations=louder)
+    assert ftmas_env.get_scenario("paper-rl-v0", observation_dtype="float64", perturbations=louder).perturbations
+    with pytest.raises(ScenarioError, match=r"half the largest float64"):
+        ftmas_env.get_scenario("paper-rl-v0", observation_dtype="float64",
+                               perturbations=[{"kind": "measurement_noise", "params": {"bias_own": 1e308}}])
+
+
+def test_every_registered_scenario_and_shipped_sweep_still_builds():
+    from benchmarks.sweep import SHIPPED
+
+    for scenario_id in ftmas_env.list_scenarios():
+        ftmas_env.get_scenario(scenario_id)
+    for spec in SHIPPED:
+        for value in spec.values:
+            ftmas_env.get_scenario(spec.scenario,
+                                   **perturbation_base.perturbed_overrides(spec.scenario, spec.kind, spec.param, value))

@@ -73,6 +73,9 @@ def perturbation_kinds() -> list[str]:
 
 def kind_class(name) -> type[Perturbation]:
     """The registered class of a kind; ScenarioError naming the known kinds otherwise."""
+    if not isinstance(name, str):
+        raise ScenarioError(f"perturbation kind must be a string, one of {', '.join(perturbation_kinds())}; got "
+                            f"{name!r} ({type(name).__name__})")
     if name not in _KINDS:
         raise ScenarioError(f"unknown perturbation kind {name!r}{suggest(name, _KINDS)}; known kinds: "
                             f"{', '.join(perturbation_kinds())}")
@@ -96,7 +99,9 @@ def check_perturbations(items, scenario) -> tuple[PerturbationSpec, ...]:
         spec = PerturbationSpec(cls.kind, item.get("params", {}))  # frozen before it is checked
         check_keys(spec.params, [f.name for f in dataclasses.fields(cls.Params)], f"{where} ({cls.kind}) params")
         check_finite_tree(plain(spec.params), f"{where}.params")
-        cls.check(cls.Params(**spec.params), scenario, where)
+        params = cls.Params(**spec.params)
+        check_modes(cls, spec.params, params, where)
+        cls.check(params, scenario, where)
         specs.append(spec)
     kinds = [s.kind for s in specs]
     twice = sorted({k for k in kinds if kinds.count(k) > 1})
@@ -104,6 +109,20 @@ def check_perturbations(items, scenario) -> tuple[PerturbationSpec, ...]:
         raise ScenarioError(f"perturbation kind {twice[0]!r} appears more than once; give it once with all its "
                             "parameters")
     return tuple(specs)
+
+
+def check_modes(cls: type[Perturbation], given: Mapping, params, where: str) -> None:
+    """Every parameter the user gave (the keys of ``given``) must be read by the mode of ``params`` or agree
+    with what that mode does (``cls.agrees``); any other is refused, even at its default value, as it would be
+    ignored."""
+    for name in given:
+        modes = cls.mode_params.get(name)
+        mode = getattr(params, cls.mode_field) if modes else None
+        if modes and mode not in modes and not cls.agrees(name, params):
+            default = "" if cls.mode_field in given else " (the default)"
+            raise ScenarioError(f"{where} ({cls.kind}): {name} is a parameter of {cls.mode_field} "
+                                f"{' or '.join(map(repr, modes))}, not of {cls.mode_field} {mode!r}{default}: set "
+                                f"{cls.mode_field} to {' or '.join(map(repr, modes))}, or remove {name}")
 
 
 def build_perturbations(scenario) -> list[Perturbation]:
@@ -136,6 +155,10 @@ class Perturbation:
     Params: ClassVar[type]
     #: Whether the kind needs the history ring and per-link channel state (delay, loss).
     uses_channel_state: ClassVar[bool] = False
+    #: For a kind with modes: the ``Params`` field that selects the mode, and each parameter that only some
+    #: modes read, with those modes (``check_modes`` refuses it in another mode).
+    mode_field: ClassVar[str] = ""
+    mode_params: ClassVar[Mapping[str, tuple[str, ...]]] = MappingProxyType({})
 
     def __init__(self, params, scenario, stream: int):
         self.params = params
@@ -145,6 +168,12 @@ class Perturbation:
     @classmethod
     def check(cls, params, scenario, where: str) -> None:
         """Checks of ``params`` that need the scenario (shapes, sizes); ScenarioError naming ``where``."""
+
+    @classmethod
+    def agrees(cls, name: str, params) -> bool:
+        """Whether ``name``, a parameter of a mode other than that of ``params``, says what the mode in use does
+        (then it is redundant, not ignored, and ``check_modes`` accepts it)."""
+        return False
 
     @property
     def max_delay(self) -> int:

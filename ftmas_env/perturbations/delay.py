@@ -8,13 +8,16 @@ Params:
   leader     also delay the leader's information to pinned agents (by that agent's delay on its first
              neighbour slot, or ``steps`` in the fixed mode; without any neighbour slot, by a delay drawn
              for the leader link alone)
-A delay of d steps shows, at time t_k, what was sent at t_{k-d} (before the episode: its first value). Each
-neighbour slot carries the age of its information in steps (``neighbor_age``).
+A parameter of another mode (``steps`` in a random mode, ``min_steps`` or ``max_steps`` in the fixed one) is
+an error unless steps = min_steps = max_steps. A delay of d steps shows, at time t_k, what was sent at
+t_{k-d} (before the episode: its first value). Each neighbour slot carries the age of its information in
+steps (``neighbor_age``).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from types import MappingProxyType
 
 import numpy as np
 
@@ -25,7 +28,8 @@ from ftmas_env.seeding import entry_offsets, uniform_at
 from ftmas_env.validation import integer
 
 MAX_DELAY_STEPS = 10_000
-MODES = ("fixed", "random_per_link", "time_varying")
+RANDOM_MODES = ("random_per_link", "time_varying")
+MODES = ("fixed", *RANDOM_MODES)
 
 
 @dataclass(frozen=True)
@@ -59,6 +63,13 @@ class Delay(Perturbation):
     order = 1
     Params = DelayParams
     uses_channel_state = True
+    mode_field = "mode"
+    mode_params = MappingProxyType({"steps": ("fixed",), "min_steps": RANDOM_MODES, "max_steps": RANDOM_MODES})
+
+    @classmethod
+    def agrees(cls, name: str, params) -> bool:
+        """A fixed delay of ``steps`` and a random one in [min_steps, max_steps] agree when all three are equal."""
+        return params.steps == params.min_steps == params.max_steps
 
     @property
     def max_delay(self) -> int:

@@ -5,7 +5,8 @@ Params:
                  two-state Markov chain per link: good -> bad with p_good_to_bad, bad -> good with
                  p_bad_to_good each step; a packet is lost with probability loss_good in the good state and
                  loss_bad in the bad state; links start in the good state)
-  p, p_good_to_bad, p_bad_to_good, loss_good, loss_bad   probabilities in [0, 1]
+  p, p_good_to_bad, p_bad_to_good, loss_good, loss_bad   probabilities in [0, 1] (p of the bernoulli model,
+                 the others of gilbert_elliott: a parameter of the other model is an error)
 Each neighbour slot carries a delivered flag (``neighbor_delivered``) and the age of the value it holds.
 The mean burst length of the bad state is 1 / p_bad_to_good steps.
 """
@@ -13,6 +14,7 @@ The mean burst length of the bad state is 1 / p_bad_to_good steps.
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
+from types import MappingProxyType
 
 import numpy as np
 
@@ -23,6 +25,7 @@ from ftmas_env.seeding import entry_offsets, uniform_at
 from ftmas_env.validation import real_number
 
 MODELS = ("bernoulli", "gilbert_elliott")
+GE_PARAMS = ("p_good_to_bad", "p_bad_to_good", "loss_good", "loss_bad")
 
 
 @dataclass(frozen=True)
@@ -54,6 +57,8 @@ class PacketLoss(Perturbation):
     order = 2
     Params = LossParams
     uses_channel_state = True
+    mode_field = "model"
+    mode_params = MappingProxyType({"p": ("bernoulli",), **{name: ("gilbert_elliott",) for name in GE_PARAMS}})
 
     def allocate(self, engine) -> None:
         self.bad = np.zeros((engine.B, engine.N, engine.layout.D), dtype=bool)

@@ -4,8 +4,9 @@ Params (units of the measured quantity; 0 = none):
   std_own, bias_own            the own measurement (x_i or y_i)
   std_neighbor, bias_neighbor  every real neighbour slot's output y_j (padding slots stay 0)
   std_leader, bias_leader      the leader's state or output, for pinned agents only
-Each entry gets its own independent N(0, std^2) draw every step. The reward and the FTB termination use
-the true error, not the measured one.
+Each entry gets its own independent N(0, std^2) draw every step; |bias| + 14 std must stay below half the
+largest number of the observation dtype. The reward and the FTB termination use the true error, not the
+measured one.
 """
 
 from __future__ import annotations
@@ -15,9 +16,14 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from ftmas_env.compiled import kernel
+from ftmas_env.errors import ScenarioError
 from ftmas_env.perturbations.base import Perturbation, register_perturbation
 from ftmas_env.seeding import entry_offsets, normals_at
 from ftmas_env.validation import real_number
+
+#: Above the largest |z| the streams' normal returns: r + 53 ln 2 / r = 13.7, the ziggurat's tail (r = 3.654) from
+#: a 53-bit uniform.
+NORMAL_BOUND = 14.0
 
 
 @dataclass(frozen=True)
@@ -66,6 +72,20 @@ class MeasurementNoise(Perturbation):
     kind = "measurement_noise"
     stage = "sensing"
     Params = NoiseParams
+
+    @classmethod
+    def check(cls, params, scenario, where: str) -> None:
+        """The noise, at most |bias| + NORMAL_BOUND std, must stay below half the largest number of the
+        observation dtype, so that every measurement of a true value below the other half is finite."""
+        dtype = scenario.info.observation_dtype
+        limit = float(np.finfo(dtype).max) / 2
+        for name in ("own", "neighbor", "leader"):
+            std, bias = getattr(params, f"std_{name}"), getattr(params, f"bias_{name}")
+            if abs(bias) + NORMAL_BOUND * std > limit:
+                raise ScenarioError(f"{where}: measurement_noise.std_{name} = {std:g} and bias_{name} = {bias:g} add "
+                                    f"up to |bias| + {NORMAL_BOUND:g} std = {abs(bias) + NORMAL_BOUND * std:.3g} to an "
+                                    f"observation, more than half the largest {dtype} ({limit:.3g}): the "
+                                    "observations would not be finite; lower them")
 
     def allocate(self, engine) -> None:
         """The noisy entries of one env's (N, obs_dim) observations, agent-major (entry e = i W + j over the W

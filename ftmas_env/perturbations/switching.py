@@ -12,14 +12,18 @@ Params:
                graph then lasts floor or ceil of period_s / dt steps (below dt some graphs are never seen)
   transition   G x G row-stochastic matrix of the Markov mode
   dwell_s      minimum time in a graph before the Markov chain may leave it (>= 0)
+period_s belongs to the periodic mode, transition and dwell_s to the Markov mode: a parameter of the other
+mode is an error, and so is a time of more than 2**63 - 1 steps.
 Every episode starts in graph 0. Neighbour slots are padded to the largest degree of any graph, and
 show the current graph's mask and weights.
 """
 
 from __future__ import annotations
 
+import numbers
 from collections.abc import Mapping
 from dataclasses import dataclass
+from types import MappingProxyType
 
 import numpy as np
 import scipy.sparse as sp
@@ -33,6 +37,7 @@ from ftmas_env.seeding import entry_offset, uniform_at
 from ftmas_env.validation import real_number
 
 MODES = ("periodic", "markov")
+MAX_STEP_COUNT = 2.0**63  # the first step count an int64 cannot hold
 
 
 @dataclass(frozen=True)
@@ -54,13 +59,33 @@ class SwitchingParams:
         object.__setattr__(self, "dwell_s", real_number(self.dwell_s, "switching_topology.dwell_s", minimum=0.0))
         if self.mode == "markov":
             G = len(self.graphs)
-            try:
-                P = np.asarray(self.transition, dtype=float) if len(self.transition) else None
-            except (TypeError, ValueError):
-                P = None
-            if P is None or P.shape != (G, G) or np.any(P < 0) or not np.allclose(P.sum(axis=1), 1.0):
+            P = _real_matrix(self.transition, G)
+            if P is None or np.any(P < 0) or not np.allclose(P.sum(axis=1), 1.0):
                 raise ScenarioError(f"switching_topology.transition must be a {G} x {G} matrix of probabilities "
                                     f"(each >= 0, each row summing to 1), got {self.transition!r}")
+
+
+def _real_matrix(rows, size: int) -> np.ndarray | None:
+    """``rows`` as a (size, size) float array if it is a list of ``size`` lists of ``size`` real numbers (no
+    strings, no booleans); None otherwise."""
+    if not _is_list(rows, size) or not all(_is_list(row, size) for row in rows):
+        return None
+    if not all(isinstance(v, numbers.Real) and not isinstance(v, (bool, np.bool_)) for row in rows for v in row):
+        return None
+    return np.array(rows, dtype=float)
+
+
+def _is_list(value, size: int) -> bool:
+    return isinstance(value, (list, tuple, np.ndarray)) and len(value) == size
+
+
+def _check_step_counts(params: SwitchingParams, dt: float, where: str) -> None:
+    """period_s and dwell_s must be fewer than MAX_STEP_COUNT steps of dt (the engine counts them in int64)."""
+    for name in ("period_s", "dwell_s"):
+        steps = getattr(params, name) / dt
+        if steps >= MAX_STEP_COUNT:
+            raise ScenarioError(f"{where}.params.{name} = {getattr(params, name):g} s is {steps:.3g} steps of dt = "
+                                f"{dt:g} s, more than a step counter holds (2**63 - 1): give a shorter time")
 
 
 def _topologies(params: SwitchingParams, n_agents: int, where: str) -> list[graph_lib.Topology]:
@@ -86,6 +111,8 @@ class SwitchingTopology(Perturbation):
     stage = "channel"
     order = 0
     Params = SwitchingParams
+    mode_field = "mode"
+    mode_params = MappingProxyType({"period_s": ("periodic",), "transition": ("markov",), "dwell_s": ("markov",)})
 
     def __init__(self, params, scenario, stream: int):
         super().__init__(params, scenario, stream)
@@ -97,6 +124,7 @@ class SwitchingTopology(Perturbation):
 
     @classmethod
     def check(cls, params, scenario, where: str) -> None:
+        _check_step_counts(params, scenario.dt, where)
         tops = _topologies(params, scenario.n_agents, where)
         union = sum((t.adjacency for t in tops), sp.csr_array((scenario.n_agents,) * 2))
         pinned = np.any([t.pinning > 0 for t in tops], axis=0)
