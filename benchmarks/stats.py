@@ -74,7 +74,9 @@ def column_iqms(scores: np.ndarray) -> np.ndarray:
 def interval_estimates(scores: np.ndarray, seed: int = 0) -> dict[str, np.ndarray]:
     """Means and IQMs of the columns of ``scores`` (episodes, columns), each with its 95 % interval.
 
-    Returns ``mean``, ``mean_low``, ``mean_high``, ``iqm``, ``iqm_low``, ``iqm_high``, arrays (columns,).
+    Each column is resampled over its non-NaN episodes only (columns with the same NaN pattern share one
+    rliable call); a column of NaN only gives NaN. Returns ``mean``, ``mean_low``, ``mean_high``, ``iqm``,
+    ``iqm_low``, ``iqm_high``, arrays (columns,).
     """
     from rliable import library as rly
 
@@ -82,19 +84,25 @@ def interval_estimates(scores: np.ndarray, seed: int = 0) -> dict[str, np.ndarra
     if scores.ndim != 2 or scores.shape[0] == 0:
         raise ValueError(f"scores must be a non-empty (episodes, columns) matrix, got shape {scores.shape}")
     C = scores.shape[1]
+    out = {name: np.full(C, np.nan) for name in ("mean", "mean_low", "mean_high", "iqm", "iqm_low", "iqm_high")}
 
     def both(sample):
         return np.concatenate([column_means(sample), column_iqms(sample)])
 
-    with _fixed_bootstrap(seed):
-        point, interval = rly.get_interval_estimates({"s": scores}, both, reps=BOOTSTRAP_REPS,
+    valid = ~np.isnan(scores)
+    for pattern in {tuple(valid[:, j]) for j in range(C)}:
+        rows = np.array(pattern)
+        cols = np.flatnonzero([tuple(valid[:, j]) == pattern for j in range(C)])
+        if not rows.any():
+            continue
+        sample = scores[rows][:, cols]
+        with _fixed_bootstrap(seed):
+            _, interval = rly.get_interval_estimates({"s": sample}, both, reps=BOOTSTRAP_REPS,
                                                      confidence_interval_size=LEVEL)
-    point, (low, high) = both(scores), interval["s"]
-    out = {"mean": point[:C], "mean_low": low[:C], "mean_high": high[:C], "iqm": point[C:], "iqm_low": low[C:],
-           "iqm_high": high[C:]}
-    degenerate = np.all(np.isnan(scores), axis=0)
-    for name in ("mean_low", "mean_high", "iqm_low", "iqm_high"):
-        out[name] = np.where(degenerate, np.nan, out[name])
+        point, (low, high), k = both(sample), interval["s"], len(cols)
+        for name, values in (("mean", point[:k]), ("mean_low", low[:k]), ("mean_high", high[:k]),
+                             ("iqm", point[k:]), ("iqm_low", low[k:]), ("iqm_high", high[k:])):
+            out[name][cols] = values
     return out
 
 
