@@ -35,6 +35,7 @@ from benchmarks.cache import CellCache
 from benchmarks.executors import Stopped
 from benchmarks.report import write_outputs
 from benchmarks.runner import (
+    check_model_support,
     check_options,
     entry_list,
     make_cell,
@@ -70,6 +71,7 @@ def run_leaderboard(suite_id: str = "suite-v1", policies: list[str] | None = Non
     shipped = policies is None
     entries = entry_list(suite.entries() if shipped else policies)
     paths = {entry: resolve_entry(entry, shipped) for entry in entries}
+    check_model_support(paths)
     limit = suite.time_limit_s if time_limit_s is None else time_limit_s
     cache = CellCache(out / ".cache")
     plan = suite.cells(quick)

@@ -66,6 +66,18 @@ def resolve_entry(spec: str, shipped: bool = False) -> str | None:
     return str(path)
 
 
+def check_model_support(paths: dict[str, str | None]) -> None:
+    """OptionError, before anything runs, when model entries are named but the ``rl`` extra (torch and
+    stable-baselines3) that loads them is not installed."""
+    import importlib.util
+
+    models = [entry for entry, path in paths.items() if path is not None]
+    if models and importlib.util.find_spec("stable_baselines3") is None:
+        raise OptionError(f"the model entries ({', '.join(models[:3])}{', ...' if len(models) > 3 else ''}) need the "
+                          "rl extra: pip install \"torch==2.13.0\" \"ftmas-env[rl]\", or name the entries to run "
+                          "with --policy")
+
+
 def entry_list(policies) -> list[str]:
     """The entries named, each once, in order; OptionError for an empty list or a non-string entry."""
     if isinstance(policies, str) or not policies or not all(isinstance(p, str) and p for p in policies):

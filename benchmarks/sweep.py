@@ -30,6 +30,7 @@ from benchmarks.cache import CellCache, write_atomic
 from benchmarks.executors import Stopped
 from benchmarks.report import aggregate, format_seeds, machine_info
 from benchmarks.runner import (
+    check_model_support,
     check_options,
     entry_list,
     make_cell,
@@ -90,6 +91,7 @@ def run_sweep(scenario: str, kind: str, param: str, values, policies=BASELINES, 
     limit = suite.time_limit_s if time_limit_s is None else time_limit_s
     entries = entry_list(policies)
     paths = {entry: resolve_entry(entry, shipped=shipped) for entry in entries}
+    check_model_support(paths)
     variants = [(scenario, perturbed_overrides(scenario, kind, param, v)) for v in values]
     facts = scenario_facts(variants)
     cells = [make_cell(SWEEP_SUITE, entry, paths[entry], json.dumps(v), sc, overrides, seeds, None, limit,

@@ -202,3 +202,18 @@ def test_a_model_on_a_variant_of_another_layout_is_not_applicable():
     rows = runner.run_cell(_cell("models/chain3-ars-v0", str(ROOT / "models/chain3-ars-v0"), seeds=(20000,),
                                  overrides={"n_agents": 2}))
     assert rows[0]["status"] == "n/a" and "layout" in rows[0]["error"]
+
+
+def test_model_entries_without_the_rl_extra_are_an_error_up_front(monkeypatch, tmp_path):
+    import importlib.util
+
+    from ftmas_env.errors import OptionError
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "stable_baselines3"
+                        else real(name, *a))
+    with pytest.raises(OptionError, match=r"rl extra"):
+        lb.run_leaderboard(policies=["zero", str(ROOT / "models/chain3-ars-v0")], out=tmp_path, quick=True,
+                           progress=False)
+    assert not (tmp_path / "LEADERBOARD.md").exists()
+    lb.run_leaderboard(policies=["zero"], out=tmp_path, quick=True, workers=1, progress=False)  # baselines run
