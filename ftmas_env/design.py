@@ -33,7 +33,12 @@ from ftmas_env.systems import AgentModel
 from ftmas_env.validation import real_number
 
 SOLVERS = ("CLARABEL", "SCS")
-SOLVER_OPTIONS = {"SCS": {"max_iters": 2000}}  # the fallback is bounded: an unverifiable answer is rejected anyway
+#: Options of a solver the caller names: SCS at its default accuracy (1e-4) returns points of these LMIs that
+#: fail verification, or none, where Clarabel certifies a design.
+SOLVER_OPTIONS = {"SCS": {"eps_abs": 1e-9, "eps_rel": 1e-9, "max_iters": 20_000}}
+#: Options of SCS as Clarabel's fallback: bounded, as an unverifiable answer is rejected anyway (the designs of
+#: the registered scenarios are made with them).
+FALLBACK_OPTIONS = {"SCS": {"max_iters": 2000}}
 CACHE_SIZE = 64  # designs (and sliding-mode problems) kept per process, the most recently used
 LMI_MARGIN = 1e-6  # every strict LMI "X < 0" is solved as X <= -LMI_MARGIN I and verified as lambda_max(X) < 0
 
@@ -144,16 +149,22 @@ def max_eig(X: np.ndarray) -> float:
     return float(np.linalg.eigvalsh(_sym(np.asarray(X, dtype=float)))[-1])
 
 
+class _ProvenInfeasible(DesignInfeasibleError):
+    """A solver's certificate (status "infeasible") that an LMI has no solution."""
+
+
 def _solve(problem: cp.Problem, lmi: str, solver: str | None) -> str:
-    """Solve with the named solver, else Clarabel with SCS as the fallback when Clarabel fails to return
-    a point (a clear "infeasible" from Clarabel is final). An inaccurate optimum is returned too: every
-    caller verifies the point by eigenvalues, which is what decides. Returns the solver used."""
-    tried = []
+    """Solve with the named solver (SOLVER_OPTIONS), else Clarabel with SCS as the fallback (FALLBACK_OPTIONS)
+    when Clarabel fails to return a point (a clear "infeasible" from Clarabel is final). An inaccurate optimum
+    is returned too: every caller verifies the point by eigenvalues, which is what decides. Returns the
+    solver used; _ProvenInfeasible on a certificate of infeasibility, DesignInfeasibleError on anything
+    else (a solver error, an inaccurate status), which proves nothing."""
+    tried, options = [], SOLVER_OPTIONS if solver else FALLBACK_OPTIONS
     for name in ([solver] if solver else SOLVERS):
         try:
             with warnings.catch_warnings():  # "solution may be inaccurate": the verification decides
                 warnings.simplefilter("ignore", UserWarning)
-                problem.solve(solver=name, **SOLVER_OPTIONS.get(name, {}))
+                problem.solve(solver=name, **options.get(name, {}))
         except cp.error.SolverError as exc:
             tried.append(f"{name}: {exc}")
             continue
@@ -161,8 +172,30 @@ def _solve(problem: cp.Problem, lmi: str, solver: str | None) -> str:
         if problem.status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
             return name
         if problem.status == cp.INFEASIBLE:
-            break
-    raise DesignInfeasibleError(f"{lmi} has no solution ({'; '.join(tried)})")
+            raise _ProvenInfeasible(f"{lmi} is infeasible ({'; '.join(tried)})")
+    raise DesignInfeasibleError(f"{lmi}: no solver returned a point ({'; '.join(tried)}), which is no proof of "
+                                f"infeasibility{_hint(solver)}")
+
+
+def _hint(solver: str | None, message: str = "") -> str:
+    """The advice after a failure that proves nothing, unless ``message`` has it: Clarabel, where it was not
+    tried."""
+    hint = "; Clarabel certifies these LMIs more reliably: give solver=None or 'CLARABEL'"
+    return hint if solver == "SCS" and hint not in message else ""
+
+
+def _no_solution(what: str, failures: list, solver: str | None, cause: str = "") -> DesignInfeasibleError:
+    """The error of a search whose every try failed: ``what`` is infeasible if each failure is a solver's
+    certificate (then ``cause`` says why it may be), else nothing is proven (an inaccurate status, a solver
+    error or a point that fails verification)."""
+    solvers = ", ".join([solver] if solver else SOLVERS)
+    unproven = sum(not isinstance(f, _ProvenInfeasible) for f in failures)
+    if not unproven:
+        return _ProvenInfeasible(f"{what}: infeasible (solvers {solvers}){cause}")
+    last = str(failures[-1])
+    return DesignInfeasibleError(f"{what}: no verified solution (solvers {solvers}), which is no proof of "
+                                 f"infeasibility: {unproven} of {len(failures)} tries failed in the solver or in "
+                                 f"verification (the last: {last}){_hint(solver, last)}")
 
 
 def _verify(lmi: str, value: float, solver: str, what: str = "lambda_max") -> None:
@@ -196,8 +229,11 @@ def design_observer(agent: AgentModel, kappa: float | None = None, solver: str |
             try:
                 return design_observer(agent, k, solver, max_condition)
             except DesignInfeasibleError as exc:
-                errors.append(str(exc))
-        raise DesignInfeasibleError(f"LMI (12) is infeasible for every kappa in {KAPPA_LADDER}: {errors[-1]}")
+                errors.append(exc)
+        proven = all(isinstance(e, _ProvenInfeasible) for e in errors)
+        raise (_ProvenInfeasible if proven else DesignInfeasibleError)(
+            f"LMI (12) {'is infeasible for every' if proven else 'has no verified solution for any'} kappa in "
+            f"{KAPPA_LADDER}: {errors[-1]}")
     A, C = agent.A, agent.C
     n = agent.n
     if kappa < 1:
@@ -208,23 +244,27 @@ def design_observer(agent: AgentModel, kappa: float | None = None, solver: str |
     cons = [A.T @ P + P @ A - kappa * C.T @ C + np.eye(n) << -LMI_MARGIN * np.eye(n),
             P >> s * np.eye(n), P << cond * s * np.eye(n), s >= LMI_MARGIN]
     problem = cp.Problem(cp.Minimize(cp.trace(P)), cons)
+    failures = []
 
     def feasible(c: float) -> bool:
         cond.value = c
         try:
-            _solve(problem, "LMI (12)", solver)
-        except DesignInfeasibleError:
+            used = _solve(problem, "LMI (12)", solver)
+        except DesignInfeasibleError as exc:
+            failures.append(exc)
             return False
-        return max_eig(lmi12(A, C, P.value, kappa)) < 0 and np.linalg.eigvalsh(_sym(P.value))[0] > 0
+        margin, low = max_eig(lmi12(A, C, P.value, kappa)), np.linalg.eigvalsh(_sym(P.value))[0]
+        if not (margin < 0 and low > 0):
+            failures.append(DesignInfeasibleError(f"the point of {used} fails verification (lambda_max = "
+                                                  f"{margin:.3e}, lambda_min(P1) = {low:.3e})"))
+        return margin < 0 and low > 0
 
     lo, hi = 1.0, min(1e3, max_condition)
     while not feasible(hi) and hi < max_condition:
         lo, hi = hi, min(hi * 1e3, max_condition)
     if not feasible(hi):
-        raise DesignInfeasibleError(
-            f"LMI (12) A^T P1 + P1 A - {kappa:g} C^T C + I < 0 is infeasible with cond(P1) <= {max_condition:g} "
-            "(solvers " + ", ".join([solver] if solver else SOLVERS) + "): (A, C) may be undetectable; "
-            "a larger kappa may help")
+        raise _no_solution(f"LMI (12) A^T P1 + P1 A - {kappa:g} C^T C + I < 0 with cond(P1) <= {max_condition:g}",
+                           failures, solver, ": (A, C) may be undetectable; a larger kappa may help")
     for _ in range(12):
         mid = math.sqrt(lo * hi)
         lo, hi = (lo, mid) if feasible(mid) else (mid, hi)
@@ -358,7 +398,7 @@ def design_sliding_mode(agent: AgentModel, ftb: FTBSpec, alpha: float, T1: float
         L_fixed = L_ctrl
     bad = {k: v for k, v in checks.items() if not v < 0}
     raise DesignInfeasibleError(f"LMIs (39)-(41) at alpha = {alpha:g}: the solution of {used} fails verification "
-                                f"with L = B^T P2^{{-1}}: {bad}")
+                                f"with L = B^T P2^{{-1}}: {bad}{_hint(solver)}")
 
 
 def certify_c2(agent: AgentModel, ftb: FTBSpec, T1: float = 0.0, mu: float = 0.0,
@@ -368,15 +408,14 @@ def certify_c2(agent: AgentModel, ftb: FTBSpec, T1: float = 0.0, mu: float = 0.0
     ``ftb.c2`` is not used; see ``check_c2`` for a given c2.
     """
     grid = np.geomspace(1e-3, 1.0, 13) if alphas is None else np.asarray(alphas, dtype=float)
-    results = {}
+    results, failures = {}, []
     for a in grid:
         try:
             results[float(a)] = design_sliding_mode(agent, ftb, float(a), T1, mu, solver=solver)
-        except DesignInfeasibleError:
-            continue
+        except DesignInfeasibleError as exc:
+            failures.append(exc)
     if not results:
-        raise DesignInfeasibleError(f"LMIs (39)-(41) are infeasible for every alpha in [{grid[0]:g}, {grid[-1]:g}] "
-                                    "(solvers " + ", ".join([solver] if solver else SOLVERS) + ")")
+        raise _no_solution(f"LMIs (39)-(41) at each alpha in [{grid[0]:g}, {grid[-1]:g}]", failures, solver)
     best = min(results.values(), key=lambda d: d.c2)
     keys = sorted(results)
     i = keys.index(best.alpha)

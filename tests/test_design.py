@@ -177,3 +177,27 @@ def test_ftb_certificate_holds_in_simulation(scenario_id):
             z = step @ z + np.r_[dt * a.B @ (ldr.gamma(v) @ th), np.zeros(a.r + ldr.s)]
             worst = max(worst, float(z[: a.n] @ ftb.R @ z[: a.n]))
     assert worst < sm.c2
+
+
+def test_scs_certifies_the_design_that_clarabel_certifies():
+    sc = ftmas_env.get_scenario("paper-rl-v0")
+    clarabel, scs = design.design_for(sc, solver="CLARABEL"), design.design_for(sc, solver="SCS")
+    assert scs.observer.solver == scs.sliding.solver == "SCS"
+    assert scs.observer.kappa == clarabel.observer.kappa == 1.0 and scs.observer.lmi_max_eig < 0
+    assert all(v < 0 for v in scs.sliding.lmi_max_eig.values())
+    assert clarabel.sliding.c2 <= scs.sliding.c2 < 2 * clarabel.sliding.c2  # both certified, Clarabel's tighter
+
+
+def test_a_solver_failure_is_no_proof_of_infeasibility_and_names_clarabel(monkeypatch, paper):
+    monkeypatch.setitem(design.SOLVER_OPTIONS, "SCS", {"max_iters": 5})
+    monkeypatch.setattr(design, "_PROBLEMS", design._BoundedCache(design.CACHE_SIZE))  # no warm start from before
+    clarabel = "no proof of infeasibility.*Clarabel certifies these LMIs more reliably: give solver=None or 'CLARABEL'"
+    with pytest.raises(DesignInfeasibleError, match=r"LMI \(12\) has no verified solution for any kappa.*" + clarabel):
+        design.design_observer(paper.agent, solver="SCS")
+    with pytest.raises(DesignInfeasibleError, match=r"LMIs \(39\)-\(41\) at each alpha in \[0.001, 1\]: no verified "
+                                                    r"solution \(solvers SCS\), which is " + clarabel):
+        design.certify_c2(paper.agent, paper.ftb, solver="SCS")
+    undetectable = AgentModel(A=[[1.0, 0.0], [0.0, -1.0]], B=[[1.0], [0.0]], C=[[0.0, 1.0]], F=[[0.0], [1.0]],
+                              Phi=[[0.0]], check_assumptions=False)
+    with pytest.raises(DesignInfeasibleError, match=r"is infeasible for every kappa.*infeasible \(solvers CLARABEL"):
+        design.design_observer(undetectable)  # Clarabel's certificate: a proof
