@@ -30,7 +30,7 @@ class CentralizedFTMASEnv(gym.Env):
         self.core = BatchedFTMAS(self.scenario, batch_size=1)
         N = self.scenario.n_agents
         self._obs_dtype = np.dtype(self.scenario.info.observation_dtype)
-        self.observation_space = self.core.observer.layout.space(self.scenario.horizon, self._obs_dtype, copies=N)
+        self.observation_space = self.core.observer.layout.space(copies=N)
         self._running = False
         self.action_space = action_box(self.core.m, self.core.k, self.scenario.info.action_bound, copies=N)
         self.render_mode = render_mode

@@ -11,8 +11,9 @@ from pettingzoo import ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec_wrapper
 from pettingzoo.utils.wrappers import OrderEnforcingWrapper
 
-from ftmas_env.core import INITIAL_CONDITION_KEYS, BatchedFTMAS
+from ftmas_env.core import INITIAL_CONDITION_KEYS, BatchedFTMAS, state_slices
 from ftmas_env.errors import ActionError, OptionError, suggest
+from ftmas_env.observations import time_bound
 from ftmas_env.registry import get_scenario
 from ftmas_env.render import Renderer
 from ftmas_env.validation import integer
@@ -22,6 +23,16 @@ def action_box(m: int, k: int, bound: float, copies: int = 1) -> spaces.Box:
     """Per-agent action space (tiled ``copies`` times): control in [-1, 1]^m, message in [-bound, bound]^k."""
     high = np.tile(np.r_[np.ones(m), np.full(k, bound)], copies).astype(np.float32)
     return spaces.Box(-high, high, dtype=np.float32)
+
+
+def state_box(scenario) -> spaces.Box:
+    """The global state's space (state_dim,), float64: the messages in [-action_bound, action_bound] (what an
+    action may send), t in [0, ``time_bound``] (s), the states unbounded."""
+    sl = state_slices(scenario)
+    low, high = np.full(sl["t"].stop, -np.inf), np.full(sl["t"].stop, np.inf)
+    low[sl["messages"]], high[sl["messages"]] = -scenario.info.action_bound, scenario.info.action_bound
+    low[sl["t"]], high[sl["t"]] = 0.0, time_bound(scenario)
+    return spaces.Box(low, high, dtype=np.float64)
 
 
 def check_action_dict(actions, agents: list[str], keys: frozenset[str]) -> None:
@@ -62,7 +73,9 @@ class FTMASParallelEnv(ParallelEnv):
     ``env.observation_layout.slices`` (see ``ftmas_env.observations`` for the layout): own state or
     output, measured disturbance (if the scenario measures it), g_i, the leader's state or output
     (zeros unless pinned), Gamma0(t), t, and per neighbour slot (padded to the max degree) a mask,
-    w_ij, y_j and the message m_j of the previous step.
+    w_ij, y_j and the message m_j of the previous step. Its bounds are those each block's values keep
+    (``ftmas_env.observations.bounds``: masks in [0, 1], g_i, w_ij and t >= 0, ...); ``state_space`` bounds the
+    messages and t of the global state likewise.
 
     ## Rewards
     With e_i = x_i - x_0 and V = sum_i e_i^T R e_i (the FTB quadratic of ``scenario.ftb``):
@@ -108,11 +121,11 @@ class FTMASParallelEnv(ParallelEnv):
         self._agent_keys = frozenset(self.possible_agents)
         self.observation_layout = self.core.observer.layout
         self._obs_dtype = np.dtype(self.scenario.info.observation_dtype)
-        self._obs_space = self.observation_layout.space(self.scenario.horizon, self._obs_dtype)
+        self._obs_space = self.observation_layout.space()
         self._act_space = action_box(self.core.m, self.core.k, self.scenario.info.action_bound)
         self.observation_spaces = dict.fromkeys(self.possible_agents, self._obs_space)
         self.action_spaces = dict.fromkeys(self.possible_agents, self._act_space)
-        self.state_space = spaces.Box(-np.inf, np.inf, (self.core.state_dim,), dtype=np.float64)
+        self.state_space = state_box(self.scenario)
         self._renderer = Renderer(self.scenario, render_mode) if render_mode else None
         self.np_random, self._np_random_seed = seeding.np_random(None)
 

@@ -20,6 +20,10 @@ Under a switching topology D is the largest degree of any of the graphs, and the
 g_i are those of the current graph. With a delay or packet loss, a slot shows the last value delivered to
 it (see ``ftmas_env.buffer``).
 
+The observation space declares the bounds that ``bounds`` gives (masks and flags in [0, 1], g_i, w_ij, t and
+the age >= 0 and below their largest values, messages within the action bound), so that
+``observation_space.contains(obs)`` holds for every observation of an episode.
+
 Nothing global (x_0 of unpinned followers, theta0, non-neighbours, the spectrum of H) ever enters.
 """
 
@@ -34,7 +38,8 @@ from ftmas_env.scenario import Scenario
 
 
 class ObservationLayout:
-    """Named slices of the flat observation; ``unpack`` gives (..., *shape) views per name."""
+    """Named slices of the flat observation, their bounds (``low``, ``high``) and dtype; ``unpack`` gives
+    (..., *shape) views per name."""
 
     def __init__(self, scenario: Scenario):
         a, info = scenario.agent, scenario.info
@@ -61,26 +66,50 @@ class ObservationLayout:
                 self.shapes[name] = shape
         self.slices = consecutive_slices([(name, int(np.prod(shape))) for name, shape in self.shapes.items()])
         self.dim = max(sl.stop for sl in self.slices.values())
+        self.dtype = np.dtype(info.observation_dtype)
+        #: the bounds of each entry of one observation (dim,), float64: -inf / inf where unbounded
+        self.low, self.high = np.full(self.dim, -np.inf), np.full(self.dim, np.inf)
+        for name, (low, high) in bounds(scenario).items():
+            if name in self.slices:
+                self.low[self.slices[name]], self.high[self.slices[name]] = low, high
 
     def unpack(self, obs: np.ndarray) -> dict[str, np.ndarray]:
         """Views of obs (..., dim) per block, each reshaped to (..., *shape)."""
         lead = obs.shape[:-1]
         return {name: obs[..., sl].reshape(*lead, *self.shapes[name]) for name, sl in self.slices.items()}
 
-    def space(self, horizon: float, dtype: str = "float32", copies: int = 1) -> spaces.Box:
-        """Box of one observation (tiled ``copies`` times): masks in [0, 1], weights and time >= 0, the rest
-        unbounded; ``dtype`` is the scenario's ``info.observation_dtype``."""
-        low = np.full(self.dim, -np.inf)
-        high = np.full(self.dim, np.inf)
-        for name in ("pinning_weight", "neighbor_mask", "neighbor_weight", "time", "neighbor_age",
-                     "neighbor_delivered"):
-            if name in self.slices:
-                low[self.slices[name]] = 0.0
-        for name in ("neighbor_mask", "neighbor_delivered"):
-            if name in self.slices:
-                high[self.slices[name]] = 1.0
-        high[self.slices["time"]] = horizon
-        return spaces.Box(np.tile(low, copies).astype(dtype), np.tile(high, copies).astype(dtype), dtype=dtype)
+    def space(self, copies: int = 1) -> spaces.Box:
+        """Box of one observation (tiled ``copies`` times) with the bounds of ``bounds``, in the scenario's
+        ``info.observation_dtype``."""
+        return spaces.Box(np.tile(self.low, copies).astype(self.dtype), np.tile(self.high, copies).astype(self.dtype),
+                          dtype=self.dtype)
+
+
+def time_bound(scenario: Scenario) -> float:
+    """The largest time t (s) an episode shows: the horizon, or the last step's t = n_steps dt where its
+    float64 rounding (t = k dt + dt, up to two roundings) lands above it."""
+    return max(scenario.horizon, scenario.n_steps * scenario.dt * (1 + 4 * np.finfo(np.float64).eps))
+
+
+def bounds(scenario: Scenario) -> dict[str, tuple[float, float]]:
+    """(low, high) of the observation blocks whose values are bounded, by block name; the others (own,
+    disturbance, leader, gamma, neighbor_output, which noise may shift anywhere) are unbounded.
+
+    g_i and w_ij lie in [0, their largest value in any communication graph] (padding slots: 0), the mask and
+    delivered flags in [0, 1], t in [0, ``time_bound``] (s), a message in [-action_bound, action_bound] (what
+    an action may send; padding: 0), the age of a slot in [0, n_steps] (steps: it grows by one a step at most).
+    """
+    graphs = scenario.communication_graphs
+    bound = scenario.info.action_bound
+    return {
+        "pinning_weight": (0.0, max(float(g.pinning.max()) for g in graphs)),
+        "time": (0.0, time_bound(scenario)),
+        "neighbor_mask": (0.0, 1.0),
+        "neighbor_weight": (0.0, max(float(g.adjacency.data.max(initial=0.0)) for g in graphs)),
+        "neighbor_message": (-bound, bound),
+        "neighbor_age": (0.0, float(scenario.n_steps)),
+        "neighbor_delivered": (0.0, 1.0),
+    }
 
 
 class ObservationBuilder:

@@ -40,7 +40,7 @@ class FTMASVecEnv(VecEnv):
         self.core = BatchedFTMAS(self.scenario, batch_size=num_envs)
         self.n_copies, self.n_agents = num_envs, self.scenario.n_agents
         self._obs_dtype = np.dtype(self.scenario.info.observation_dtype)
-        obs_space = self.core.observer.layout.space(self.scenario.horizon, self._obs_dtype)
+        obs_space = self.core.observer.layout.space()
         self.render_mode = render_mode
         if not 0 < real_number(message_scale, "message_scale", error=OptionError) <= self.scenario.info.action_bound:
             raise OptionError(f"message_scale must be in (0, action_bound], got {message_scale}")
