@@ -29,7 +29,6 @@ Timesteps count agent-steps of experience: an episode ends at its violation.
 from __future__ import annotations
 
 import copy
-import json
 from pathlib import Path
 
 import numpy as np
@@ -41,7 +40,6 @@ from training.runs import (
     COMMON,
     append_eval,
     check_common,
-    clear_out,
     default_label,
     evaluate_model,
     finish,
@@ -157,7 +155,7 @@ def train(cfg: dict, out: str | Path, force: bool = False):
     from training.learning_env import LearningVecEnv
 
     cfg = check_config(cfg)
-    out, scenario, settings = start_run(cfg, out, force=force)
+    run, scenario, settings = start_run(cfg, out, "ars", force=force)
     interface = PolicyInterface(scenario, **settings)
     model = _linear_model(interface, cfg["seed"])
     normalizer = VecNormalize(LearningVecEnv(scenario, 1, settings=settings), norm_obs=True, norm_reward=False)
@@ -170,40 +168,38 @@ def train(cfg: dict, out: str | Path, force: bool = False):
                           "randomize a parameter that keeps the layout")
     search = training_rng(cfg["seed"], SEARCH_STREAM)
     M = np.zeros((A, F))
-    out.mkdir(parents=True, exist_ok=True)
-    clear_out(out)
     cfg["label"] = default_label(cfg)
-    (out / "config.json").write_text(json.dumps(dict(cfg, algorithm="ppo"), indent=2))
-    steps, next_eval = 0, 0
-    for k in range(cfg["iterations"]):
-        if steps >= next_eval:
-            next_eval = steps + cfg["eval_every"]
-            _set_actor(model, M)
-            append_eval(out, steps, evaluate_model(model, interface, normalizer, cfg["eval_seeds"]))
-        deltas = search.standard_normal((D, A, F))
-        policies = np.empty((2 * D, A, F))
-        policies[0::2], policies[1::2] = M + cfg["noise"] * deltas, M - cfg["noise"] * deltas
-        starts = [training_rng(cfg["seed"], SEARCH_STREAM + 1 + k * D + j) for j in range(D)]
-        rngs = [rng for j in range(D) for rng in (starts[j], copy.deepcopy(starts[j]))]
-        seeds = [k * D + j for j in range(D) for _ in range(2)]  # a residual base starts alike in a pair too
-        v = int(search.integers(len(variants)))  # this iteration's perturbation intensity
-        returns, seen, lived = episode_returns(cores[v], interfaces[v], normalizer, policies, rngs, seeds,
-                                        cfg["record_every"], cfg["objective"])
-        steps += lived
-        plus, minus = returns[0::2], returns[1::2]
-        best = np.argsort(np.maximum(plus, minus))[-cfg["top"]:]
-        sigma = np.concatenate([plus[best], minus[best]]).std()
-        if sigma > 0:
-            M = M + cfg["step_size"] / (cfg["top"] * sigma) * np.einsum("j,jaf->af", plus[best] - minus[best],
-                                                                       deltas[best])
-        normalizer.obs_rms.update(np.concatenate(seen))
-        if cfg["progress_bar"]:
-            print(f"iteration {k + 1}/{cfg['iterations']}: mean return {returns.mean():.4g}, "
-                  f"best {returns.max():.4g}", flush=True)
-    _set_actor(model, M)
-    model.num_timesteps = steps
-    append_eval(out, steps, evaluate_model(model, interface, normalizer, cfg["eval_seeds"]))
-    finish(out, model, interface, normalizer, cfg)
+    with run.writing(dict(cfg, algorithm="ppo", normalize=True)) as out:
+        steps, next_eval = 0, 0
+        for k in range(cfg["iterations"]):
+            if steps >= next_eval:
+                next_eval = steps + cfg["eval_every"]
+                _set_actor(model, M)
+                append_eval(out, steps, evaluate_model(model, interface, normalizer, cfg["eval_seeds"]))
+            deltas = search.standard_normal((D, A, F))
+            policies = np.empty((2 * D, A, F))
+            policies[0::2], policies[1::2] = M + cfg["noise"] * deltas, M - cfg["noise"] * deltas
+            starts = [training_rng(cfg["seed"], SEARCH_STREAM + 1 + k * D + j) for j in range(D)]
+            rngs = [rng for j in range(D) for rng in (starts[j], copy.deepcopy(starts[j]))]
+            seeds = [k * D + j for j in range(D) for _ in range(2)]  # a residual base starts alike in a pair too
+            v = int(search.integers(len(variants)))  # this iteration's perturbation intensity
+            returns, seen, lived = episode_returns(cores[v], interfaces[v], normalizer, policies, rngs, seeds,
+                                            cfg["record_every"], cfg["objective"])
+            steps += lived
+            plus, minus = returns[0::2], returns[1::2]
+            best = np.argsort(np.maximum(plus, minus))[-cfg["top"]:]
+            sigma = np.concatenate([plus[best], minus[best]]).std()
+            if sigma > 0:
+                M = M + cfg["step_size"] / (cfg["top"] * sigma) * np.einsum("j,jaf->af", plus[best] - minus[best],
+                                                                           deltas[best])
+            normalizer.obs_rms.update(np.concatenate(seen))
+            if cfg["progress_bar"]:
+                print(f"iteration {k + 1}/{cfg['iterations']}: mean return {returns.mean():.4g}, "
+                      f"best {returns.max():.4g}", flush=True)
+        _set_actor(model, M)
+        model.num_timesteps = steps
+        append_eval(out, steps, evaluate_model(model, interface, normalizer, cfg["eval_seeds"]))
+        finish(out, model, interface, normalizer, cfg)
     return model
 
 

@@ -21,7 +21,6 @@ folder like any other: ``SB3Policy`` loads it, the leaderboard evaluates it, and
 from __future__ import annotations
 
 import copy
-import json
 from pathlib import Path
 
 import numpy as np
@@ -32,7 +31,6 @@ from training.runs import (
     COMMON,
     append_eval,
     check_common,
-    clear_out,
     evaluate_model,
     finish,
     load_config,
@@ -134,7 +132,7 @@ def train(cfg: dict, out: str | Path, force: bool = False):
     from training.learning_env import LearningVecEnv
 
     cfg = check_config(cfg)
-    out, scenario, settings = start_run(cfg, out, force=force)
+    run, scenario, settings = start_run(cfg, out, "dagger", force=force)
     venv = LearningVecEnv(scenario, cfg["num_envs"], seed=cfg["seed"], settings=settings)
     interface = venv.interface
     teacher = OracleTeacher(scenario)
@@ -145,50 +143,48 @@ def train(cfg: dict, out: str | Path, force: bool = False):
     optimizer = torch.optim.Adam(actor_parameters(model), lr=cfg["learning_rate"])
     normalizer = VecNormalize(LearningVecEnv(scenario, 1, settings=settings), norm_obs=True, norm_reward=False)
     rng = training_rng(cfg["seed"], 10**6)  # the mixing and minibatch stream, apart from every env copy's
-    out.mkdir(parents=True, exist_ok=True)
-    clear_out(out)
-    (out / "config.json").write_text(json.dumps(dict(cfg, algorithm="ppo"), indent=2))
-    B, N = venv.n_copies, venv.n_agents
-    flat = venv.reset()
-    start = np.ones(B, dtype=bool)
-    features, labels = [], []
-    collected, best = 0, None
-    for k in range(cfg["iterations"]):
-        beta = 1.0 if k == 0 else cfg["beta"] * cfg["beta_decay"] ** (k - 1)
-        follow = rng.uniform(size=B) < beta
-        taken = np.zeros(B, dtype=bool)  # envs the teacher took over in their current episode
-        first = len(features)  # this iteration's records start here
-        for step in range(cfg["steps_per_iteration"]):
-            obs = venv.engine_observations
-            label = interface.network_labels(teacher.act(obs, start, venv.core.state()), obs)
-            if cfg["takeover"] is not None:
-                taken = (taken & ~start) | (venv.core.ftb_value() >= cfg["takeover"] * scenario.ftb.c2)
-            if (follow | taken).all():
-                action = label
-            else:
-                student = model.predict(normalizer.normalize_obs(flat), deterministic=True)[0].reshape(B, N, -1)
-                action = np.where((follow | taken)[:, None, None], label, student)
-            if step % cfg["record_every"] == 0:
-                features.append(flat.copy())
-                labels.append(label.reshape(B * N, -1).astype(np.float32))
-            flat, _, dones, _ = venv.step(action.reshape(B * N, -1).astype(np.float32))
-            start = dones.reshape(B, N)[:, 0]
-        collected += B * N * cfg["steps_per_iteration"]
-        data_x, data_y = np.concatenate(features), np.concatenate(labels)
-        normalizer.obs_rms.update(np.concatenate(features[first:]))
-        loss = _fit(model, optimizer, normalizer, data_x, data_y, cfg, rng)
-        metrics = evaluate_model(model, interface, normalizer, cfg["eval_seeds"])
-        append_eval(out, collected, dict(metrics, imitation_loss=loss, beta=beta))
-        if best is None or selection_key(metrics) > best[0]:
-            best = (selection_key(metrics), copy.deepcopy(model.policy.state_dict()),
-                    copy.deepcopy(normalizer.obs_rms))
-        if cfg["progress_bar"]:
-            print(f"iteration {k + 1}/{cfg['iterations']}: beta {beta:.3g}, loss {loss:.3g}, "
-                  f"FTB {metrics['ftb_success_rate']:.2f}, tail RMS {metrics['tail_rms']:.4g}", flush=True)
-    model.policy.load_state_dict(best[1])
-    normalizer.obs_rms = best[2]
-    model.num_timesteps = collected
-    finish(out, model, interface, normalizer, cfg)
+    with run.writing(dict(cfg, algorithm="ppo", normalize=True)) as out:
+        B, N = venv.n_copies, venv.n_agents
+        flat = venv.reset()
+        start = np.ones(B, dtype=bool)
+        features, labels = [], []
+        collected, best = 0, None
+        for k in range(cfg["iterations"]):
+            beta = 1.0 if k == 0 else cfg["beta"] * cfg["beta_decay"] ** (k - 1)
+            follow = rng.uniform(size=B) < beta
+            taken = np.zeros(B, dtype=bool)  # envs the teacher took over in their current episode
+            first = len(features)  # this iteration's records start here
+            for step in range(cfg["steps_per_iteration"]):
+                obs = venv.engine_observations
+                label = interface.network_labels(teacher.act(obs, start, venv.core.state()), obs)
+                if cfg["takeover"] is not None:
+                    taken = (taken & ~start) | (venv.core.ftb_value() >= cfg["takeover"] * scenario.ftb.c2)
+                if (follow | taken).all():
+                    action = label
+                else:
+                    student = model.predict(normalizer.normalize_obs(flat), deterministic=True)[0].reshape(B, N, -1)
+                    action = np.where((follow | taken)[:, None, None], label, student)
+                if step % cfg["record_every"] == 0:
+                    features.append(flat.copy())
+                    labels.append(label.reshape(B * N, -1).astype(np.float32))
+                flat, _, dones, _ = venv.step(action.reshape(B * N, -1).astype(np.float32))
+                start = dones.reshape(B, N)[:, 0]
+            collected += B * N * cfg["steps_per_iteration"]
+            data_x, data_y = np.concatenate(features), np.concatenate(labels)
+            normalizer.obs_rms.update(np.concatenate(features[first:]))
+            loss = _fit(model, optimizer, normalizer, data_x, data_y, cfg, rng)
+            metrics = evaluate_model(model, interface, normalizer, cfg["eval_seeds"])
+            append_eval(out, collected, dict(metrics, imitation_loss=loss, beta=beta))
+            if best is None or selection_key(metrics) > best[0]:
+                best = (selection_key(metrics), copy.deepcopy(model.policy.state_dict()),
+                        copy.deepcopy(normalizer.obs_rms))
+            if cfg["progress_bar"]:
+                print(f"iteration {k + 1}/{cfg['iterations']}: beta {beta:.3g}, loss {loss:.3g}, "
+                      f"FTB {metrics['ftb_success_rate']:.2f}, tail RMS {metrics['tail_rms']:.4g}", flush=True)
+        model.policy.load_state_dict(best[1])
+        normalizer.obs_rms = best[2]
+        model.num_timesteps = collected
+        finish(out, model, interface, normalizer, cfg)
     return model
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -27,8 +28,8 @@ def load_policy(spec: str, scenario):
 
     if spec in POLICIES:
         return make_policy(spec, scenario)
-    path = Path(spec)
-    if path.suffix in (".zip", ".pt2") or path.is_dir():
+    path = model_path(spec)
+    if path is not None:
         from training.sb3_policy import SB3Policy, model_files
 
         if model_files(path)[0].suffix == ".pt2":
@@ -51,6 +52,27 @@ def load_policy(spec: str, scenario):
     raise OptionError(f"unknown policy {spec!r}{suggest(spec, POLICIES)}: use a baseline name "
                       f"({', '.join(sorted(POLICIES))}), a model .zip "
                       "or run folder, or module:factory")
+
+
+def model_path(spec: str) -> Path | None:
+    """``spec`` as the path of a trained model (a .zip, a .pt2 or a run folder), None for other policies."""
+    from baselines import POLICIES
+
+    path = Path(spec)
+    return path if spec not in POLICIES and (path.suffix in (".zip", ".pt2") or path.is_dir()) else None
+
+
+def other_scenario_note(spec: str, scenario: str) -> str | None:
+    """What to tell of a model evaluated on another scenario (or overrides) than its config.json records."""
+    from training.sb3_policy import model_config, trained_on
+
+    path = model_path(spec)
+    if path is None:
+        return None
+    config = model_config(path)
+    if config.get("scenario") == scenario and not config.get("overrides"):
+        return None
+    return f"{spec} was trained on {trained_on(config)}, not on {scenario} (its config.json)"
 
 
 def plot_trajectories(res, out: Path, label: str) -> list[Path]:
@@ -91,6 +113,9 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     sc = get_scenario(args.scenario)
     policy = load_policy(args.policy, sc)
+    note = other_scenario_note(args.policy, args.scenario)
+    if note:
+        print(f"note: {note}", file=sys.stderr)
     every = max(1, sc.n_steps // 2000)
     res = rollout(sc, policy, seeds=args.seeds, record_every=every)
     rows = [dict(seed=s, **m) for s, m in zip(args.seeds, res.metrics)]

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from ftmas_env.errors import OptionError
-from training.sb3_policy import load_run
+from training.sb3_policy import layout_mismatch, load_run
 
 
 class ExportedPolicy:
@@ -22,7 +22,7 @@ class ExportedPolicy:
     def __init__(self, path: str | Path, scenario=None):
         import torch
 
-        model, _, _, self.interface = load_run(path, scenario)
+        model, _, config, self.interface = load_run(path, scenario)
         try:
             self.actor = torch.export.load(str(model)).module()
         except Exception as exc:  # a foreign or broken file: torch raises many kinds
@@ -34,9 +34,8 @@ class ExportedPolicy:
             except Exception:  # a program traced for other shapes refuses them
                 out = None
         if out is None or tuple(out.shape) != (2, self.interface.action_dim):
-            raise OptionError(f"{model} does not map ({self.interface.feature_dim},) features of "
-                              f"{self.interface.scenario.id} to ({self.interface.action_dim},) actions: it was "
-                              "trained on a different scenario layout")
+            raise layout_mismatch(model, f"does not map its interface's ({self.interface.feature_dim},) features "
+                                  f"to ({self.interface.action_dim},) actions", self.interface, config)
 
     @property
     def scenario(self):

@@ -10,8 +10,9 @@ the weights and normalization of another run of the same algorithm and interface
 imitation run). ``shaping`` > 0 adds potential-based reward shaping in training
 (``training.learning_env``). Also written: TensorBoard logs (``OUT/tb``), checkpoints (``OUT/checkpoints``, with the
 VecNormalize statistics), the periodic evaluation on held-out seeds with the leaderboard's metrics
-(``OUT/eval.csv``), and ``OUT/learning_curve.png``. ``--resume CHECKPOINT.zip`` continues a run.
-Timesteps count agent-steps (slots).
+(``OUT/eval.csv``), and ``OUT/learning_curve.png``. ``--resume OUT/checkpoints/CHECKPOINT.zip --out OUT``
+continues the run in OUT (or, into a new folder, the run of that checkpoint) with the settings it was
+started with (``_resume_files``). Timesteps count agent-steps (slots).
 """
 
 from __future__ import annotations
@@ -21,12 +22,11 @@ import json
 from pathlib import Path
 
 from ftmas_env.errors import OptionError
-from ftmas_env.validation import real_number
+from ftmas_env.validation import check_memory, integer, real_number
 from training.runs import (
     COMMON,
     append_eval,
     check_common,
-    clear_out,
     default_label,
     evaluate_model,
     finish,
@@ -36,7 +36,7 @@ from training.runs import (
     start_run,
     trainer_parser,
 )
-from training.sb3_policy import ALGORITHMS, algorithm_class, model_config, model_files
+from training.sb3_policy import ALGORITHMS, algorithm_class, load_run
 
 ALGORITHM_DEFAULTS = {
     "ppo": {"n_steps": 256, "batch_size": 1024, "learning_rate": 3e-4, "gamma": 0.99, "gae_lambda": 0.95,
@@ -78,7 +78,75 @@ def check_config(cfg: dict) -> dict:
         raise OptionError(f"config key 'algorithm' must be one of {ALGORITHMS}, got {algorithm!r}")
     if not isinstance(cfg.get(algorithm), dict):
         raise OptionError(f"config key {algorithm!r} must be a mapping of {algorithm.upper()} arguments")
+    cfg[algorithm] = check_section(cfg[algorithm], algorithm)
     return cfg
+
+
+def _number(value, field: str, **limits) -> float:
+    """A real number within ``limits`` (those of ``real_number``); text, as YAML reads 3e-4, is named as such."""
+    if isinstance(value, str):
+        raise OptionError(f"{field} must be a number, got the text {value!r} (YAML reads 3e-4 as text: write "
+                          "3.0e-4)")
+    return real_number(value, field, error=OptionError, **limits)
+
+
+def _fraction(value, field: str, low_open: bool = True) -> float:
+    """A number in (0, 1] (``low_open``) or [0, 1]."""
+    x = _number(value, field, minimum=0.0)
+    if x > 1 or (low_open and x == 0):
+        raise OptionError(f"{field} must be in {'(0' if low_open else '[0'}, 1], got {value!r}")
+    return x
+
+
+SECTION_RULES = {
+    "learning_rate": lambda v, f: _number(v, f, positive=True),
+    "gamma": _fraction, "tau": _fraction, "gae_lambda": lambda v, f: _fraction(v, f, low_open=False),
+    "clip_range": lambda v, f: _number(v, f, positive=True),
+    "batch_size": lambda v, f: integer(v, f, minimum=1, error=OptionError),
+    "n_steps": lambda v, f: integer(v, f, minimum=1, error=OptionError),
+    "n_epochs": lambda v, f: integer(v, f, minimum=1, error=OptionError),
+    "buffer_size": lambda v, f: integer(v, f, minimum=1, error=OptionError),
+    "learning_starts": lambda v, f: integer(v, f, minimum=0, error=OptionError),
+}
+
+
+def check_section(section: dict, algorithm: str) -> dict:
+    """The SB3 arguments of a config's ``algorithm`` section with the ranges of SECTION_RULES, and
+    ``policy_kwargs.net_arch``, checked (an OptionError names ``ALGORITHM.KEY``); SB3 refuses unknown keys."""
+    out = dict(section)
+    for key, rule in SECTION_RULES.items():
+        if key in out:
+            out[key] = rule(out[key], f"{algorithm}.{key}")
+    if algorithm == "ppo" and out.get("batch_size") == 1:
+        raise OptionError("ppo.batch_size must be at least 2 (PPO normalizes the advantages of a minibatch)")
+    kwargs = out.get("policy_kwargs", {})
+    if not isinstance(kwargs, dict):
+        raise OptionError(f"{algorithm}.policy_kwargs must be a mapping of policy arguments, got {kwargs!r}")
+    if "net_arch" in kwargs:
+        arch = _net_arch(kwargs["net_arch"], f"{algorithm}.policy_kwargs.net_arch")
+        out["policy_kwargs"] = dict(kwargs, net_arch=arch)
+    return out
+
+
+def _net_arch(arch, field: str):
+    """Layer widths: a list of integers >= 1, or a mapping of such lists (``pi``, ``vf``, ``qf``)."""
+    if isinstance(arch, dict):
+        return {key: _net_arch(widths, f"{field}.{key}") for key, widths in arch.items()}
+    if not isinstance(arch, list):
+        raise OptionError(f"{field} must be a list of layer widths (or a mapping of them), got {arch!r}")
+    return [integer(w, f"{field}[{i}]", minimum=1, error=OptionError) for i, w in enumerate(arch)]
+
+
+def check_buffer(cfg: dict, venv) -> None:
+    """OptionError if an off-policy learner's replay buffer (``buffer_size`` transitions of the features,
+    next features, action, reward and flags, float32) would not fit in memory (``check_memory``)."""
+    algorithm = cfg["algorithm"]
+    size = cfg[algorithm].get("buffer_size")
+    if size is None:
+        return
+    obs, act = venv.observation_space.shape[0], venv.action_space.shape[0]
+    check_memory(max(size, venv.num_envs) * (2 * obs + act + 3) * 4, f"{algorithm}.buffer_size = {size} "
+                 f"transitions of ({obs},) features", "lower buffer_size", error=OptionError)
 
 
 def algorithm_kwargs(section: dict, action_dim: int) -> dict:
@@ -122,10 +190,23 @@ def _callbacks(cfg: dict, out: Path, venv):
     return [PeriodicEvaluation(), checkpoints]
 
 
-def _resume_files(resume: Path, cfg: dict) -> Path | None:
-    """The VecNormalize statistics saved with checkpoint ``resume`` (None without normalization)."""
+RESUME_FREE = ("timesteps", "progress_bar", "eval_every", "checkpoint_every", "label")  # may change on resume
+
+
+def _resume_files(resume: Path, cfg: dict, out: Path) -> Path | None:
+    """The VecNormalize statistics saved with checkpoint ``resume`` (None without normalization), once it is
+    known to be a checkpoint of the run in ``out`` (or, with ``out`` new or empty, of a run continued there)
+    with this run's scenario and settings (all but RESUME_FREE)."""
     if not resume.is_file():
         raise OptionError(f"--resume {resume}: no such checkpoint; give a .zip from OUT/checkpoints")
+    run = resume.resolve().parent.parent
+    if resume.resolve().parent.name != "checkpoints" or not (run / "config.json").is_file():
+        raise OptionError(f"--resume {resume}: not a checkpoint of a run (a .zip in OUT/checkpoints, beside "
+                          f"OUT/config.json); give one from {out / 'checkpoints'}")
+    if out.is_dir() and any(out.iterdir()) and run != out.resolve():
+        raise OptionError(f"--resume {resume} is a checkpoint of the run in {run}, not of --out {out}: give one "
+                          f"from {out / 'checkpoints'}")
+    _check_same_run(resume, _run_config(run / "config.json"), cfg)
     if not cfg["normalize"]:
         return None
     parts = resume.stem.split("_")
@@ -133,27 +214,51 @@ def _resume_files(resume: Path, cfg: dict) -> Path | None:
     if stats is None or not stats.is_file():
         raise OptionError(f"--resume {resume}: the VecNormalize statistics saved with it "
                           f"({stats.name if stats else cfg['algorithm'] + '_vecnormalize_<steps>_steps.pkl'}) are "
-                          "missing; resume from a checkpoint written by this trainer, or pass --no-normalize")
+                          "missing; resume from a checkpoint written by this trainer")
     return stats
+
+
+def _run_config(path: Path) -> dict:
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise OptionError(f"{path} is not a readable training config ({exc}): resume a run of this trainer") from None
+    if not isinstance(data, dict):
+        raise OptionError(f"{path} does not hold a training config (a mapping): resume a run of this trainer")
+    return data
+
+
+def _check_same_run(resume: Path, recorded: dict, cfg: dict) -> None:
+    """OptionError if ``cfg`` differs from the config of the run of checkpoint ``resume`` other than in
+    RESUME_FREE (a key the run's config lacks has its DEFAULTS value)."""
+    for key, value in cfg.items():
+        theirs = recorded.get(key, DEFAULTS.get(key))
+        if key not in RESUME_FREE and json.loads(json.dumps(theirs)) != json.loads(json.dumps(value)):
+            raise OptionError(f"--resume {resume}: its run has {key} = {json.dumps(theirs)}, this one "
+                              f"{json.dumps(value)}; resume with the run's own config (its config.json), or start "
+                              "a new run")
 
 
 def _init_files(cfg: dict):
     """(model.zip, vecnormalize.pkl or None, its label) of the ``init_from`` run, checked against this run's
     settings."""
-    source = model_config(cfg["init_from"])
+    model, stats, source, _ = load_run(cfg["init_from"])
     for key in ("algorithm", "scenario", "features", "messages", "message_scale", "residual"):
         if source.get(key, DEFAULTS.get(key)) != cfg[key]:
             raise OptionError(f"init_from {cfg['init_from']}: its {key} is {source.get(key)!r}, this run's is "
                               f"{cfg[key]!r}; they must agree")
-    model, stats, _ = model_files(cfg["init_from"])
+    if (stats is not None) != cfg["normalize"]:
+        raise OptionError(f"init_from {cfg['init_from']}: it observes {'normalized' if stats else 'raw'} "
+                          f"observations, this run has normalize: {str(cfg['normalize']).lower()}; they must agree")
     return model, stats, default_label(source)
 
 
 def train(cfg: dict, out: str | Path, resume: str | Path | None = None, force: bool = False):
     """Train as configured (``cfg["algorithm"]``); returns the model. Writes everything into ``out``.
 
-    An ``out`` that already holds a run is only written into with ``resume`` (continue it) or ``force``
-    (start over and replace it); otherwise OptionError, and nothing is touched.
+    An ``out`` that already holds a run is only written into with ``resume`` (a checkpoint of that run, to
+    continue it) or ``force`` (a new run, swapped in once complete); otherwise OptionError, and nothing is
+    touched (``training.runs.RunFolder``).
     """
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
@@ -161,9 +266,9 @@ def train(cfg: dict, out: str | Path, resume: str | Path | None = None, force: b
     from training.sb3_policy import warn_unpickle
 
     cfg = check_config(cfg)
-    out, scenario, settings = start_run(cfg, out, resume, force)
+    run, scenario, settings = start_run(cfg, out, cfg["algorithm"], resume is not None, force)
     resume = None if resume is None else Path(resume)
-    stats = None if resume is None else _resume_files(resume, cfg)
+    stats = None if resume is None else _resume_files(resume, cfg, run.out)
     start = None
     if resume is None and cfg["init_from"]:
         start, stats, source_label = _init_files(cfg)
@@ -172,6 +277,7 @@ def train(cfg: dict, out: str | Path, resume: str | Path | None = None, force: b
     cls = algorithm_class(cfg["algorithm"])
     venv = VecMonitor(LearningVecEnv(scenario, cfg["num_envs"], seed=cfg["seed"], settings=settings,
                                      shaping=cfg["shaping"], gamma=cfg[cfg["algorithm"]].get("gamma", 0.99)))
+    check_buffer(cfg, venv)
     cfg["label"] = default_label(cfg)
     if stats is not None:
         venv = VecNormalize.load(str(stats), venv)
@@ -179,25 +285,24 @@ def train(cfg: dict, out: str | Path, resume: str | Path | None = None, force: b
     elif cfg["normalize"]:
         venv = VecNormalize(venv, norm_obs=True, norm_reward=cfg["normalize_reward"],
                             gamma=cfg[cfg["algorithm"]]["gamma"])
+    tb = str(run.path / "tb")
     if resume is not None or start is not None:
-        model = cls.load(resume or start, env=venv, device="cpu", tensorboard_log=str(out / "tb"))
+        model = cls.load(resume or start, env=venv, device="cpu", tensorboard_log=tb)
         if resume is None:
             model.set_random_seed(cfg["seed"])
     else:
         try:
-            model = cls("MlpPolicy", venv, seed=cfg["seed"], device="cpu", tensorboard_log=str(out / "tb"),
+            model = cls("MlpPolicy", venv, seed=cfg["seed"], device="cpu", tensorboard_log=tb,
                         verbose=0, **algorithm_kwargs(cfg[cfg["algorithm"]], venv.action_space.shape[0]))
         except TypeError as exc:
             raise OptionError(f"config section {cfg['algorithm']!r} holds an argument "
                               f"{cfg['algorithm'].upper()} does not take: {exc}") from None
-    out.mkdir(parents=True, exist_ok=True)
-    if resume is None:  # a fresh run (with --force over an old one) starts from an empty folder of run files
-        clear_out(out)
-    (out / "config.json").write_text(json.dumps(cfg, indent=2))
-    remaining = cfg["timesteps"] - (model.num_timesteps if resume is not None else 0)
-    model.learn(total_timesteps=max(remaining, 0), callback=_callbacks(cfg, out, venv),
-                progress_bar=cfg["progress_bar"], reset_num_timesteps=resume is None, tb_log_name=cfg["algorithm"])
-    finish(out, model, venv.get_attr("interface")[0], venv if cfg["normalize"] else None, cfg)
+    with run.writing(cfg) as out:
+        remaining = cfg["timesteps"] - (model.num_timesteps if resume is not None else 0)
+        model.learn(total_timesteps=max(remaining, 0), callback=_callbacks(cfg, out, venv),
+                    progress_bar=cfg["progress_bar"], reset_num_timesteps=resume is None,
+                    tb_log_name=cfg["algorithm"])
+        finish(out, model, venv.get_attr("interface")[0], venv if cfg["normalize"] else None, cfg)
     return model
 
 
@@ -210,7 +315,7 @@ def build_parser(algorithm: str):
         ("--normalize", {"action": argparse.BooleanOptionalAction, "default": None,
                          "help": "VecNormalize observations and rewards (saved with the model)"}),
         ("--eval-every", {"type": int}),
-        ("--resume", {"help": "a checkpoint .zip of this run to continue from"})])
+        ("--resume", {"help": "a checkpoint .zip in OUT/checkpoints of the --out run, to continue it"})])
 
 
 def main(argv: list[str] | None = None, algorithm: str = "ppo") -> int:

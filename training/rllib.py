@@ -22,7 +22,6 @@ from training.runs import (
     COMMON,
     append_eval,
     check_common,
-    clear_out,
     default_label,
     evaluate_policy,
     load_config,
@@ -124,7 +123,7 @@ def train(cfg: dict, out: str | Path, force: bool = False):
     from training.interface_env import InterfaceParallelEnv
 
     cfg = check_config(cfg)
-    out, _, settings = start_run(cfg, out, force=force)
+    run, _, settings = start_run(cfg, out, "rllib", force=force)
     scenario, overrides = cfg["scenario"], cfg["overrides"]
 
     def make_env(env_config):
@@ -147,25 +146,23 @@ def train(cfg: dict, out: str | Path, force: bool = False):
                   .training(**cfg["ppo"])
                   .debugging(seed=cfg["seed"]))
         algo = config.build_algo()
-        out.mkdir(parents=True, exist_ok=True)
-        clear_out(out)
         cfg["label"] = default_label(cfg)
-        (out / "config.json").write_text(json.dumps(dict(cfg, algorithm="rllib-mappo"), indent=2))
-        steps = 0
-        for k in range(cfg["iterations"]):
-            result = algo.train()
-            steps = int(result.get("num_env_steps_sampled_lifetime", steps) or steps)
-            if (k + 1) % cfg["eval_every"] == 0 or k + 1 == cfg["iterations"]:
-                export_actor(algo.get_module("shared"), out / "policy.pt2")
-                policy = ExportedPolicy(out)
-                metrics = evaluate_policy(policy, cfg["eval_seeds"])
-                append_eval(out, steps * policy.scenario.n_agents, metrics)
-                if cfg["progress_bar"]:
-                    print(f"iteration {k + 1}/{cfg['iterations']}: FTB {metrics['ftb_success_rate']:.2f}, "
-                          f"return {metrics['return']:.4g}", flush=True)
-        module = algo.get_module("shared")
-        (out / "final_eval.json").write_text(json.dumps(metrics, indent=2))
-        plot_learning_curve(out)
+        with run.writing(dict(cfg, algorithm="rllib-mappo", normalize=False)) as out:
+            steps = 0
+            for k in range(cfg["iterations"]):
+                result = algo.train()
+                steps = int(result.get("num_env_steps_sampled_lifetime", steps) or steps)
+                if (k + 1) % cfg["eval_every"] == 0 or k + 1 == cfg["iterations"]:
+                    export_actor(algo.get_module("shared"), out / "policy.pt2")
+                    policy = ExportedPolicy(out)
+                    metrics = evaluate_policy(policy, cfg["eval_seeds"])
+                    append_eval(out, steps * policy.scenario.n_agents, metrics)
+                    if cfg["progress_bar"]:
+                        print(f"iteration {k + 1}/{cfg['iterations']}: FTB {metrics['ftb_success_rate']:.2f}, "
+                              f"return {metrics['return']:.4g}", flush=True)
+            module = algo.get_module("shared")
+            (out / "final_eval.json").write_text(json.dumps(metrics, indent=2))
+            plot_learning_curve(out)
         algo.stop()
         return module
     finally:

@@ -1,13 +1,17 @@
 """What every trainer shares: its config file, its run folder, held-out evaluation and the learning curve.
 
-A run folder holds ``model.zip`` (an SB3 model), ``config.json`` (everything needed to rebuild the
-policy: scenario, overrides, algorithm, interface settings), ``vecnormalize.pkl`` (the observation
-statistics), ``eval.csv`` (the leaderboard's metrics on held-out seeds during training),
-``final_eval.json`` and ``learning_curve.png``.
+A run folder holds ``.ftmas-run`` (the run marker: the trainer, and whether the run is complete),
+``model.zip`` (an SB3 model), ``config.json`` (everything needed to rebuild the policy: scenario,
+overrides, algorithm, interface settings, and ``normalize``: whether the model observes through
+``vecnormalize.pkl``, the observation statistics), ``eval.csv`` (the leaderboard's metrics on held-out
+seeds during training), ``final_eval.json``, ``learning_curve.png`` and ``train_time.json``. A trainer
+writes only into a new or empty folder, replaces (``--force``) only a run a trainer wrote, and only once
+the new run is complete (``RunFolder``).
 """
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import shutil
@@ -19,8 +23,12 @@ from ftmas_env.validation import check_keys, integer, real_number
 from training.interface import FEATURES, MESSAGES, RESIDUAL_BASES, SETTINGS
 
 EVAL_SEEDS = tuple(HELD_OUT_SEEDS[:8])  # episode seeds; training draws from streams disjoint from them
-RUN_FILES = ("model.zip", "policy.pt2", "config.json", "eval.csv", "vecnormalize.pkl", "checkpoints", "final_eval.json",
-             "learning_curve.png", "train_time.json", "open_loop.npz")
+MARKER = ".ftmas-run"  # {"trainer": NAME, "status": "incomplete" | "complete"}, written by every trainer
+RUN_FILES = (MARKER, "model.zip", "policy.pt2", "config.json", "eval.csv", "vecnormalize.pkl", "checkpoints", "tb",
+             "final_eval.json", "learning_curve.png", "train_time.json", "open_loop.npz")
+LEGACY_KEYS = ("scenario", "overrides", "num_envs", "seed", "eval_every", "eval_seeds")  # in every trainer's config
+TRAINER_OUTPUTS = ("model.zip", "policy.pt2", "eval.csv", "final_eval.json")
+RESUMABLE = ("ppo", "sac", "td3")  # the trainers with --resume
 COMMON = {"scenario": "paper-rl-v0", "overrides": {}, "num_envs": 16, "seed": 0, "eval_every": 20_000,
           "eval_seeds": list(EVAL_SEEDS), "progress_bar": True, "label": None, **SETTINGS}
 
@@ -107,15 +115,183 @@ def default_label(cfg: dict) -> str:
     return "learned"
 
 
-def start_run(cfg: dict, out, resume=None, force: bool = False):
-    """(out as a Path, the scenario, the interface settings) of a checked config; OptionError if ``out``
-    already holds a run and neither ``resume`` nor ``force`` was given (nothing is written)."""
+def start_run(cfg: dict, out, trainer: str, resume: bool = False, force: bool = False):
+    """(the ``RunFolder`` of ``out``, the scenario, the interface settings) of a checked config; OptionError,
+    with nothing written, if ``out`` may not be written (see ``RunFolder``)."""
     from ftmas_env import get_scenario
 
-    out = Path(out)
-    guard_out(out, resume, force)
+    run = RunFolder(Path(out), trainer, resume, force)
     scenario = get_scenario(cfg["scenario"], **cfg["overrides"])
-    return out, scenario, {key: cfg[key] for key in SETTINGS}
+    return run, scenario, {key: cfg[key] for key in SETTINGS}
+
+
+class RunInterrupted(KeyboardInterrupt):
+    """An interrupt during a run; its message says what the folders hold and how to go on."""
+
+
+class RunFolder:
+    """Where a trainer writes a run: ``out`` itself if it is new or empty (or, with ``resume``, the run to
+    continue), else, with ``force`` over a run a trainer wrote (``foreign_reason``), the sibling ``OUT.new``,
+    which replaces ``out`` only once it is complete. Anything else is refused, before anything is written.
+
+    The run marker (MARKER) says which trainer wrote the folder and whether the run is complete. Also
+    written at completion: ``train_time.json``, the wall and CPU seconds of this process and its children
+    from the checks to the end (the times of one run; alone on the machine only if nothing else ran).
+    """
+
+    def __init__(self, out: Path, trainer: str, resume: bool = False, force: bool = False):
+        import time
+
+        if resume and force:
+            raise OptionError("--resume continues the run in --out and --force replaces it: give one of them")
+        _check_out_path(out)
+        self.out, self.trainer = out, trainer
+        self.replacing = not resume and _holds_files(out)
+        self.path = _sibling(out, ".new") if self.replacing else out
+        if self.replacing:
+            self._check_replace(force)
+        elif resume and _holds_files(out):
+            reason = foreign_reason(out)
+            if reason:
+                raise OptionError(f"--resume: {out} holds {reason}, not a run to continue")
+        self._started = time.perf_counter(), _cpu_seconds()
+
+    def _check_replace(self, force: bool) -> None:
+        reason = foreign_reason(self.out)
+        if reason:
+            raise OptionError(f"{self.out} holds {reason}: a trainer replaces only a run folder it wrote; move "
+                              "those files away or choose another --out")
+        if not force:
+            resume = "--resume OUT/checkpoints/CHECKPOINT.zip to continue it, " if self.trainer in RESUMABLE else ""
+            raise OptionError(f"{self.out} already holds a run{_run_state(self.out)}: pass {resume}--force to "
+                              "replace it once the new run is complete, or choose another --out")
+        old = _sibling(self.out, ".old")
+        for stale, free in ((self.path, _earlier_try(self.path)), (old, not old.exists())):
+            if not free:
+                raise OptionError(f"{stale} is in the way of the run replacing {self.out} (the new run is written "
+                                  f"in {self.path}, the old one moved to {old} at the swap): move it away")
+
+    @contextlib.contextmanager
+    def writing(self, config: dict):
+        """The folder to write into, made and marked incomplete, with ``config`` as its config.json; on leaving:
+        train_time.json, the marker set complete, and a replaced run swapped out (moved to OUT.old, the new
+        one moved in, the old one deleted). An interrupt leaves the run marked incomplete and raises
+        RunInterrupted; any other error leaves it so too."""
+        if self.replacing and self.path.exists():
+            shutil.rmtree(self.path)  # an earlier try at replacing ``out``, stopped before it was complete
+        self.path.mkdir(parents=True, exist_ok=True)
+        self._mark("incomplete")
+        (self.path / "config.json").write_text(json.dumps(config, indent=2))
+        try:
+            yield self.path
+        except KeyboardInterrupt:
+            raise RunInterrupted(self._interrupted()) from None
+        self._write_times()
+        self._mark("complete")
+        if self.replacing:
+            self._swap()
+
+    def _mark(self, status: str) -> None:
+        (self.path / MARKER).write_text(json.dumps({"trainer": self.trainer, "status": status}))
+
+    def _write_times(self) -> None:
+        import os
+        import platform
+        import time
+
+        wall, cpu = self._started
+        record = {"wall_s": round(time.perf_counter() - wall, 1), "cpu_s": round(_cpu_seconds() - cpu, 1),
+                  "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
+                             f"Python {platform.python_version()}"}
+        (self.path / "train_time.json").write_text(json.dumps(record, indent=2))
+
+    def _swap(self) -> None:
+        old = _sibling(self.out, ".old")
+        if self.out.exists():
+            self.out.rename(old)
+        self.path.rename(self.out)
+        shutil.rmtree(old, ignore_errors=True)
+        self.path = self.out
+
+    def _interrupted(self) -> str:
+        where = (f"{self.out} still holds the earlier run and the new one, incomplete, is in {self.path}"
+                 if self.replacing else f"{self.path} holds an incomplete run (its {MARKER} says so)")
+        checkpoint = latest_checkpoint(self.path) if self.trainer in RESUMABLE else None
+        if checkpoint is not None:
+            return f"interrupted: {where}; continue it with --resume {checkpoint} --out {self.path}"
+        why = "no checkpoint was saved yet" if self.trainer in RESUMABLE else f"{self.trainer} runs cannot resume"
+        return f"interrupted: {where}; {why}, so train it again with --force --out {self.out}"
+
+
+def foreign_reason(folder: Path) -> str | None:
+    """None if ``folder`` holds a run a trainer wrote (which --force may replace), else what it holds instead.
+
+    A trainer's run holds nothing but RUN_FILES, and the run marker (MARKER); a run that predates the
+    marker (the shipped ``models/*``) is recognised by a config.json that parses to a mapping holding
+    LEGACY_KEYS and by one of TRAINER_OUTPUTS beside it."""
+    names = sorted(p.name for p in folder.iterdir())
+    stray = [name for name in names if name not in RUN_FILES]
+    if stray:
+        return f"files no trainer writes ({', '.join(stray)})"
+    if _marker(folder) is not None:
+        return None
+    if not any(name in names for name in TRAINER_OUTPUTS):
+        return (f"{', '.join(names)} but no run marker ({MARKER}) and none of the results of a run "
+                f"({', '.join(TRAINER_OUTPUTS)})")
+    try:
+        config = json.loads((folder / "config.json").read_text())
+    except (OSError, ValueError):
+        config = None
+    if not isinstance(config, dict) or not set(LEGACY_KEYS) <= set(config):
+        return (f"no run marker ({MARKER}) and no config.json of a trainer (a mapping with "
+                f"{', '.join(LEGACY_KEYS)})")
+    return None
+
+
+def latest_checkpoint(folder: Path) -> Path | None:
+    """The checkpoint of the most steps in FOLDER/checkpoints (``ALGORITHM_STEPS_steps.zip``), or None."""
+    found = [p for p in (folder / "checkpoints").glob("*_steps.zip") if p.stem.split("_")[-2].isdigit()]
+    return max(found, key=lambda p: int(p.stem.split("_")[-2]), default=None)
+
+
+def _marker(folder: Path) -> dict | None:
+    try:
+        data = json.loads((folder / MARKER).read_text())
+    except (OSError, ValueError):
+        return None
+    return data if isinstance(data, dict) and "trainer" in data else None
+
+
+def _run_state(folder: Path) -> str:
+    marker = _marker(folder)
+    return "" if marker is None else f" ({marker['trainer']}, {marker.get('status', 'incomplete')})"
+
+
+def _earlier_try(folder: Path) -> bool:
+    """Whether ``folder`` is absent, empty, or an incomplete run that a trainer wrote (a stopped replacement)."""
+    if not folder.exists():
+        return True
+    if not folder.is_dir() or (_holds_files(folder) and foreign_reason(folder) is not None):
+        return False
+    return not _holds_files(folder) or (_marker(folder) or {}).get("status") == "incomplete"
+
+
+def _holds_files(folder: Path) -> bool:
+    return folder.is_dir() and any(folder.iterdir())
+
+
+def _sibling(out: Path, suffix: str) -> Path:
+    out = out.absolute()
+    return out.with_name(out.name + suffix)
+
+
+def _check_out_path(out: Path) -> None:
+    """OptionError if ``out``, or the nearest folder above it that exists, is not a folder."""
+    for folder in (out, *out.parents):
+        if folder.exists():
+            if not folder.is_dir():
+                raise OptionError(f"--out {out}: {folder} is a file, not a folder; choose a folder for the run")
+            return
 
 
 def trainer_parser(prog: str, module, extra=()):
@@ -133,7 +309,8 @@ def trainer_parser(prog: str, module, extra=()):
     for name, kwargs in extra:
         p.add_argument(name, **kwargs)
     p.add_argument("--no-progress", action="store_true", help="no progress output")
-    p.add_argument("--force", action="store_true", help="replace a run already in --out")
+    p.add_argument("--force", action="store_true", help="replace a run a trainer wrote in --out, once the new "
+                   "run (written beside it, in OUT.new) is complete")
     p.add_argument("--out", required=True, help="output folder")
     return p
 
@@ -141,7 +318,10 @@ def trainer_parser(prog: str, module, extra=()):
 def run_from_args(cfg: dict, args, keys: tuple[str, ...], train, **train_kwargs) -> int:
     """The command line of a trainer: ``cfg`` updated by the given ``keys`` of ``args`` (and
     ``--no-progress``), trained into ``args.out`` (with ``--seeds``: one run per seed into ``OUT/seed-S``,
-    one after another), each final evaluation printed."""
+    one after another), each final evaluation printed. An interrupt prints one line on stderr (what the
+    folders hold, how to go on) and returns 130."""
+    import sys
+
     for key in keys:
         value = getattr(args, key)
         if value is not None:
@@ -153,27 +333,20 @@ def run_from_args(cfg: dict, args, keys: tuple[str, ...], train, **train_kwargs)
         runs = [(cfg, Path(args.out))]
     else:
         seeds = list(dict.fromkeys(integer(s, "--seeds", minimum=0, error=OptionError) for s in seeds))
+        if len(seeds) > 1 and train_kwargs.get("resume") is not None:
+            raise OptionError("--resume continues one run: give --seed (or one of --seeds), not several seeds")
         runs = [(dict(cfg, seed=s), Path(args.out) / f"seed-{s}") for s in seeds]
     for run_cfg, out in runs:
-        timed_train(train, run_cfg, out, force=args.force, **train_kwargs)
+        try:
+            train(run_cfg, out, force=args.force, **train_kwargs)
+        except RunInterrupted as exc:
+            print(f"ftmas train: {exc}", file=sys.stderr)
+            return 130
+        except KeyboardInterrupt:
+            print(f"ftmas train: interrupted before the run began: nothing was written to {out}", file=sys.stderr)
+            return 130
         print(json.dumps({"out": str(out), **json.loads((out / "final_eval.json").read_text())}, indent=2))
     return 0
-
-
-def timed_train(train, cfg: dict, out: Path, **train_kwargs):
-    """``train(cfg, out, ...)``, then OUT/train_time.json: wall and CPU seconds of this process and its
-    children, with the machine (the times of one run; alone on the machine only if nothing else ran)."""
-    import os
-    import platform
-    import time
-
-    wall, cpu = time.perf_counter(), _cpu_seconds()
-    result = train(cfg, out, **train_kwargs)
-    record = {"wall_s": round(time.perf_counter() - wall, 1), "cpu_s": round(_cpu_seconds() - cpu, 1),
-              "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
-                         f"Python {platform.python_version()}"}
-    (Path(out) / "train_time.json").write_text(json.dumps(record, indent=2))
-    return result
 
 
 def _cpu_seconds() -> float:
@@ -181,21 +354,6 @@ def _cpu_seconds() -> float:
 
     return sum(getattr(resource.getrusage(who), f) for who in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN)
                for f in ("ru_utime", "ru_stime"))
-
-
-def guard_out(out: Path, resume, force: bool) -> None:
-    """OptionError if ``out`` already holds a run and neither ``resume`` nor ``force`` was given."""
-    existing = [name for name in RUN_FILES if (out / name).exists()]
-    if existing and resume is None and not force:
-        raise OptionError(f"{out} already holds a run ({', '.join(existing)}): pass --resume CHECKPOINT to "
-                          "continue it, --force to replace it, or choose another --out")
-
-
-def clear_out(out: Path) -> None:
-    """Remove the run files of an earlier run in ``out`` (a fresh run starts from an empty folder)."""
-    for name in RUN_FILES:
-        target = out / name
-        shutil.rmtree(target) if target.is_dir() else target.unlink(missing_ok=True)
 
 
 def evaluate_policy(policy, seeds) -> dict:

@@ -36,10 +36,11 @@ def model_files(path: str | Path) -> tuple[Path, Path | None, Path | None]:
 
 
 def model_config(path: str | Path) -> dict:
-    """The training configuration recorded beside a model ({} if there is none); OptionError if malformed."""
-    config = model_files(path)[2]
+    """The training configuration recorded beside a model; OptionError if it is missing or malformed."""
+    model, _, config = model_files(path)
     if config is None:
-        return {}
+        raise OptionError(f"no config.json beside {model}: a model is rebuilt from its run's config.json (the "
+                          "scenario and interface settings it was trained with); copy it back from the run folder")
     try:
         data = json.loads(config.read_text())
     except (OSError, ValueError) as exc:
@@ -48,21 +49,60 @@ def model_config(path: str | Path) -> dict:
     if not isinstance(data, dict) or not isinstance(data.get("scenario", ""), str) \
             or not isinstance(data.get("overrides", {}), dict):
         raise OptionError(f"{config} does not hold a training config (a mapping with 'scenario' and 'overrides')")
+    if data.get("normalize", False) not in (True, False):
+        raise OptionError(f"{config}: 'normalize' must be true or false, got {data['normalize']!r}")
     return data
+
+
+NORMALIZING_KEYS = {"directions": "an ARS run", "teacher": "a DAgger run"}  # runs that predate "normalize"
+
+
+def normalization(config: dict) -> str | None:
+    """Why a model observes through VecNormalize statistics (``vecnormalize.pkl``), '' if it does not, None
+    if its config does not say: its ``normalize``, else (a config that predates that key, as the shipped
+    ARS and DAgger models' do) an ARS or DAgger run, recognised by its keys (NORMALIZING_KEYS)."""
+    if "normalize" in config:
+        return "its config.json says normalize: true" if config["normalize"] else ""
+    return next((f"{what} normalizes them" for key, what in NORMALIZING_KEYS.items() if key in config), None)
+
+
+def trained_on(config: dict) -> str:
+    """The scenario of a training config, with its overrides."""
+    overrides = config.get("overrides") or {}
+    return f"{config.get('scenario')}" + (f" with overrides {json.dumps(overrides)}" if overrides else "")
 
 
 def load_run(path: str | Path, scenario=None):
     """(the model file, vecnormalize.pkl or None, the training config, its ``PolicyInterface`` on
-    ``scenario``, by default the scenario recorded at training) of a run folder or model file."""
+    ``scenario``, by default the scenario recorded at training) of a run folder or model file; OptionError
+    if its config.json is missing, or its statistics are missing where the model needs them or there
+    where it does not."""
     from training.interface import PolicyInterface
 
     model_path, stats, _ = model_files(path)
     config = model_config(path)
+    needs = normalization(config)
+    if needs and stats is None:
+        raise OptionError(f"{model_path.parent / 'vecnormalize.pkl'} is missing: the model was trained on "
+                          f"normalized observations ({needs}) and acts wrongly on raw ones; copy the file back "
+                          "from its run folder")
+    if needs == "" and stats is not None:
+        raise OptionError(f"{stats}: the model was trained on raw observations (its config.json says normalize: "
+                          "false); remove this file, which belongs to another run")
     if scenario is None:
         if "scenario" not in config:
-            raise OptionError(f"{model_path} has no config.json beside it: pass the scenario explicitly")
+            raise OptionError(f"the config.json beside {model_path} names no scenario: pass the scenario "
+                              "explicitly")
         scenario = get_scenario(config["scenario"], **config.get("overrides", {}))
     return model_path, stats, config, PolicyInterface.from_config(scenario, config)
+
+
+def layout_mismatch(source, what: str, interface, config: dict | None) -> LayoutMismatch:
+    """The error of a model that ``what`` (e.g. "observes (21,)") where its interface on the scenario
+    expects otherwise: it names the scenario its config records."""
+    known = f" ({trained_on(config)}, as its config.json records)" if config and "scenario" in config else ""
+    return LayoutMismatch(f"{source} {what} on {interface.scenario.id}: it was trained on a different scenario "
+                          f"layout{known}; evaluate it on a scenario of that layout")
 
 
 _WARNED: set[str] = set()
@@ -89,6 +129,39 @@ def algorithm_class(name: str):
     return getattr(stable_baselines3, name.upper())
 
 
+def load_model(path: Path, algorithm: str, device: str = "cpu"):
+    """The SB3 model of ``algorithm`` saved at ``path``; OptionError naming the file if it is truncated, empty
+    or not such a model."""
+    cls = algorithm_class(algorithm)
+    try:
+        return cls.load(path, device=device)
+    except Exception as exc:  # a broken or foreign file: zipfile, pickle, torch and SB3 raise many kinds
+        raise OptionError(f"{path} is not a {algorithm.upper()} model saved by stable-baselines3 "
+                          f"({_brief(exc)}): copy it again from its run folder, or retrain") from None
+
+
+def load_statistics(path: Path, interface):
+    """The VecNormalize observation statistics saved at ``path`` for ``interface``'s features, frozen;
+    OptionError naming the file if it is truncated, empty or not such statistics."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from training.learning_env import LearningVecEnv
+
+    env = LearningVecEnv(interface.scenario, 1, settings=interface.settings)
+    try:
+        normalizer = VecNormalize.load(str(path), env)
+    except Exception as exc:  # a broken or foreign pickle, or statistics of other features
+        raise OptionError(f"{path} is not the VecNormalize statistics of ({interface.feature_dim},) features on "
+                          f"{interface.scenario.id} ({_brief(exc)}): copy it again from the model's run folder, "
+                          "or retrain") from None
+    normalizer.training = False
+    return normalizer
+
+
+def _brief(exc: Exception) -> str:
+    return f"{type(exc).__name__}: {' '.join(str(exc).split())[:160]}"
+
+
 class SB3Policy:
     """Policy protocol over an SB3 model: obs (B, N, obs_dim) -> actions (B, N, m + k), deterministic.
 
@@ -101,17 +174,9 @@ class SB3Policy:
     def __init__(self, path: str | Path, scenario=None, deterministic: bool = True, device: str = "cpu"):
         model_path, stats, config, self.interface = load_run(path, scenario)
         warn_unpickle([model_path, stats])
-        self.model = algorithm_class(config.get("algorithm", "ppo")).load(model_path, device=device)
-        self._check()
-        self.normalizer = None
-        if stats is not None:
-            from stable_baselines3.common.vec_env import VecNormalize
-
-            from training.learning_env import LearningVecEnv
-
-            env = LearningVecEnv(self.interface.scenario, 1, settings=self.interface.settings)
-            self.normalizer = VecNormalize.load(str(stats), env)
-            self.normalizer.training = False
+        self.model = load_model(model_path, config.get("algorithm", "ppo"), device)
+        self._check(model_path, config)
+        self.normalizer = None if stats is None else load_statistics(stats, self.interface)
         self.deterministic = deterministic
 
     @classmethod
@@ -135,14 +200,14 @@ class SB3Policy:
             raise AttributeError("estimate: this model forms no leader-state estimate")
         return base.estimate
 
-    def _check(self) -> None:
+    def _check(self, source="the model", config: dict | None = None) -> None:
         shape = self.model.observation_space.shape
         if shape != (self.interface.feature_dim,):
-            raise LayoutMismatch(f"the model observes {shape}, but its interface on {self.scenario.id} gives "
-                              f"({self.interface.feature_dim},): it was trained on a different scenario layout")
+            raise layout_mismatch(source, f"observes {shape}, but its interface gives ({self.interface.feature_dim},)",
+                                  self.interface, config)
         if self.model.action_space.shape != (self.interface.action_dim,):
-            raise LayoutMismatch(f"the model acts in {self.model.action_space.shape}, its interface on "
-                              f"{self.scenario.id} expects ({self.interface.action_dim},)")
+            raise layout_mismatch(source, f"acts in {self.model.action_space.shape}, but its interface expects "
+                                  f"({self.interface.action_dim},)", self.interface, config)
 
     def reset(self, seeds) -> None:
         self.interface.reset(seeds)
