@@ -34,6 +34,7 @@ import numpy as np
 from benchmarks.cache import PROJECT_ROOT, CellCache, NotFingerprintable, cell_key, scenario_digest
 from benchmarks.executors import run_local, run_ray
 from ftmas_env.errors import OptionError, suggest
+from ftmas_env.policy import rollout_bytes
 from ftmas_env.validation import integer, real_number
 
 TRACE_POINTS = 400
@@ -49,13 +50,17 @@ def resolve_entry(spec: str, shipped: bool = False) -> str | None:
     """The file path an entry loads (None for a baseline or ``module:factory``).
 
     A shipped default entry resolves only to the project's own files, and must be there; an entry the
-    user names is a path relative to the working directory, and must exist.
+    user names is a path relative to the working directory, or else a shipped model of that name
+    (``models/<name>``, found wherever the project is installed), and must exist.
     """
     from baselines import POLICIES
+    from training.sb3_policy import shipped_model
 
     if spec in POLICIES or ":" in spec:
         return None
     path = PROJECT_ROOT / spec if shipped else Path(spec)
+    if not shipped and not path.exists() and shipped_model(spec) is not None:
+        path = shipped_model(spec)
     if not path.exists():
         if shipped:
             raise OptionError(f"the shipped model {spec} is missing from this installation ({path}): reinstall "
@@ -97,21 +102,13 @@ def check_options(workers, time_limit_s, executor: str) -> tuple[int, float | No
     return workers, time_limit_s
 
 
-def rollout_bytes_per_env(scenario, record_every: int) -> int:
-    """Bytes that ``rollout`` keeps per env: per-step traces (K values of error, V, reward, estimate error
-    and K + 1 inputs of N m) and the recorded states (R = K / record_every + 1 rows of N n and n)."""
-    K, N, n, m = scenario.n_steps, scenario.n_agents, scenario.agent.n, scenario.agent.m
-    recorded = K // record_every + 1
-    return 8 * (4 * K + (K + 1) * N * m + recorded * (2 * N * n + n))
-
-
 def record_every(scenario) -> int:
     return max(1, scenario.n_steps // TRACE_POINTS)
 
 
 def chunk_envs(scenario) -> int:
     """The most envs of ``scenario`` whose rollout traces fit in ``CHUNK_BYTES`` (at least 1)."""
-    return max(1, CHUNK_BYTES // rollout_bytes_per_env(scenario, record_every(scenario)))
+    return max(1, CHUNK_BYTES // rollout_bytes(scenario, 1, record_every(scenario)))
 
 
 def make_cell(suite_id: str, entry: str, path: str | None, name: str, scenario: str, overrides: dict, seeds,

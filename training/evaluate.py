@@ -55,11 +55,18 @@ def load_policy(spec: str, scenario):
 
 
 def model_path(spec: str) -> Path | None:
-    """``spec`` as the path of a trained model (a .zip, a .pt2 or a run folder), None for other policies."""
+    """``spec`` as the path of a trained model (a .zip, a .pt2 or a run folder; a shipped model's
+    ``models/<name>`` is found in the installed project when no such folder is here), None for other
+    policies."""
     from baselines import POLICIES
+    from training.sb3_policy import shipped_model
 
+    if spec in POLICIES:
+        return None
     path = Path(spec)
-    return path if spec not in POLICIES and (path.suffix in (".zip", ".pt2") or path.is_dir()) else None
+    if not path.exists() and shipped_model(spec) is not None:
+        return shipped_model(spec)
+    return path if path.suffix in (".zip", ".pt2") or path.is_dir() else None
 
 
 def other_scenario_note(spec: str, scenario: str) -> str | None:

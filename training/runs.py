@@ -33,6 +33,22 @@ COMMON = {"scenario": "paper-rl-v0", "overrides": {}, "num_envs": 16, "seed": 0,
           "eval_seeds": list(EVAL_SEEDS), "progress_bar": True, "label": None, **SETTINGS}
 
 
+CONFIGS = Path(__file__).resolve().parent / "configs"  # the shipped training configs, installed with the package
+
+
+def config_path(name: str | Path) -> Path:
+    """A config file: the path given, or else a shipped config by its name (``chain3-ars-v0`` for
+    ``training/configs/chain3-ars-v0.yaml``)."""
+    path = Path(name)
+    if path.exists() or len(path.parts) != 1:
+        return path
+    for suffix in ("", ".yaml", ".yml", ".json"):
+        shipped = CONFIGS / f"{path.name}{suffix}"
+        if shipped.is_file():
+            return shipped
+    return path
+
+
 def load_config(path: str | Path | None, defaults: dict, sections: tuple[str, ...] = ()) -> dict:
     """``defaults`` updated by a YAML or JSON file; the mapping-valued ``sections`` merge key by key."""
     cfg = json.loads(json.dumps(defaults))
@@ -40,11 +56,13 @@ def load_config(path: str | Path | None, defaults: dict, sections: tuple[str, ..
         return cfg
     import yaml
 
-    path = Path(path)
+    path = config_path(path)
     try:
         text = path.read_text()
     except OSError as exc:
-        raise OptionError(f"config file {path} cannot be read: {exc.strerror}") from None
+        shipped = f" (nor a shipped config: {', '.join(sorted(f.stem for f in CONFIGS.glob('*.yaml')))})" \
+            if len(path.parts) == 1 else ""
+        raise OptionError(f"config file {path} cannot be read: {exc.strerror}{shipped}") from None
     try:
         data = (yaml.safe_load(text) or {}) if path.suffix in (".yaml", ".yml") else json.loads(text)
     except (yaml.YAMLError, json.JSONDecodeError) as exc:

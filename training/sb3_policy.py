@@ -21,6 +21,17 @@ class LayoutMismatch(OptionError):
     """A model cannot act on a scenario: its observation or action layout differs from the training one."""
 
 
+SHIPPED_ROOT = Path(__file__).resolve().parents[1]  # the checkout, or site-packages of an installed wheel
+
+
+def shipped_model(spec: str) -> Path | None:
+    """The project's own model folder named ``spec`` (``models/<name>`` as the checkout names it), wherever
+    the project is installed; None when there is none."""
+    parts = Path(spec).parts
+    path = SHIPPED_ROOT.joinpath(*parts)
+    return path if parts[:1] == ("models",) and ".." not in parts and path.is_dir() else None
+
+
 def model_files(path: str | Path) -> tuple[Path, Path | None, Path | None]:
     """(the model file, vecnormalize.pkl or None, config.json or None): every file a model entry loads.
 
