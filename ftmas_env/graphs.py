@@ -18,6 +18,16 @@ from scipy.sparse.linalg import eigsh
 from ftmas_env.errors import TopologyError
 
 _DENSE_EIG_LIMIT = 2000
+#: Measured peak bytes of building a Topology from a scenario file's lists, with margin: per undirected edge of
+#: an edge list (``edge_adjacency``: about 280 B) and per entry of a dense (N, N) adjacency (about 48 B).
+BYTES_PER_EDGE = 384
+BYTES_PER_ADJACENCY_ENTRY = 64
+
+
+def build_bytes(n_agents: int, n_edges: int | None) -> int:
+    """Bytes that building the graph of a Topology of ``n_agents`` followers takes: from an edge list of
+    ``n_edges`` undirected edges, or from a dense (N, N) adjacency where ``n_edges`` is None."""
+    return n_agents**2 * BYTES_PER_ADJACENCY_ENTRY if n_edges is None else n_edges * BYTES_PER_EDGE
 
 
 @dataclass(frozen=True, eq=False)

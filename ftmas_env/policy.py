@@ -32,13 +32,13 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from ftmas_env.core import BatchedFTMAS
+from ftmas_env.core import BatchedFTMAS, engine_bytes
 from ftmas_env.errors import OptionError
 from ftmas_env.metrics import episode_metrics
 from ftmas_env.registry import get_scenario
 from ftmas_env.scenario import Scenario
 from ftmas_env.seeding import check_seeds, episode_rng
-from ftmas_env.validation import integer
+from ftmas_env.validation import check_memory, integer
 
 
 @runtime_checkable
@@ -99,13 +99,60 @@ class Rollout:
     metrics: list[dict] = field(default_factory=list)
 
 
+#: The most entries of one per-step error buffer of ``rollout`` (it reduces them to max-norms chunk by chunk).
+ERROR_BUFFER_ENTRIES = 2**18
+
+
+def _error_chunk_steps(n_steps: int, batch: int, scenario: Scenario) -> int:
+    """The steps C of ``rollout``'s per-step error buffers (C, B, N, n): at most ERROR_BUFFER_ENTRIES entries
+    (at least one step)."""
+    return int(max(1, min(n_steps, ERROR_BUFFER_ENTRIES // (batch * scenario.n_agents * scenario.agent.n))))
+
+
+def rollout_bytes(scenario: Scenario, batch: int, record_every: int = 1, estimate: bool = True,
+                  n_steps: int | None = None) -> int:
+    """Peak bytes of the arrays ``rollout`` allocates beside its engine (``engine_bytes``) and the policy.
+
+    With K steps (``n_steps``, default the scenario's), B = ``batch`` envs, R = K // record_every + 1
+    recorded times, C steps of the error buffers (``_error_chunk_steps``) and N, n, m of the scenario,
+    8-byte entries of:
+      per step      t (K); per env the max-errors, V and rewards (3 K B), the estimate's max-errors (K B) and
+                    the inputs (K + 1, B, N, m);
+      recorded      x (R, B, N, n), x0 (R, B, n), the estimate (R, B, N, n), the recorded steps (R);
+      buffers       the errors (C, B, N, n), the estimate and x0 (C, B, N, n) and (C, B, n), rewards (C, B, N);
+      transient     the largest of: a flush's absolute errors (C, B, N, n) (twice with an estimate), the
+                    metrics' input differences and their absolute values (2 K B N m) with at most four
+                    (K, B) arrays, the returned copies of u (R, B, N, m) and V (R, B) and their times (2 R).
+    ``estimate``: whether the policy reports an estimate (True gives an upper bound when it is not known);
+    the terms marked "the estimate" count only then.
+    """
+    K = scenario.n_steps if n_steps is None else n_steps
+    B, N, n, m, e = batch, scenario.n_agents, scenario.agent.n, scenario.agent.m, int(estimate)
+    R, C = K // record_every + 1, _error_chunk_steps(K, batch, scenario)
+    per_step = K + B * ((3 + e) * K + (K + 1) * N * m)
+    recorded = R * (B * ((1 + e) * N * n + n) + 1)
+    buffers = C * B * ((1 + e) * N * n + N + e * n)
+    transient = max((1 + e) * C * B * N * n, 2 * K * B * N * m + 4 * K * B, R * (B * (N * m + 1) + 2))
+    return 8 * (per_step + recorded + buffers + transient)
+
+
+def check_rollout_memory(scenario: Scenario, batch: int, record_every: int, estimate: bool, n_steps: int) -> None:
+    """OptionError if the rollout's traces (``rollout_bytes``) and its engine would not fit in memory."""
+    nbytes = rollout_bytes(scenario, batch, record_every, estimate, n_steps) + engine_bytes(scenario, batch)
+    check_memory(nbytes, f"a rollout of {batch} env(s) x {n_steps} steps of {scenario.id}",
+                 f"fewer steps (a larger dt = {scenario.dt:g} s or a shorter horizon = {scenario.horizon:g} s), "
+                 f"fewer seeds, or a larger record_every (now {record_every}: it thins the recorded states, not the "
+                 "per-step traces)", error=OptionError)
+
+
 def rollout(scenario, policy: Policy, seeds, record_every: int = 1, initial: dict | None = None,
             n_steps: int | None = None) -> Rollout:
     """Run ``policy`` on ``len(seeds)`` copies of ``scenario`` (env b starts from episode seed seeds[b]).
 
     Each env stops at its own termination; metrics use every step, the returned traces t = 0 and every
     ``record_every``-th step. ``initial`` sets initial conditions as in ``BatchedFTMAS.reset``. Every
-    env's result depends only on its own seed, not on its place in ``seeds``.
+    env's result depends only on its own seed, not on its place in ``seeds``. A rollout that would not fit in
+    memory (``rollout_bytes``) is an OptionError before its traces are allocated.
     """
     sc = get_scenario(scenario)
     check_policy(policy)
@@ -118,6 +165,8 @@ def rollout(scenario, policy: Policy, seeds, record_every: int = 1, initial: dic
     for b, seed in enumerate(seeds):
         core.reset(episode_rng(seed), env_ids=[b], initial=initial)
     policy.reset(seeds)
+    has_est = hasattr(policy, "estimate")  # a policy that estimates x_0 declares the attribute
+    check_rollout_memory(sc, B, record_every, has_est, K)
     N, n, m = sc.n_agents, sc.agent.n, sc.agent.m
     times = (np.arange(K) + 1) * sc.dt
     err_inf = np.full((K, B), np.nan)
@@ -125,7 +174,6 @@ def rollout(scenario, policy: Policy, seeds, record_every: int = 1, initial: dic
     reward = np.full((K, B), np.nan)
     u_all = np.full((K + 1, B, N, m), np.nan)  # u_all[k]: the input over step k (row K: none, at the horizon)
     global_state = uses_global_state(policy)
-    has_est = hasattr(policy, "estimate")  # a policy that estimates x_0 declares the attribute
     est_inf = np.full((K, B), np.nan) if has_est else None
     rec = np.arange(record_every - 1, K, record_every)  # record the state after step rec[j] (0-based)
     xs = np.full((len(rec) + 1, B, N, n), np.nan)
@@ -136,7 +184,7 @@ def rollout(scenario, policy: Policy, seeds, record_every: int = 1, initial: dic
     end = np.full(B, K, dtype=np.int64)  # steps taken by each env
     alive = np.ones(B, dtype=bool)
     # Per-step errors are buffered for a chunk of steps and reduced to max-norms chunk by chunk.
-    C = int(max(1, min(K, 2**18 // (B * N * n))))
+    C = _error_chunk_steps(K, B, sc)
     e_buf = np.empty((C, B, N, n))
     est_buf = np.empty((C, B, N, n)) if has_est else None
     r_buf = np.empty((C, B, N))

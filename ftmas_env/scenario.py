@@ -259,7 +259,7 @@ def _section_keys() -> dict[str, tuple[str, ...]]:
 
 
 def _check_schema(d) -> None:
-    """Known keys at every level, required keys present, every number finite (errors name the path)."""
+    """Known keys at every level, required keys present, one form of topology (errors name the path)."""
     check_keys(d, [f.name for f in dataclasses.fields(Scenario)], "the scenario")
     sections = _section_keys()
     for name, keys in sections.items():
@@ -277,7 +277,29 @@ def _check_schema(d) -> None:
                             "and 'edges' ([[i, j, w_ij], ...]), not both and not neither")
     if "edges" in top and "n_agents" not in top or "n_agents" in top and "edges" not in top:
         raise ScenarioError("scenario section 'topology' needs 'n_agents' together with 'edges'")
-    check_finite_tree(d, "")
+
+
+def _topology_size(top) -> tuple[int, int | None, str]:
+    """(N, the number of edges or None for a dense adjacency, the fix) of a scenario's topology section, read
+    without walking its lists."""
+    if "adjacency" not in top:
+        edges = top["edges"]
+        return (integer(top["n_agents"], "topology.n_agents", minimum=1),
+                len(edges) if isinstance(edges, (list, tuple, np.ndarray)) else 0,
+                "lower topology.n_agents or give fewer topology.edges")
+    W = top["adjacency"]
+    rows = len(W) if isinstance(W, (list, tuple, np.ndarray)) else 0  # a sparse matrix from code: not a file's
+    return rows, None, ("give fewer followers, or topology.n_agents and topology.edges instead of a dense "
+                        "topology.adjacency")
+
+
+def _check_size(top) -> None:
+    """Refuse, before any list is walked, a scenario whose followers (BYTES_PER_AGENT_MIN each) and graph
+    (``graphs.build_bytes``) do not fit in memory."""
+    n_agents, n_edges, fix = _topology_size(top)
+    edges = "a dense adjacency" if n_edges is None else f"{n_edges} edges"
+    check_memory(n_agents * BYTES_PER_AGENT_MIN + graphs.build_bytes(n_agents, n_edges),
+                 f"a scenario of {n_agents} followers and {edges}", fix)
 
 
 def scenario_from_dict(d: dict) -> Scenario:
@@ -285,17 +307,17 @@ def scenario_from_dict(d: dict) -> Scenario:
 
     ``topology`` is ``{"n_agents", "edges": [[i, j, w], ...], "pinning": [...]}`` or
     ``{"adjacency": [[...]], "pinning": [...]}``; ``pinning`` holds the N weights g_i. Unknown keys at
-    any level, missing required keys and non-finite numbers anywhere raise ``ScenarioError`` naming them.
+    any level, missing required keys and non-finite numbers anywhere raise ``ScenarioError`` naming them, and
+    so, before anything is read or built, do followers and edges that would not fit in memory.
     """
     _check_schema(d)
     top = d["topology"]
+    _check_size(top)
+    check_finite_tree(d, "")
     if "adjacency" in top:
         W = top["adjacency"]
     else:
-        n_agents = integer(top["n_agents"], "topology.n_agents", minimum=1)
-        check_memory(n_agents * BYTES_PER_AGENT_MIN, f"a scenario of {n_agents} followers",
-                     "use fewer followers")
-        W = graphs.edge_adjacency(n_agents, top["edges"])
+        W = graphs.edge_adjacency(integer(top["n_agents"], "topology.n_agents", minimum=1), top["edges"])
     topology = graphs.Topology(W, top["pinning"], top.get("positions"))
     return Scenario(
         id=d.get("id", "custom-v0"), description=d.get("description", ""),
