@@ -1,4 +1,5 @@
-"""Speed of the analytic baseline (README, speed table). Writes benchmarks/results/speed_baseline.json.
+"""Speed of the analytic baseline (README, speed table). Writes speed_baseline.json (where: see
+``benchmarks.speed_results``).
 
 One full paper-v0 episode (100 s, 1e5 steps, N = 4) with ObserverSMCPolicy through ``ftmas_env.policy.rollout``
 (engine step, policy act, per-step metric traces), best of 3; plus the policy's act() and the engine's step()
@@ -17,12 +18,13 @@ import numpy as np
 
 import ftmas_env
 from baselines import ObserverSMCPolicy
-from benchmarks.speed_results import write_results
+from benchmarks.speed_results import options, write_results
 from ftmas_env.core import BatchedFTMAS
 from ftmas_env.policy import rollout
 
 
-def main() -> None:
+def main(argv=None) -> None:
+    args = options(__doc__, argv)
     warnings.filterwarnings("ignore")
     sc = ftmas_env.get_scenario("paper-v0")
     pol = ObserverSMCPolicy(sc)
@@ -44,7 +46,7 @@ def main() -> None:
     step_us = min(timeit.repeat(lambda: core.step(a), number=n, repeat=3)) / n * 1e6
     results = {"paper_v0_episode_seconds_best": min(episodes), "paper_v0_episode_seconds_all": episodes,
                "policy_act_us": act_us, "engine_step_us": step_us, "target_seconds": 5.0}
-    write_results("speed_baseline", results)
+    write_results("speed_baseline", results, args.out)
 
 
 if __name__ == "__main__":

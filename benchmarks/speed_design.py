@@ -1,4 +1,5 @@
-"""Speed of the LMI design (README, speed table). Writes benchmarks/results/speed_design.json.
+"""Speed of the LMI design (README, speed table). Writes speed_design.json (where: see
+``benchmarks.speed_results``).
 
 For agents of order n = 2 .. 8 (integrator chains and the paper's agent): the observer LMI (12) with
 its conditioning bisection, plus the alpha search of Theorem 2 (``certify_c2``), timed warm (cvxpy
@@ -17,7 +18,7 @@ import time
 import warnings
 
 import ftmas_env
-from benchmarks.speed_results import write_results
+from benchmarks.speed_results import options, write_results
 from ftmas_env import design
 from ftmas_env.scenarios.integrator_chain import chain_agent
 
@@ -42,7 +43,8 @@ def agent_design_seconds(agent, ftb) -> float:
     return time.perf_counter() - t
 
 
-def main() -> None:
+def main(argv=None) -> None:
+    args = options(__doc__, argv)
     warnings.filterwarnings("ignore")
     import numpy as np
 
@@ -65,7 +67,7 @@ def main() -> None:
     cold = subprocess.run([sys.executable, "-c", COLD], capture_output=True, text=True, check=True)
     results["cold_seconds_paper_first_design_in_a_process"] = float(cold.stdout.strip().splitlines()[-1])
     results["target_seconds"] = 1.0
-    write_results("speed_design", results)
+    write_results("speed_design", results, args.out)
 
 
 if __name__ == "__main__":

@@ -1,7 +1,9 @@
-"""Speed of the core environment (README, speed table). Writes benchmarks/results/speed_env.json.
+"""Speed of the core environment (README, speed table). Writes speed_env.json (where: see
+``benchmarks.speed_results``).
 
 1. ParallelEnv steps/s on paper-v0 against mpe2's simple_spread_v3 (N = 3, continuous actions),
-   both with fixed actions, measured in this same run.
+   both with fixed actions, measured in this same run. mpe2 1.2 renamed it simple_spread_v4: the results
+   name the one this run used (the ``bench`` extra pins mpe2 1.1.1, the README table's).
 2. Raw batched stepping at batch x agents = 1e5 (LinearSimulator.step on the rows, and the whole
    BatchedFTMAS.step) against a bare numpy ``x @ Ad.T + u @ Bd.T`` of the same sizes.
 3. Cost per agent-step of BatchedFTMAS.step and of the ParallelEnv at N = 100 and N = 10,000.
@@ -11,7 +13,9 @@ Run: ``python benchmarks/speed_env.py`` (needs the ``bench`` extra for mpe2).
 
 from __future__ import annotations
 
+import importlib
 import importlib.metadata
+import importlib.util
 import platform
 import time
 import warnings
@@ -19,8 +23,9 @@ import warnings
 import numpy as np
 
 import ftmas_env
-from benchmarks.speed_results import write_results
+from benchmarks.speed_results import options, write_results
 from ftmas_env.core import BatchedFTMAS
+from ftmas_env.errors import OptionError
 
 
 def best_rates(fns: dict, n: int, repeats: int = 5) -> dict:
@@ -41,10 +46,25 @@ def best_rate(fn, n: int, repeats: int = 5) -> float:
     return best_rates({"fn": fn}, n, repeats)["fn"]
 
 
-def parallel_env_vs_mpe() -> dict:
-    from mpe2 import simple_spread_v3
+#: The names of mpe2's simple_spread, oldest first: mpe2 1.1 (the README's table) has v3, 1.2 renamed it v4.
+SIMPLE_SPREAD = ("simple_spread_v3", "simple_spread_v4")
 
-    mpe = simple_spread_v3.parallel_env(N=3, continuous_actions=True, max_cycles=10**9)
+
+def simple_spread():
+    """mpe2's simple_spread module and its name, whichever of SIMPLE_SPREAD this mpe2 has; OptionError naming
+    the ``bench`` extra where there is none."""
+    if importlib.util.find_spec("mpe2") is None:
+        raise OptionError('speed_env.py compares with mpe2, which the bench extra installs: pip install -e ".[bench]"')
+    for name in SIMPLE_SPREAD:
+        if importlib.util.find_spec(f"mpe2.{name}") is not None:
+            return importlib.import_module(f"mpe2.{name}"), name
+    raise OptionError(f"mpe2 {importlib.metadata.version('mpe2')} has none of {', '.join(SIMPLE_SPREAD)}: install "
+                      'the one the bench extra pins, pip install -e ".[bench]"')
+
+
+def parallel_env_vs_mpe() -> dict:
+    spread, name = simple_spread()
+    mpe = spread.parallel_env(N=3, continuous_actions=True, max_cycles=10**9)
     mpe.reset(seed=0)
     mpe_act = {a: mpe.action_space(a).sample() for a in mpe.agents}
     env = ftmas_env.parallel_env("paper-v0")
@@ -52,7 +72,7 @@ def parallel_env_vs_mpe() -> dict:
     act = {a: np.zeros(env.action_space(a).shape, np.float32) for a in env.agents}
     rates = best_rates({"ours": lambda: env.step(act), "theirs": lambda: mpe.step(mpe_act)}, 5_000, repeats=7)
     ours, theirs = rates["ours"], rates["theirs"]
-    return {"ftmas_paper_v0_steps_per_s": ours, "mpe2_simple_spread_v3_steps_per_s": theirs,
+    return {"ftmas_paper_v0_steps_per_s": ours, f"mpe2_{name}_steps_per_s": theirs, "mpe2_env": name,
             "mpe2_version": importlib.metadata.version("mpe2"), "ratio": ours / theirs, "target_ratio": 10.0}
 
 
@@ -102,7 +122,8 @@ def per_agent_cost() -> dict:
     return out
 
 
-def main() -> None:
+def main(argv=None) -> None:
+    args = options(__doc__, argv)
     warnings.filterwarnings("ignore")
     results = {
         "machine": {"python": platform.python_version(), "numpy": np.__version__,
@@ -111,7 +132,7 @@ def main() -> None:
         "raw_batched_stepping": raw_batched_stepping(),
         "per_agent_cost": per_agent_cost(),
     }
-    write_results("speed_env", results)
+    write_results("speed_env", results, args.out)
 
 
 if __name__ == "__main__":

@@ -1,4 +1,5 @@
-"""Speed of the perturbation pipeline (README, speed table). Writes benchmarks/results/speed_perturbations.json.
+"""Speed of the perturbation pipeline (README, speed table). Writes speed_perturbations.json (where: see
+``benchmarks.speed_results``).
 
 With all four families active at moderate intensity (noise std 0.01 on every channel, a delay varying in
 0-5 steps per link and step on neighbours and leader, Gilbert-Elliott packet loss, a Markov switching
@@ -23,7 +24,7 @@ import numpy as np
 
 import ftmas_env
 from benchmarks.speed_env import best_rates
-from benchmarks.speed_results import write_results
+from benchmarks.speed_results import options, write_results
 from ftmas_env.buffer import ChannelState
 from ftmas_env.core import BatchedFTMAS
 
@@ -76,11 +77,12 @@ def batched_step(slots: int = 100_000, configs=CONFIGS) -> dict:
                                     "H = max delay + 1"}
 
 
-def main() -> None:
+def main(argv=None) -> None:
+    args = options(__doc__, argv)
     warnings.filterwarnings("ignore")
     smaller = {slots: batched_step(slots, CONFIGS[:2])["cost_ratio"]["all_four"] for slots in (1_000, 10_000)}
     write_results("speed_perturbations", {"parallel_env": parallel_env_step(), "batched": batched_step(),
-                                          "batched_all_four_cost_ratio_by_agents": smaller})
+                                          "batched_all_four_cost_ratio_by_agents": smaller}, args.out)
 
 
 if __name__ == "__main__":

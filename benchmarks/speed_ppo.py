@@ -3,8 +3,8 @@
 Both routes feed stable-baselines3's PPO ``collect_rollouts`` (policy forward pass included) on the same
 scenario with the same number of env copies; agent-steps per second, best of 3. The SuperSuit route is
 ``pettingzoo_env_to_vec_env_v1`` + ``concat_vec_envs_v1(..., base_class="stable_baselines3")`` over the
-ParallelEnv (PPO without ``seed=``: SuperSuit's SB3 route fails with it). Writes
-benchmarks/results/speed_ppo.json. Run: ``python benchmarks/speed_ppo.py`` (needs the ``bench`` extra).
+ParallelEnv (PPO without ``seed=``: SuperSuit's SB3 route fails with it). Writes speed_ppo.json (where: see
+``benchmarks.speed_results``). Run: ``python benchmarks/speed_ppo.py`` (needs the ``bench`` extra).
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ import time
 import warnings
 
 import ftmas_env
-from benchmarks.speed_results import write_results
+from benchmarks.speed_results import options, write_results
 
 SCENARIO, COPIES, N_STEPS = "paper-rl-v0", 64, 64
 
@@ -32,7 +32,8 @@ def collection_rate(venv, seed) -> float:
     return best
 
 
-def main() -> None:
+def main(argv=None) -> None:
+    args = options(__doc__, argv)
     warnings.filterwarnings("ignore")
     import supersuit as ss
 
@@ -43,7 +44,7 @@ def main() -> None:
     results = {"scenario": SCENARIO, "env_copies": COPIES, "agent_slots": COPIES * 4, "n_steps": N_STEPS,
                "native_agent_steps_per_s": native, "supersuit_agent_steps_per_s": supersuit,
                "ratio": native / supersuit, "target_ratio": 8.0}
-    write_results("speed_ppo", results)
+    write_results("speed_ppo", results, args.out)
 
 
 if __name__ == "__main__":

@@ -1,4 +1,5 @@
-"""Speed of the leaderboard's runner (README, speed table). Writes benchmarks/results/speed_runner.json.
+"""Speed of the leaderboard's runner (README, speed table). Writes speed_runner.json (where: see
+``benchmarks.speed_results``).
 
 Per cell (an entry on a scenario over the first 100 seeds of suite-v1): episodes per second through the
 runner (``benchmarks.runner.run_cells``: a worker process per chunk, loading the entry, the cache files,
@@ -23,7 +24,7 @@ from pathlib import Path
 
 from benchmarks.cache import CellCache
 from benchmarks.runner import make_cell, record_every, run_cells, scenario_facts, variant_key
-from benchmarks.speed_results import write_results
+from benchmarks.speed_results import options, write_results
 from benchmarks.suite import get_suite
 
 CELLS = (("observer-smc", "paper-rl-v0"), ("static-consensus", "chain3-v0"), ("observer-smc", "paper-v0"))
@@ -73,7 +74,7 @@ def time_suite(suite_id: str) -> dict:
 def main(argv=None) -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--suites", action="store_true", help="also time whole suite-v0 and suite-v1 runs (minutes)")
-    args = p.parse_args(argv)
+    args = options(__doc__, argv, p)
     warnings.filterwarnings("ignore")
     seeds = list(get_suite("suite-v1").seeds)
     results = {"machine": f"{os.cpu_count()} CPUs", "cells": {}}
@@ -86,7 +87,7 @@ def main(argv=None) -> None:
             "runner_episodes_per_s": round(len(seeds) / runner, 2), "runner_over_bare": round(bare / runner, 3)}
     if args.suites:
         results["suites"] = {suite_id: time_suite(suite_id) for suite_id in ("suite-v0", "suite-v1")}
-    write_results("speed_runner", results)
+    write_results("speed_runner", results, args.out)
 
 
 if __name__ == "__main__":

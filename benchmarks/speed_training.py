@@ -3,7 +3,8 @@
 Each method runs its own trainer (``training.rl``, ``training.ars``, ``training.dagger``,
 ``training.rllib``) for a short fixed budget with one thread; agent-steps of experience per second of
 wall time, setup and one held-out evaluation episode included (as a user would see it). RLlib's row
-also gives the Ray start-up separately. Writes benchmarks/results/speed_training.json. Run:
+also gives the Ray start-up separately. Writes speed_training.json (where: see
+``benchmarks.speed_results``). Run:
 ``python benchmarks/speed_training.py`` (RLlib's row needs the ``ray`` extra).
 """
 
@@ -15,7 +16,7 @@ import time
 import warnings
 from pathlib import Path
 
-from benchmarks.speed_results import write_results
+from benchmarks.speed_results import options, write_results
 
 SCENARIO = "chain3-v0"
 COMMON = {"scenario": SCENARIO, "seed": 0, "eval_seeds": [10_000], "progress_bar": False, "features": "relative",
@@ -80,7 +81,8 @@ def rllib_rate(iterations: int, runners: int) -> dict:
             "ray_startup_s": startup, "num_env_runners": runners}
 
 
-def main() -> None:
+def main(argv=None) -> None:
+    args = options(__doc__, argv)
     warnings.filterwarnings("ignore")
     import torch
 
@@ -102,7 +104,7 @@ def main() -> None:
         results["methods"]["rllib mappo (1 env runner)"] = rllib_rate(3, 1)
     except ImportError:
         results["methods"]["rllib mappo (1 env runner)"] = None
-    write_results("speed_training", results)
+    write_results("speed_training", results, args.out)
 
 
 if __name__ == "__main__":
