@@ -38,7 +38,7 @@ from ftmas_env.policy import rollout_bytes
 from ftmas_env.validation import integer, real_number
 
 TRACE_POINTS = 400
-CHUNK_BYTES = 1 << 30  # the rollout traces of one chunk, per worker
+CHUNK_BYTES = 2 << 30  # the rollout traces of one chunk, per worker (2 GiB: 100 envs of paper-v0)
 
 
 def is_model_entry(path: str | None) -> bool:

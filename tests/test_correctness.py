@@ -352,11 +352,16 @@ def test_training_into_an_existing_run_needs_resume_or_force(tmp_path):
     pytest.importorskip("stable_baselines3")
     from training.rl import DEFAULTS, train
 
-    (tmp_path / "config.json").write_text("{}")
-    (tmp_path / "eval.csv").write_text("timesteps\n1\n")
     cfg = json.loads(json.dumps(DEFAULTS))
+    run = {k: cfg[k] for k in ("scenario", "overrides", "num_envs", "seed", "eval_every", "eval_seeds")}
+    (tmp_path / "config.json").write_text(json.dumps(run))  # a trainer's run
+    (tmp_path / "eval.csv").write_text("timesteps\n1\n")
     with pytest.raises(OptionError, match="--force"):
         train(cfg, tmp_path)
+    assert (tmp_path / "eval.csv").read_text() == "timesteps\n1\n"
+    (tmp_path / "config.json").write_text("{}")  # not a trainer's: refused even with --force
+    with pytest.raises(OptionError, match="run marker"):
+        train(cfg, tmp_path, force=True)
     assert (tmp_path / "eval.csv").read_text() == "timesteps\n1\n" and (tmp_path / "config.json").read_text() == "{}"
 
 
