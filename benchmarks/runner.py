@@ -99,6 +99,10 @@ def check_options(workers, time_limit_s, executor: str) -> tuple[int, float | No
                                    error=OptionError)
     if executor not in ("local", "ray"):
         raise OptionError(f"executor must be 'local' or 'ray', got {executor!r}")
+    import importlib.util
+
+    if executor == "ray" and importlib.util.find_spec("ray") is None:
+        raise OptionError('--executor ray needs the ray extra: pip install "torch==2.13.0" "ftmas-env[rl,ray]"')
     return workers, time_limit_s
 
 

@@ -52,3 +52,20 @@ def test_the_package_data_holds_every_shipped_model_file_and_config():
         patterns = data.get(package, [])
         assert any(fnmatch.fnmatch(rest, pattern) for pattern in patterns), name
     assert json.loads((ROOT / "models" / "chain3-ars-v0" / "config.json").read_text())["scenario"] == "chain3-v0"
+
+
+def test_a_command_that_needs_an_extra_names_it_in_one_line(tmp_path):
+    """Without stable-baselines3 (blocked in a subprocess) the trainers say which extra to install, after
+    checking their own config; without Ray, --executor ray says so before anything runs."""
+    block = "import sys; sys.modules['stable_baselines3'] = None; sys.modules['ray'] = None; " \
+            "from ftmas_env.cli import main; raise SystemExit(main(sys.argv[1:]))"
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("iterations: -1\n")
+    cases = ((["train", "ars", "--config", "chain3-ars-v0", "--iterations", "1", "--out", "r1"], "rl extra"),
+             (["train", "ars", "--config", str(bad), "--out", "r2"], "iterations"),
+             (["leaderboard", "--quick", "--policy", "zero", "--executor", "ray", "--out", "b"], "ray extra"))
+    for args, text in cases:
+        proc = subprocess.run([sys.executable, "-c", block, *args], capture_output=True, text=True, cwd=tmp_path,
+                              timeout=300)
+        assert proc.returncode == 2 and text in proc.stderr and len(proc.stderr.strip().splitlines()) == 1, \
+            (args, proc.stderr)

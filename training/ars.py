@@ -147,6 +147,7 @@ def _set_actor(model, M: np.ndarray) -> None:
 
 def train(cfg: dict, out: str | Path, force: bool = False):
     """Run ARS as configured; returns the model (an SB3 PPO model with a linear actor)."""
+    cfg = check_config(cfg)  # before the imports: a bad config is refused on any install
     from stable_baselines3.common.vec_env import VecNormalize
 
     from ftmas_env.core import BatchedFTMAS
@@ -154,7 +155,6 @@ def train(cfg: dict, out: str | Path, force: bool = False):
     from training.interface import PolicyInterface
     from training.learning_env import LearningVecEnv
 
-    cfg = check_config(cfg)
     run, scenario, settings = start_run(cfg, out, "ars", force=force)
     interface = PolicyInterface(scenario, **settings)
     model = _linear_model(interface, cfg["seed"])

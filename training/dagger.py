@@ -124,6 +124,7 @@ def _fit(model, optimizer, normalizer, features: np.ndarray, labels: np.ndarray,
 
 def train(cfg: dict, out: str | Path, force: bool = False):
     """Run DAgger as configured; returns the student (an SB3 PPO model). Writes everything into ``out``."""
+    cfg = check_config(cfg)  # before the imports: a bad config is refused on any install
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecNormalize
@@ -131,7 +132,6 @@ def train(cfg: dict, out: str | Path, force: bool = False):
     from ftmas_env.seeding import training_rng
     from training.learning_env import LearningVecEnv
 
-    cfg = check_config(cfg)
     run, scenario, settings = start_run(cfg, out, "dagger", force=force)
     venv = LearningVecEnv(scenario, cfg["num_envs"], seed=cfg["seed"], settings=settings)
     interface = venv.interface

@@ -260,12 +260,12 @@ def train(cfg: dict, out: str | Path, resume: str | Path | None = None, force: b
     continue it) or ``force`` (a new run, swapped in once complete); otherwise OptionError, and nothing is
     touched (``training.runs.RunFolder``).
     """
+    cfg = check_config(cfg)  # before the imports: a bad config is refused on any install
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
     from training.learning_env import LearningVecEnv
     from training.sb3_policy import warn_unpickle
 
-    cfg = check_config(cfg)
     run, scenario, settings = start_run(cfg, out, cfg["algorithm"], resume is not None, force)
     resume = None if resume is None else Path(resume)
     stats = None if resume is None else _resume_files(resume, cfg, run.out)

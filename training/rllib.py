@@ -112,6 +112,7 @@ def export_actor(module, path: Path) -> None:
 
 def train(cfg: dict, out: str | Path, force: bool = False):
     """Train as configured on a Ray runtime (started locally unless ``address``); returns the RLModule."""
+    cfg = check_config(cfg)  # before the imports: a bad config is refused on any install
     import ray
     from ray.rllib.algorithms.ppo import PPOConfig
     from ray.rllib.core.rl_module.multi_rl_module import MultiRLModuleSpec
@@ -122,7 +123,6 @@ def train(cfg: dict, out: str | Path, force: bool = False):
     from training.exported import ExportedPolicy
     from training.interface_env import InterfaceParallelEnv
 
-    cfg = check_config(cfg)
     run, _, settings = start_run(cfg, out, "rllib", force=force)
     scenario, overrides = cfg["scenario"], cfg["overrides"]
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import sys
 
+EXTRAS = {"stable_baselines3": "rl", "torch": "rl", "tensorboard": "rl", "tqdm": "rl", "rich": "rl", "ray": "ray"}
 TRAINERS = {"ppo": "training.rl", "sac": "training.rl", "td3": "training.rl", "ars": "training.ars",
             "dagger": "training.dagger", "rllib": "training.rllib"}
 
@@ -21,9 +22,17 @@ def main(argv: list[str] | None = None) -> int:
     import importlib
 
     module = importlib.import_module(TRAINERS[argv[0]])
-    if TRAINERS[argv[0]] == "training.rl":
-        return module.main(argv[1:], algorithm=argv[0])
-    return module.main(argv[1:])
+    try:
+        if TRAINERS[argv[0]] == "training.rl":
+            return module.main(argv[1:], algorithm=argv[0])
+        return module.main(argv[1:])
+    except ModuleNotFoundError as exc:  # the trainers check their config first, then import what they need
+        extra = EXTRAS.get((exc.name or "").split(".")[0])
+        if extra is None:
+            raise
+        print(f"ftmas train {argv[0]} needs {exc.name}, from the {extra} extra: pip install \"torch==2.13.0\" "
+              f"\"ftmas-env[{extra}]\"", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":
