@@ -83,9 +83,10 @@ def add_paired(aggregates: list[dict], rows: list[dict], reference: str = REFERE
 def training_spread(suite, rows: list[dict]) -> list[dict]:
     """Per shipped model with other training runs and per scenario: the method across its runs.
 
-    The runs' FTB success and tail RMS as (runs, episodes) matrices on the episodes every run finished or
-    failed; their mean over runs and episodes with rliable's stratified bootstrap interval (runs
-    resampled within each episode), each run's rate, the worst run, and the shipped model's rate."""
+    Each run's FTB success rate and mean tail RMS on the episode seeds every run ran; their mean over the
+    runs with rliable's bootstrap interval over the runs (a run is resampled whole: the interval says how
+    much the method varies from training seed to training seed, wide with three runs), each run's rate,
+    the worst run, and the shipped model's rate."""
     from benchmarks.stats import across_runs
 
     by_cell: dict[tuple[str, str], dict[int, dict]] = {}
@@ -103,8 +104,10 @@ def training_spread(suite, rows: list[dict]) -> list[dict]:
                              for c in cells])
             tail = np.array([[c[s].get("tail_rms", math.nan) if c[s]["status"] == "ok" else math.nan for s in seeds]
                              for c in cells], dtype=float)
-            rate, tail_est = across_runs(kept), across_runs(tail)
             per_run = kept.mean(axis=1)
+            with np.errstate(all="ignore"):
+                tails = np.array([np.nanmean(t) if np.any(~np.isnan(t)) else np.nan for t in tail])
+            rate, tail_est = across_runs(per_run[:, None]), across_runs(tails[:, None])
             out.append({"model": model, "scenario": scenario, "runs": len(runs), "episodes": len(seeds),
                         "run_entries": list(runs), "ftb_success_per_run": per_run.tolist(),
                         "ftb_success_mean": rate["mean"], "ftb_success_ci_low": rate["low"],
@@ -225,11 +228,12 @@ def markdown(suite, aggregates: list[dict], spread: list[dict], info: dict, comm
         lines += ["## Learned methods across training seeds", "",
                   "Each shipped model is the run with seed 0 of its config (the only run when it was shipped: it "
                   "was not selected among several); the same config was trained again with seeds 1 and 2 "
-                  "(`models/seeds/`). Per scenario where every run applies: FTB kept over all runs and episodes "
-                  "with rliable's stratified bootstrap 95 % interval (runs resampled within each episode seed), "
-                  "each run's rate (seed 0, 1, 2), the worst run, and the tail RMS over runs and episodes.", "",
-                  "| method (shipped model) | scenario | runs x episodes | FTB kept over runs [CI] | per run "
-                  "(seed 0, 1, 2) | worst run | tail RMS over runs [CI] |", "|---|---|---|---|---|---|---|"]
+                  "(`models/seeds/`). Per scenario the runs were trained for: the mean over the runs of their FTB "
+                  "rates, with rliable's bootstrap 95 % interval over the runs (a run resampled whole, so with "
+                  "three runs the interval is wide where they differ), each run's rate (seed 0, 1, 2), the worst "
+                  "run, and the mean over the runs of their mean tail RMS (NaN where a run kept no episode).", "",
+                  "| method (shipped model) | scenario | runs x episodes | FTB kept, mean of runs [CI] | per run "
+                  "(seed 0, 1, 2) | worst run | tail RMS, mean of runs [CI] |", "|---|---|---|---|---|---|---|"]
         for t in spread:
             per_run = ", ".join(format_metric(x, ".0%") for x in t["ftb_success_per_run"])
             lines.append(f"| {t['model']} | {t['scenario']} | {t['runs']} x {t['episodes']} | "

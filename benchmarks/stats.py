@@ -148,9 +148,9 @@ def paired_probabilities(pairs: dict[str, tuple[list[dict], list[dict]]], seed: 
 
 
 def across_runs(scores: np.ndarray, seed: int = 0) -> dict[str, float]:
-    """The mean of a (runs, episodes) matrix with rliable's stratified bootstrap interval: the runs are
-    resampled within each episode (an episode seed is a task), the interval of a method across its
-    training seeds; NaN entries are skipped."""
+    """The mean of a (runs, tasks) matrix with rliable's stratified bootstrap interval: the runs are
+    resampled within each task (with one column of per-run scores: whole runs are resampled, the interval
+    of a method across its training seeds); NaN entries are skipped."""
     from rliable import library as rly
 
     scores = np.asarray(scores, dtype=float)
