@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks.cache import library_versions, write_atomic
-from benchmarks.stats import interval_estimates, paired_probabilities, wilson_interval
+from benchmarks.stats import across_runs, interval_estimates, paired_probabilities, wilson_interval
 from ftmas_env.metrics import AVERAGED_METRICS, format_metric
 
 CENTRALIZED_MARK = "[centralized]"
@@ -87,8 +87,6 @@ def training_spread(suite, rows: list[dict]) -> list[dict]:
     runs with rliable's bootstrap interval over the runs (a run is resampled whole: the interval says how
     much the method varies from training seed to training seed, wide with three runs), each run's rate,
     the worst run, and the shipped model's rate."""
-    from benchmarks.stats import across_runs
-
     by_cell: dict[tuple[str, str], dict[int, dict]] = {}
     for r in rows:
         by_cell.setdefault((r["scenario"], r["policy"]), {})[r["seed"]] = r

@@ -59,8 +59,8 @@ def resolve_entry(spec: str, shipped: bool = False) -> str | None:
     if spec in POLICIES or ":" in spec:
         return None
     path = PROJECT_ROOT / spec if shipped else Path(spec)
-    if not shipped and not path.exists() and shipped_model(spec) is not None:
-        path = shipped_model(spec)
+    if not shipped and not path.exists():
+        path = shipped_model(spec) or path
     if not path.exists():
         if shipped:
             raise OptionError(f"the shipped model {spec} is missing from this installation ({path}): reinstall "
@@ -280,7 +280,8 @@ def run_cells(cells: list[dict], cache: CellCache, workers: int, executor: str, 
             bar.update(len(chunk_rows))
 
     _warm_imports(chunks)
-    chunks.sort(key=lambda c: -len(c["seeds"]) * _cost(c))  # the longest first: the workers finish together
+    # the longest first, so that the workers finish together: a chunk's share of CHUNK_BYTES stands for its steps
+    chunks.sort(key=lambda c: -len(c["seeds"]) / c["chunk_envs"])
     try:
         if executor == "local":
             run_local(chunks, workers, on_done, run_cell)
@@ -291,10 +292,6 @@ def run_cells(cells: list[dict], cache: CellCache, workers: int, executor: str, 
             bar.close()
     return [rows[ci, seed] for ci, cell in enumerate(cells) for seed in cell["seeds"]]
 
-
-def _cost(chunk: dict) -> float:
-    """A rough relative cost per env of a chunk: its rollout's bytes stand for its steps times agents."""
-    return 1.0 / max(chunk["chunk_envs"], 1)
 
 
 def _warm_imports(chunks: list[dict]) -> None:

@@ -64,8 +64,9 @@ def model_path(spec: str) -> Path | None:
     if spec in POLICIES:
         return None
     path = Path(spec)
-    if not path.exists() and shipped_model(spec) is not None:
-        return shipped_model(spec)
+    shipped = None if path.exists() else shipped_model(spec)
+    if shipped is not None:
+        return shipped
     return path if path.suffix in (".zip", ".pt2") or path.is_dir() else None
 
 
