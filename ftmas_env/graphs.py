@@ -65,9 +65,10 @@ class Topology:
             raise TopologyError("pinning weights g_i must be finite and >= 0")
         W.eliminate_zeros()
         n_comp, labels = connected_components(W, directed=False)
-        pinned_comps = np.unique(labels[g > 0])
-        if self.check_reachable and pinned_comps.size < n_comp:
-            orphan = np.setdiff1d(np.arange(n_comp), pinned_comps)[0]
+        pinned = np.zeros(n_comp, dtype=bool)  # component c holds a pinned follower
+        pinned[labels[g > 0]] = True
+        if self.check_reachable and not pinned.all():
+            orphan = np.flatnonzero(~pinned)[0]
             members = np.flatnonzero(labels == orphan)
             raise TopologyError(
                 f"followers {members[:10].tolist()}{'...' if members.size > 10 else ''} cannot be reached "

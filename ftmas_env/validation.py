@@ -65,6 +65,8 @@ def check_finite_tree(value, path: str, error: type[FTMASError] = ScenarioError)
         for key, item in value.items():
             check_finite_tree(item, f"{path}.{key}" if path else str(key), error)
     elif isinstance(value, (list, tuple)):
+        if len(value) > 64 and _all_finite(value):  # a long list of numbers (pinning, edges) in one pass
+            return
         for i, item in enumerate(value):
             check_finite_tree(item, f"{path}[{i}]", error)
     elif isinstance(value, np.ndarray):
@@ -74,6 +76,15 @@ def check_finite_tree(value, path: str, error: type[FTMASError] = ScenarioError)
     elif isinstance(value, (numbers.Real, np.floating)) and not isinstance(value, bool):
         if not math.isfinite(float(value)):
             raise error(f"{path} is {value!r}: every number in a scenario must be finite")
+
+
+def _all_finite(value: list | tuple) -> bool:
+    """True if ``value`` reads as a float array whose every entry is finite; False also where it does not read
+    as one (text, mappings, ragged lists), so that the walk of ``check_finite_tree`` decides and names the item."""
+    try:
+        return bool(np.isfinite(np.asarray(value, dtype=np.float64)).all())
+    except (TypeError, ValueError, OverflowError):
+        return False
 
 
 def physical_memory_bytes() -> int:

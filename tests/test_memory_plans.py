@@ -107,3 +107,41 @@ def test_a_dense_adjacency_too_large_is_refused_before_it_is_read(small_machine)
     with pytest.raises(ScenarioError, match="1000 followers and a dense adjacency.*topology.n_agents and "
                                             "topology.edges instead"):
         scenario_from_dict(paper_with({"adjacency": [[0.0] * n] * n, "pinning": [1.0] * n}))
+
+
+def _counting_walk(monkeypatch) -> list:
+    """Count the calls of ``validation.check_finite_tree`` (it calls itself once per item it walks)."""
+    calls, walk = [], validation.check_finite_tree
+
+    def counted(*args, **kwargs):
+        calls.append(args[1])
+        return walk(*args, **kwargs)
+
+    monkeypatch.setattr(validation, "check_finite_tree", counted)
+    return calls
+
+
+def test_a_scenario_file_of_many_followers_that_fits_is_read_without_walking_its_lists(tmp_path, monkeypatch):
+    """(1e7 followers and no edges took minutes, one Python call per number; a list of numbers is one pass.)"""
+    n = 200_000
+    path = tmp_path / "many.json"
+    d = paper_with({"n_agents": n, "edges": [[i, i + 1, 1.0] for i in range(n - 1)], "pinning": [1.0] * n})
+    d["ftb"].update(c1=1e12, c2=1e13, delta=1e9)  # the bounds of (4)-(5) cover the box of n followers
+    path.write_text(json.dumps(d))
+    calls = _counting_walk(monkeypatch)
+    assert load_scenario(path).n_agents == n
+    assert 0 < len(calls) < 1000
+
+
+@pytest.mark.parametrize("where, bad", [("pinning", 150_000), ("edges", 70_000)])
+def test_a_nan_deep_in_a_long_list_is_still_named_with_its_path(monkeypatch, where, bad):
+    n = 200_000
+    topology = {"n_agents": n, "edges": [[i, i + 1, 1.0] for i in range(n - 1)], "pinning": [1.0] * n}
+    if where == "pinning":
+        topology["pinning"][bad] = float("nan")
+        field = rf"topology.pinning\[{bad}\] is nan"
+    else:
+        topology["edges"][bad][2] = float("inf")
+        field = rf"topology.edges\[{bad}\]\[2\] is inf"
+    with pytest.raises(ScenarioError, match=field):
+        scenario_from_dict(paper_with(topology))

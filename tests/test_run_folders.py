@@ -258,6 +258,11 @@ def test_sb3_runs_resume_only_their_own_checkpoints(tmp_path, capsys, monkeypatc
     line = _error(capsys, ["train", "ppo", "--config", str(tmp_path / "ppo.yaml"), "--resume", str(checkpoint),
                            "--out", str(other)])
     assert f"is a checkpoint of the run in {out}, not of --out {other}" in line and _snapshot(other) == before
+    fresh = tmp_path / "fresh"  # a new folder is no way around it: that run's files would be continued there
+    line = _error(capsys, ["train", "ppo", "--config", str(tmp_path / "ppo.yaml"), "--resume", str(checkpoint),
+                           "--out", str(fresh)])
+    assert f"is a checkpoint of the run in {out}, not of --out {fresh}: continue that run with --out {out}" in line
+    assert f"init_from: {out}" in line and not fresh.exists()
     before = _snapshot(out)
     elsewhere = _config(tmp_path, PPO.replace("horizon: 1.0", "horizon: 2.0"), "other.yaml")  # equal spaces
     line = _error(capsys, ["train", "ppo", "--config", elsewhere, "--resume", str(checkpoint), "--out", str(out)])

@@ -14,7 +14,7 @@ from ftmas_env.errors import OptionError
 
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPTS = ("speed_baseline", "speed_design", "speed_env", "speed_perturbations", "speed_ppo", "speed_runner",
-           "speed_training")
+           "speed_train_runs", "speed_training")
 
 
 def test_write_results_goes_to_the_folder_named_by_out(tmp_path, monkeypatch, capsys):
@@ -96,3 +96,14 @@ def test_the_bench_extra_pins_the_mpe2_of_the_readme_table():
     bench = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["optional-dependencies"]["bench"]
     assert "mpe2==1.1.1" in bench
     assert "mpe2 1.1.1" in (ROOT / "README.md").read_text()
+
+
+def test_every_shipped_model_config_names_the_trainer_that_retrains_it():
+    from benchmarks.speed_train_runs import trainer_of
+    from benchmarks.suite import SHIPPED_MODELS
+    from training.runs import config_path
+
+    trainers = {m.split("/")[-1]: trainer_of(config_path(m.split("/")[-1])) for m in SHIPPED_MODELS}
+    assert trainers == {"paper-rl-v0": "ppo", "chain3-ars-v0": "ars", "chain4-ars-v0": "ars",
+                        "chain3-residual-v0": "ars", "chain4-residual-v0": "ars", "chain3-dagger-v0": "dagger",
+                        "chain4-dagger-v0": "dagger", "chain3-large-ars-v0": "ars"}

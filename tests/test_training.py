@@ -2,6 +2,7 @@
 
 import json
 import re
+import shutil
 
 import numpy as np
 import pytest
@@ -172,10 +173,12 @@ def test_short_training_improves_clearly(tmp_path):
     in_memory = SB3Policy.from_model(PPO.load(tmp_path / "model.zip", device="cpu"), PolicyInterface(sc), mem_norm)
     start = np.ones(2, dtype=bool)
     assert np.array_equal(loaded.act(obs, start), in_memory.act(obs, start))
-    # resume from the checkpoint continues to the configured total
-    ckpt = sorted((tmp_path / "checkpoints").glob("ppo_*_steps.zip"))[0]
-    train(dict(cfg, timesteps=ckpt_steps(ckpt) + 2048), tmp_path / "resumed", resume=ckpt)
-    assert PPO.load(tmp_path / "resumed" / "model.zip").num_timesteps >= ckpt_steps(ckpt) + 2048
+    # resume from the checkpoint continues the run (in its own folder) to the configured total
+    run = tmp_path / "resumed"
+    shutil.copytree(tmp_path, run, ignore=shutil.ignore_patterns("resumed"))
+    ckpt = sorted((run / "checkpoints").glob("ppo_*_steps.zip"))[0]
+    train(dict(cfg, timesteps=ckpt_steps(ckpt) + 2048), run, resume=ckpt)
+    assert PPO.load(run / "model.zip").num_timesteps >= ckpt_steps(ckpt) + 2048
 
 
 def ckpt_steps(path) -> int:

@@ -195,17 +195,19 @@ RESUME_FREE = ("timesteps", "progress_bar", "eval_every", "checkpoint_every", "l
 
 def _resume_files(resume: Path, cfg: dict, out: Path) -> Path | None:
     """The VecNormalize statistics saved with checkpoint ``resume`` (None without normalization), once it is
-    known to be a checkpoint of the run in ``out`` (or, with ``out`` new or empty, of a run continued there)
-    with this run's scenario and settings (all but RESUME_FREE)."""
+    known to be a checkpoint of the run in ``out`` with this run's scenario and settings (all but
+    RESUME_FREE). A checkpoint of another run is refused, also into a new folder: ``init_from`` starts a
+    new run from another run's model."""
     if not resume.is_file():
         raise OptionError(f"--resume {resume}: no such checkpoint; give a .zip from OUT/checkpoints")
     run = resume.resolve().parent.parent
     if resume.resolve().parent.name != "checkpoints" or not (run / "config.json").is_file():
         raise OptionError(f"--resume {resume}: not a checkpoint of a run (a .zip in OUT/checkpoints, beside "
                           f"OUT/config.json); give one from {out / 'checkpoints'}")
-    if out.is_dir() and any(out.iterdir()) and run != out.resolve():
-        raise OptionError(f"--resume {resume} is a checkpoint of the run in {run}, not of --out {out}: give one "
-                          f"from {out / 'checkpoints'}")
+    if run != out.resolve():
+        where = (f"give one from {out / 'checkpoints'}" if out.is_dir() and any(out.iterdir()) else
+                 f"continue that run with --out {run}, or start a new run from its model with init_from: {run}")
+        raise OptionError(f"--resume {resume} is a checkpoint of the run in {run}, not of --out {out}: {where}")
     _check_same_run(resume, _run_config(run / "config.json"), cfg)
     if not cfg["normalize"]:
         return None
