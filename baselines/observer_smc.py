@@ -19,7 +19,7 @@ switch time T1,i, u_i = 0 (or, with ``before_switch="feedforward"``, Gamma0^T th
 follower switches on its own: when ||eps_i|| has stayed below ``switch_tol`` for ``dwell`` seconds
 (``switch="dwell"``), or at the Theorem 1 bound (``switch="bound"``), or at a given time (a float).
 
-What it assumes (and what breaks under ``ftmas_env.perturbations``): exact measurements (with noise the
+What it assumes (and what breaks under ``ftmas_env.engine.perturbations``): exact measurements (with noise the
 sign terms chatter on the noise), instantaneous messages (with a delay or packet loss it uses the last
 delivered x^_j as if it were current; it does not read ``neighbor_age``), and the design of the scenario's
 ``topology`` (under switching, the design of that graph; the adaptive gain m_i does the rest).
@@ -31,10 +31,10 @@ import numpy as np
 
 from ftmas_env import get_scenario
 from ftmas_env.design import design_for
+from ftmas_env.engine.observations import ObservationLayout
 from ftmas_env.errors import OptionError
-from ftmas_env.observations import ObservationLayout
+from ftmas_env.linalg import discretize, rowwise_matmul
 from ftmas_env.seeding import policy_streams, streams_for_batch
-from ftmas_env.simulator import discretize, rowwise_matmul
 
 
 class ObserverSMCPolicy:

@@ -17,10 +17,10 @@ import numpy as np
 from scipy.linalg import expm, solve_continuous_are, solve_sylvester
 
 from ftmas_env import get_scenario
-from ftmas_env.core import state_slices
+from ftmas_env.engine.layout import state_slices
 from ftmas_env.errors import OptionError
+from ftmas_env.linalg import rowwise_matmul
 from ftmas_env.metrics import TAIL_FRACTION
-from ftmas_env.simulator import rowwise_matmul
 
 
 def regulator_basis(A, B, S_z, E):

@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks.cache import PROJECT_ROOT
-from ftmas_env.observations import ObservationLayout
+from ftmas_env.engine.observations import ObservationLayout
 from ftmas_env.policy import rollout
 from ftmas_env.seeding import HELD_OUT_SEEDS
 from training.sb3_policy import SB3Policy, model_config

@@ -19,7 +19,7 @@ import numpy as np
 import ftmas_env
 from baselines import ObserverSMCPolicy
 from benchmarks.speed_results import options, write_results
-from ftmas_env.core import BatchedFTMAS
+from ftmas_env.engine.core import BatchedFTMAS
 from ftmas_env.policy import rollout
 
 

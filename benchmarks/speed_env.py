@@ -24,7 +24,7 @@ import numpy as np
 
 import ftmas_env
 from benchmarks.speed_results import options, write_results
-from ftmas_env.core import BatchedFTMAS
+from ftmas_env.engine.core import BatchedFTMAS
 from ftmas_env.errors import OptionError
 
 

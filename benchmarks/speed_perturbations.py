@@ -25,8 +25,7 @@ import numpy as np
 import ftmas_env
 from benchmarks.speed_env import best_rates
 from benchmarks.speed_results import options, write_results
-from ftmas_env.buffer import ChannelState
-from ftmas_env.core import BatchedFTMAS
+from ftmas_env.engine.core import BatchedFTMAS
 
 SPLIT = [{"edges": [[0, 1], [2, 3]], "pinning": [1.0, 0.0, 0.0, 0.0]},
          {"edges": [[0, 2], [1, 3]], "pinning": [0.0, 1.0, 0.0, 0.0]}]
@@ -69,7 +68,7 @@ def batched_step(slots: int = 100_000, configs=CONFIGS) -> dict:
         steps[name] = lambda core=core, a=a: core.step(a)
         steps[name]()
         if name == "all_four":
-            channel_bytes = ChannelState.nbytes(B, core.layout, core.channel.H - 1)
+            channel_bytes = core.layout.channel_bytes(B, core.channel.H - 1)
     rates = best_rates(steps, max(10, 1_000_000 // slots), repeats=7)
     return {"slots": slots, "steps_per_s": rates, "cost_ratio": _ratios(rates),
             "target_at_most": 2.0, "delay_buffer_bytes": channel_bytes,

@@ -42,7 +42,7 @@ from benchmarks.runner import (
 from benchmarks.suite import get_suite
 from ftmas_env.errors import OptionError
 from ftmas_env.metrics import format_metric
-from ftmas_env.perturbations import perturbed_overrides
+from ftmas_env.registry import perturbed_overrides
 from ftmas_env.seeding import check_seeds
 
 SWEEP_SUITE = "sweep-v1"

@@ -7,7 +7,7 @@ Quick start::
     obs, infos = env.reset(seed=0)
 """
 
-from ftmas_env.core import BatchedFTMAS
+from ftmas_env.engine.core import BatchedFTMAS
 from ftmas_env.env import FTMASParallelEnv, env, parallel_env
 from ftmas_env.errors import (
     ActionError,

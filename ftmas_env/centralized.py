@@ -11,7 +11,7 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
-from ftmas_env.core import BatchedFTMAS
+from ftmas_env.engine.core import BatchedFTMAS
 from ftmas_env.env import action_box, check_reset_options, check_seed
 from ftmas_env.errors import ActionError, OptionError
 from ftmas_env.registry import get_scenario

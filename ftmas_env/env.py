@@ -11,9 +11,10 @@ from pettingzoo import ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec_wrapper
 from pettingzoo.utils.wrappers import OrderEnforcingWrapper
 
-from ftmas_env.core import INITIAL_CONDITION_KEYS, BatchedFTMAS, state_slices
+from ftmas_env.engine.core import INITIAL_CONDITION_KEYS, BatchedFTMAS
+from ftmas_env.engine.layout import state_slices
+from ftmas_env.engine.observations import time_bound
 from ftmas_env.errors import ActionError, OptionError, suggest
-from ftmas_env.observations import time_bound
 from ftmas_env.registry import get_scenario
 from ftmas_env.render import Renderer
 from ftmas_env.validation import integer
@@ -70,11 +71,11 @@ class FTMASParallelEnv(ParallelEnv):
 
     ## Observation space
     A flat ``Box`` of local information only; its named slices are
-    ``env.observation_layout.slices`` (see ``ftmas_env.observations`` for the layout): own state or
+    ``env.observation_layout.slices`` (see ``ftmas_env.engine.observations`` for the layout): own state or
     output, measured disturbance (if the scenario measures it), g_i, the leader's state or output
     (zeros unless pinned), Gamma0(t), t, and per neighbour slot (padded to the max degree) a mask,
     w_ij, y_j and the message m_j of the previous step. Its bounds are those each block's values keep
-    (``ftmas_env.observations.bounds``: masks in [0, 1], g_i, w_ij and t >= 0, ...); ``state_space`` bounds the
+    (``ftmas_env.engine.observations.bounds``: masks in [0, 1], g_i, w_ij and t >= 0, ...); ``state_space`` bounds the
     messages and t of the global state likewise.
 
     ## Rewards

@@ -32,7 +32,8 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from ftmas_env.core import BatchedFTMAS, engine_bytes
+from ftmas_env.engine.core import BatchedFTMAS
+from ftmas_env.engine.layout import engine_bytes
 from ftmas_env.errors import OptionError
 from ftmas_env.metrics import episode_metrics
 from ftmas_env.registry import get_scenario

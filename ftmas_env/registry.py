@@ -1,4 +1,5 @@
-"""Versioned scenario registry: ``list_scenarios()``, ``get_scenario(id, **overrides)``, ``register_scenario``."""
+"""Versioned scenario registry: ``list_scenarios()``, ``get_scenario(id, **overrides)``, ``register_scenario``;
+``perturbed_overrides``, the override that sets one parameter of a scenario's perturbation kind."""
 
 from __future__ import annotations
 
@@ -6,7 +7,8 @@ import inspect
 from collections.abc import Callable
 from pathlib import Path
 
-from ftmas_env.errors import ScenarioError, suggest
+from ftmas_env.engine.perturbations import perturbation_kinds
+from ftmas_env.errors import OptionError, ScenarioError, suggest
 from ftmas_env.scenario import Scenario, load_scenario
 
 _REGISTRY: dict[str, Callable[..., Scenario]] = {}
@@ -63,3 +65,19 @@ def get_scenario(scenario: str | Path | Scenario, **overrides) -> Scenario:
     rest = {k: v for k, v in overrides.items() if k not in params}
     built = factory(**factory_kwargs)
     return built.replace(**rest) if rest else built
+
+
+def perturbed_overrides(scenario: str, kind: str, param: str, value) -> dict:
+    """The ``perturbations`` override that sets ``params[param] = value`` in the scenario's ``kind``."""
+    if kind not in perturbation_kinds():
+        raise OptionError(f"unknown perturbation kind {kind!r}{suggest(kind, perturbation_kinds())}; known kinds: "
+                          f"{', '.join(perturbation_kinds())}")
+    specs = [s.to_dict() for s in get_scenario(scenario).perturbations]
+    if not any(s["kind"] == kind for s in specs):
+        specs.append({"kind": kind, "params": {}})
+    for s in specs:
+        if s["kind"] == kind:
+            s["params"][param] = value
+    overrides = {"perturbations": specs}
+    get_scenario(scenario, **overrides)  # a bad name or value fails here, before anything runs
+    return overrides

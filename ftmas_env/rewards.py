@@ -12,7 +12,8 @@ Reward of follower i for a step of length dt (units: seconds of normalized cost)
 (N e_i^T R e_i / c2 = 1 when every agent uses exactly its share of the bound). The episode terminates
 when V reaches c2 at a time t <= T; each agent then also receives ``-penalty(t)``, by default
 1 + (horizon - t)(1 + effort_weight): the most the rest of the episode could have cost inside the bound,
-so that staying inside longer always pays, even for a policy that fails in the end.
+so that staying inside longer always pays, even for a policy that fails in the end. The episode is
+truncated at the horizon (n_steps). ``Score`` computes all of it for a batch: the last stage of a step.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ftmas_env.errors import ModelError, ScenarioError
+from ftmas_env.linalg import rowwise_matmul
 from ftmas_env.systems import as_matrix
 from ftmas_env.validation import real_number
 
@@ -85,3 +87,33 @@ class RewardWeights:
         if self.violation_penalty is not None:
             return np.full_like(np.asarray(t, dtype=float), float(self.violation_penalty))
         return 1.0 + (horizon - np.asarray(t, dtype=float)) * (1.0 + self.effort_weight)
+
+
+class Score:
+    """The score stage of a step for a scenario: from e (B, N, n) = x_i - x_0, u (B, N, m) = u_i / u_max, the
+    steps k (B,) and times t (B,) after the step, the reward r_i (B, N), V (B,), terminated (B,) (V >= c2 at a
+    step k <= T / dt) and truncated (B,) (k >= n_steps, unless terminated), as the module docstring says."""
+
+    def __init__(self, scenario):
+        sc, n = scenario, scenario.agent.n
+        self.T_steps = int(np.floor(sc.ftb.T / sc.dt + 1e-9))
+        self._R = None if np.array_equal(sc.ftb.R, np.eye(n)) else sc.ftb.R  # skip the product for R = I
+        self._check_T = self.T_steps < sc.n_steps  # FTB only constrains steps k <= T / dt
+        self._scale = (-sc.dt * sc.n_agents / sc.ftb.c2, -sc.dt * sc.reward.effort_weight)
+        self._c2, self._n_steps = sc.ftb.c2, sc.n_steps
+        self._penalty, self._horizon = sc.reward.penalty, sc.horizon
+
+    def __call__(self, e: np.ndarray, u: np.ndarray, k: np.ndarray, t: np.ndarray):
+        """(reward (B, N), V (B,), terminated (B,), truncated (B,))."""
+        cost = np.vecdot(e, e) if self._R is None else np.vecdot(rowwise_matmul(e, self._R), e)
+        V = cost.sum(axis=1)
+        reward = cost * self._scale[0]
+        reward += np.vecdot(u, u) * self._scale[1]
+        terminated = V >= self._c2
+        if self._check_T:
+            terminated &= k <= self.T_steps
+        truncated = k >= self._n_steps
+        if np.count_nonzero(terminated):
+            truncated &= ~terminated
+            reward[terminated] -= self._penalty(self._horizon, t[terminated])[:, None]
+        return reward, V, terminated, truncated

@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 
 from ftmas_env import graphs
+from ftmas_env.engine.perturbations import build_perturbations, check_perturbations, kind_class
 from ftmas_env.errors import FTMASError, ScenarioError, suggest
-from ftmas_env.perturbations import build_perturbations, check_perturbations, kind_class
 from ftmas_env.rewards import FTBSpec, RewardWeights
 from ftmas_env.systems import AgentModel, Leader
 from ftmas_env.validation import check_finite_tree, check_keys, check_memory, integer, real_number
@@ -90,7 +90,7 @@ class Scenario:
 
     dt: control period (s); horizon: episode length (s); u_max: input bound (each u_i entry is
     saturated to [-u_max, u_max]); ftb: the FTB spec, whose c1 must cover the initial distribution;
-    perturbations: specs ``{kind, params}`` of ``ftmas_env.perturbations`` (empty: the paper's ideal
+    perturbations: specs ``{kind, params}`` of ``ftmas_env.engine.perturbations`` (empty: the paper's ideal
     conditions).
     """
 

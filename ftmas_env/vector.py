@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
-from ftmas_env.core import BatchedFTMAS
+from ftmas_env.engine.core import BatchedFTMAS
 from ftmas_env.env import action_box, check_seed
 from ftmas_env.errors import ActionError, OptionError
 from ftmas_env.registry import get_scenario

@@ -6,8 +6,8 @@ from scipy.linalg import expm
 
 import ftmas_env
 from baselines import POLICIES, ObserverSMCPolicy, OraclePolicy, StaticConsensusPolicy, make_policy
-from ftmas_env.core import BatchedFTMAS
 from ftmas_env.design import design_for
+from ftmas_env.engine.core import BatchedFTMAS
 from ftmas_env.metrics import TAIL_FRACTION
 from ftmas_env.policy import Policy, rollout
 

@@ -9,7 +9,7 @@ import pytest
 
 import ftmas_env.scenario
 from ftmas_env import get_scenario, load_scenario, scenario_from_dict, validation
-from ftmas_env.core import engine_bytes
+from ftmas_env.engine.layout import engine_bytes
 from ftmas_env.errors import OptionError, ScenarioError
 from ftmas_env.policy import rollout, rollout_bytes
 

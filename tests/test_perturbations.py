@@ -12,14 +12,16 @@ import numpy as np
 import pytest
 
 import ftmas_env
-import ftmas_env.core as core_module
-import ftmas_env.perturbations.base as perturbation_base
+import ftmas_env.engine.core as core_module
+import ftmas_env.engine.perturbations.base as perturbation_base
 from baselines import make_policy
+from ftmas_env.engine.perturbations import Perturbation
+from ftmas_env.engine.streams import counter_normal, counter_uniform, step_hash
 from ftmas_env.errors import ScenarioError
-from ftmas_env.perturbations import Perturbation
 from ftmas_env.policy import rollout
+from ftmas_env.registry import perturbed_overrides
 from ftmas_env.scenario import load_scenario, scenario_from_dict
-from ftmas_env.seeding import counter_normal, counter_uniform, episode_rng, step_hash
+from ftmas_env.seeding import episode_rng
 
 PERTURBED = ["paper-noise-v0", "paper-delay-v0", "paper-loss-v0", "paper-switching-v0", "chain3-delay-v0"]
 SPLIT = [{"edges": [[0, 1], [2, 3]], "pinning": [1.0, 0.0, 0.0, 0.0]},
@@ -205,13 +207,11 @@ def test_the_leader_information_is_delayed_when_no_follower_has_a_neighbour(mode
 
 
 def test_the_channel_memory_estimate_is_what_the_channel_allocates():
-    from ftmas_env.buffer import ChannelState
-
     for scenario, perts in (("paper-rl-v0", ALL_FOUR), ("chain3-v0", [{"kind": "packet_loss", "params": {"p": 0.1}}])):
         _, core = _engine(scenario, batch=5, perturbations=perts)
         ch = core.channel
         allocated = sum(a.nbytes for a in (ch.ring, ch.leader_ring, ch.sender, ch.receivers))
-        assert ChannelState.nbytes(5, core.layout, ch.H - 1) == allocated
+        assert core.layout.channel_bytes(5, ch.H - 1) == allocated
 
 
 def test_random_and_time_varying_delays_stay_in_their_range():
@@ -408,16 +408,16 @@ class _Jitter(Perturbation):
 
     kind, stage, Params = "test_jitter", "sensing", _JitterParams
 
-    def sensing(self, engine, obs, envs):
-        column = engine.observer.layout.slices["time"].start
-        obs[envs, :, column] += self.params.std * engine.normal(self.stream, (engine.N,), envs)
+    def sensing(self, ctx):
+        column = ctx.observation.slices["time"].start
+        ctx.obs[ctx.envs, :, column] += self.params.std * ctx.normal(self.stream, (ctx.agents,))
 
 
 class _Bias(Perturbation):
     kind, stage, Params = "test_bias", "action", _JitterParams
 
-    def action(self, engine, u):
-        u += self.params.bias
+    def action(self, ctx):
+        ctx.u += self.params.bias
 
 
 def test_a_kind_written_in_numpy_plugs_into_the_seam(monkeypatch):
@@ -557,10 +557,10 @@ def test_bad_values_and_parameters_of_another_mode_are_refused_when_the_scenario
 
 def test_a_parameter_of_another_mode_is_refused_in_a_sweep_before_anything_runs():
     with pytest.raises(ScenarioError, match="max_steps is a parameter of mode 'random_per_link'"):
-        perturbation_base.perturbed_overrides("chain3-delay-v0", "delay", "max_steps", 5)
+        perturbed_overrides("chain3-delay-v0", "delay", "max_steps", 5)
     with pytest.raises(ScenarioError, match="p_good_to_bad is a parameter of model 'gilbert_elliott'"):
-        perturbation_base.perturbed_overrides("chain3-v0", "packet_loss", "p_good_to_bad", 0.2)
-    overrides = perturbation_base.perturbed_overrides("chain3-v0", "packet_loss", "p", 0.2)  # bernoulli by default
+        perturbed_overrides("chain3-v0", "packet_loss", "p_good_to_bad", 0.2)
+    overrides = perturbed_overrides("chain3-v0", "packet_loss", "p", 0.2)  # bernoulli by default
     assert overrides == {"perturbations": [{"kind": "packet_loss", "params": {"p": 0.2}}]}
 
 
@@ -585,4 +585,4 @@ def test_every_registered_scenario_and_shipped_sweep_still_builds():
     for spec in SHIPPED:
         for value in spec.values:
             ftmas_env.get_scenario(spec.scenario,
-                                   **perturbation_base.perturbed_overrides(spec.scenario, spec.kind, spec.param, value))
+                                   **perturbed_overrides(spec.scenario, spec.kind, spec.param, value))

@@ -4,8 +4,8 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 import ftmas_env
-from ftmas_env.core import BatchedFTMAS
-from ftmas_env.simulator import discretize
+from ftmas_env.engine.core import BatchedFTMAS
+from ftmas_env.linalg import discretize
 
 
 def test_discretize_scalar_closed_form():

@@ -1,5 +1,5 @@
 """Every observation and state of an episode lies in the space its face declares, and the spaces declare what
-the fields' values are known to keep (``ftmas_env.observations.bounds``)."""
+the fields' values are known to keep (``ftmas_env.engine.observations.bounds``)."""
 
 import gymnasium
 import numpy as np
@@ -8,7 +8,7 @@ import pytest
 import ftmas_env
 from ftmas_env import get_scenario
 from ftmas_env.centralized import gym_id
-from ftmas_env.core import state_slices
+from ftmas_env.engine.layout import state_slices
 
 IDS = ftmas_env.list_scenarios()
 SHORT = 2.0  # s: the horizon of the unperturbed scenarios that run longer (the perturbed ones run as they are)

@@ -115,7 +115,7 @@ def training_scenarios(scenario, randomize: dict | None) -> list:
     """The scenarios a run trains on: ``scenario``, or one per value of ``randomize`` (the parameter
     ``param`` of the perturbation ``kind`` set to each of ``values``)."""
     from ftmas_env import get_scenario
-    from ftmas_env.perturbations import perturbed_overrides
+    from ftmas_env.registry import perturbed_overrides
 
     if randomize is None:
         return [scenario]
@@ -150,7 +150,7 @@ def train(cfg: dict, out: str | Path, force: bool = False):
     cfg = check_config(cfg)  # before the imports: a bad config is refused on any install
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from ftmas_env.core import BatchedFTMAS
+    from ftmas_env.engine.core import BatchedFTMAS
     from ftmas_env.seeding import training_rng
     from training.interface import PolicyInterface
     from training.learning_env import LearningVecEnv

@@ -51,7 +51,7 @@ class OracleTeacher:
 
     def __init__(self, scenario):
         from baselines.oracle import OraclePolicy
-        from ftmas_env.core import state_slices
+        from ftmas_env.engine.layout import state_slices
 
         self.oracle = OraclePolicy(scenario)
         sc = self.scenario = scenario

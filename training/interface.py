@@ -36,9 +36,9 @@ from __future__ import annotations
 import numpy as np
 
 from ftmas_env import get_scenario
+from ftmas_env.engine.observations import ObservationLayout
 from ftmas_env.errors import OptionError
-from ftmas_env.observations import ObservationLayout
-from ftmas_env.simulator import discretize, rowwise_matmul
+from ftmas_env.linalg import discretize, rowwise_matmul
 from ftmas_env.validation import real_number
 
 FEATURES = ("raw", "relative")

@@ -1,7 +1,7 @@
 """Perturbed variants of the paper example and of chain3: where the paper's ideal conditions break.
 
 The paper variants are Section 4 with only follower 1 pinned (the distributed observer matters), at
-dt = 0.01 s over 10 s; each adds one perturbation family (``ftmas_env.perturbations``):
+dt = 0.01 s over 10 s; each adds one perturbation family (``ftmas_env.engine.perturbations``):
 
   paper-noise-v0      measurement noise, std 0.01 on the own state, the neighbours' outputs and the leader
   paper-delay-v0      every neighbour link and the leader's information 5 steps (0.05 s) late

@@ -30,10 +30,10 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 from ftmas_env import graphs as graph_lib
-from ftmas_env.compiled import kernel
+from ftmas_env.engine.compiled import kernel
+from ftmas_env.engine.perturbations.base import Perturbation, plain, register_perturbation
+from ftmas_env.engine.streams import entry_offset, uniform_at
 from ftmas_env.errors import FTMASError, ScenarioError
-from ftmas_env.perturbations.base import Perturbation, plain, register_perturbation
-from ftmas_env.seeding import entry_offset, uniform_at
 from ftmas_env.validation import real_number
 
 MODES = ("periodic", "markov")
@@ -138,18 +138,19 @@ class SwitchingTopology(Perturbation):
     def graphs(self) -> list[graph_lib.Topology]:
         return self._graphs
 
-    def allocate(self, engine) -> None:
-        self.since = np.zeros(engine.B, dtype=np.int64)  # steps in the current graph (link.graph)
+    def allocate(self, ctx) -> None:
+        self.since = np.zeros(ctx.batch, dtype=np.int64)  # steps in the current graph (link.graph)
 
-    def reset(self, engine, env_ids) -> None:
-        self.since[env_ids] = 0
+    def reset(self, ctx) -> None:
+        self.since[ctx.env_ids] = 0
 
-    def channel(self, engine, link, envs: slice) -> None:
+    def channel(self, ctx) -> None:
+        link, envs = ctx.link, ctx.envs
         if self._cumulative is None:
             _periodic(link.step, self._period_steps, self._whole_steps, len(self._graphs), link.graph,
                       envs.start, envs.stop)
         else:
-            _markov(engine.step_hashes, self.stream, self._cumulative, max(self._dwell_steps, 1), link.graph,
+            _markov(ctx.step_hashes, self.stream, self._cumulative, max(self._dwell_steps, 1), link.graph,
                     self.since, envs.start, envs.stop)
 
 

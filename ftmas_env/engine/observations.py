@@ -1,7 +1,7 @@
 """Local information model: the observation of every follower as a flat vector with named slices.
 
 Layout of one follower's observation (D = max degree, n/p/m/q/r/k from the scenario; blocks whose
-size is 0 are absent):
+size is 0 are absent; their order and shapes: ``ftmas_env.engine.layout.observation_shapes``):
 
     own                 x_i (n) if info.own == "state", else y_i = C x_i (p)
     disturbance         w_i (r), only if info.measure_disturbance
@@ -18,7 +18,7 @@ size is 0 are absent):
 
 Under a switching topology D is the largest degree of any of the graphs, and the mask, weights and
 g_i are those of the current graph. With a delay or packet loss, a slot shows the last value delivered to
-it (see ``ftmas_env.buffer``).
+it (see ``ftmas_env.engine.layout``).
 
 The observation space declares the bounds that ``bounds`` gives (masks and flags in [0, 1], g_i, w_ij, t and
 the age >= 0 and below their largest values, messages within the action bound), so that
@@ -32,8 +32,8 @@ from __future__ import annotations
 import numpy as np
 from gymnasium import spaces
 
-from ftmas_env.buffer import BufferLayout, consecutive_slices
-from ftmas_env.compiled import kernel
+from ftmas_env.engine.compiled import kernel
+from ftmas_env.engine.layout import RECEIVER_BLOCKS, BufferLayout, consecutive_slices, observation_shapes
 from ftmas_env.scenario import Scenario
 
 
@@ -42,31 +42,10 @@ class ObservationLayout:
     (..., *shape) views per name."""
 
     def __init__(self, scenario: Scenario):
-        a, info = scenario.agent, scenario.info
-        D = max(g.max_degree for g in scenario.communication_graphs)
-        channel = D > 0 and scenario.uses_channel_state
-        own = a.n if info.own == "state" else a.p
-        lead = a.n if info.leader == "state" else a.p
-        self.shapes: dict[str, tuple[int, ...]] = {}
-        for name, shape in (
-            ("own", (own,)),
-            ("disturbance", (a.r if info.measure_disturbance else 0,)),
-            ("pinning_weight", (1,)),
-            ("leader", (lead,)),
-            ("gamma", (a.m, scenario.leader.q)),
-            ("time", (1,)),
-            ("neighbor_mask", (D,)),
-            ("neighbor_weight", (D,)),
-            ("neighbor_output", (D, a.p)),
-            ("neighbor_message", (D, info.message_size)),
-            ("neighbor_age", (D if channel else 0,)),
-            ("neighbor_delivered", (D if channel else 0,)),
-        ):
-            if int(np.prod(shape)) > 0:
-                self.shapes[name] = shape
+        self.shapes: dict[str, tuple[int, ...]] = observation_shapes(scenario)
         self.slices = consecutive_slices([(name, int(np.prod(shape))) for name, shape in self.shapes.items()])
         self.dim = max(sl.stop for sl in self.slices.values())
-        self.dtype = np.dtype(info.observation_dtype)
+        self.dtype = np.dtype(scenario.info.observation_dtype)
         #: the bounds of each entry of one observation (dim,), float64: -inf / inf where unbounded
         self.low, self.high = np.full(self.dim, -np.inf), np.full(self.dim, np.inf)
         for name, (low, high) in bounds(scenario).items():
@@ -115,7 +94,7 @@ def bounds(scenario: Scenario) -> dict[str, tuple[float, float]]:
 class ObservationBuilder:
     """Observations of all followers of a batch as one gather from the engine's source buffer.
 
-    Every observation entry is one source entry (``ftmas_env.buffer.BufferLayout``): obs[b, i, j] =
+    Every observation entry is one source entry (``ftmas_env.engine.layout.BufferLayout``): obs[b, i, j] =
     src[b, index[g_b, i, j]] with g_b the current graph of env b; padding and unpinned leader slots read
     the 0. With channel state (a delay or packet loss), the neighbour blocks and the leader block are read
     from the receivers row instead, which the channel stage writes: obs[b, i, receiver_columns[q]] =
@@ -132,7 +111,7 @@ class ObservationBuilder:
         sl = layout.slices
         recv = buffer.receiver_index() if buffer.has_receivers else {}  # with channel state
         recv_zero = buffer.receiver_dim - 1
-        names = [name for name in sl if name in recv]
+        names = [name for name in sl if name in RECEIVER_BLOCKS] if recv else []
         #: the observation columns read from the receivers row (empty without channel state)
         self.receiver_columns = np.concatenate([np.arange(sl[nm].start, sl[nm].stop) for nm in names]
                                                ) if names else np.zeros(0, dtype=np.intp)
@@ -151,14 +130,14 @@ class ObservationBuilder:
             put("own", base + row["x"] + np.arange(n) if info.own == "state" else base + row["y"] + np.arange(p))
             if "disturbance" in sl:
                 put("disturbance", base + row["w"] + np.arange(r))
-            put("pinning_weight", const)
+            put("pinning_weight", const["pinning_weight"])
             field, width = buffer.leader_info
             put("leader", lead[field] + np.arange(width), buffer.pinned[g][:, None])
             put("gamma", lead["gamma"] + np.arange(a.m * scenario.leader.q))
             put("time", lead["t"])
             if D:
-                put("neighbor_mask", const + 1 + np.arange(D))
-                put("neighbor_weight", const + 1 + D + np.arange(D))
+                put("neighbor_mask", const["neighbor_mask"])
+                put("neighbor_weight", const["neighbor_weight"])
                 put("neighbor_output", (nbr[..., None] * fw + row["y"] + np.arange(p)).reshape(N, -1),
                     np.repeat(mask, p, axis=1))
                 if k:

@@ -18,10 +18,10 @@ from types import MappingProxyType
 
 import numpy as np
 
-from ftmas_env.compiled import kernel
+from ftmas_env.engine.compiled import kernel
+from ftmas_env.engine.perturbations.base import Perturbation, register_perturbation
+from ftmas_env.engine.streams import entry_offsets, uniform_at
 from ftmas_env.errors import ScenarioError
-from ftmas_env.perturbations.base import Perturbation, register_perturbation
-from ftmas_env.seeding import entry_offsets, uniform_at
 from ftmas_env.validation import real_number
 
 MODELS = ("bernoulli", "gilbert_elliott")
@@ -60,18 +60,18 @@ class PacketLoss(Perturbation):
     mode_field = "model"
     mode_params = MappingProxyType({"p": ("bernoulli",), **{name: ("gilbert_elliott",) for name in GE_PARAMS}})
 
-    def allocate(self, engine) -> None:
-        self.bad = np.zeros((engine.B, engine.N, engine.layout.D), dtype=bool)
+    def allocate(self, ctx) -> None:
+        self.bad = np.zeros((ctx.batch, ctx.agents, ctx.layout.D), dtype=bool)
 
-    def reset(self, engine, env_ids) -> None:
-        self.bad[env_ids] = False
+    def reset(self, ctx) -> None:
+        self.bad[ctx.env_ids] = False
 
-    def channel(self, engine, link, envs: slice) -> None:
-        p = self.params
+    def channel(self, ctx) -> None:
+        p, link, envs = self.params, ctx.link, ctx.envs
         if p.model == "bernoulli":
-            _bernoulli(engine.step_hashes, self.stream, p.p, link.delivered, envs.start, envs.stop)
+            _bernoulli(ctx.step_hashes, self.stream, p.p, link.delivered, envs.start, envs.stop)
         else:
-            _gilbert_elliott(engine.step_hashes, self.stream, p.p_good_to_bad, p.p_bad_to_good, p.loss_good,
+            _gilbert_elliott(ctx.step_hashes, self.stream, p.p_good_to_bad, p.p_bad_to_good, p.loss_good,
                              p.loss_bad, self.bad, link.delivered, envs.start, envs.stop)
 
 

@@ -21,10 +21,10 @@ from types import MappingProxyType
 
 import numpy as np
 
-from ftmas_env.compiled import inline, kernel
+from ftmas_env.engine.compiled import inline, kernel
+from ftmas_env.engine.perturbations.base import Perturbation, register_perturbation
+from ftmas_env.engine.streams import entry_offsets, uniform_at
 from ftmas_env.errors import ScenarioError
-from ftmas_env.perturbations.base import Perturbation, register_perturbation
-from ftmas_env.seeding import entry_offsets, uniform_at
 from ftmas_env.validation import integer
 
 MAX_DELAY_STEPS = 10_000
@@ -75,22 +75,22 @@ class Delay(Perturbation):
     def max_delay(self) -> int:
         return self.params.steps if self.params.mode == "fixed" else self.params.max_steps
 
-    def reset(self, engine, env_ids) -> None:
+    def reset(self, ctx) -> None:
         """The fixed and per-episode delays are set once per episode; time-varying ones every step."""
-        p, link = self.params, engine.link
+        p, link, env_ids = self.params, ctx.link, ctx.env_ids
         if p.mode == "fixed":
             link.delay[env_ids] = p.steps
             link.leader_delay[env_ids] = p.steps if p.leader else 0
         elif p.mode == "random_per_link":
             drawn, leader = link.delay[env_ids], link.leader_delay[env_ids]
-            _draw_delays(engine.step_hashes[env_ids], self.stream, p.min_steps, p.max_steps, p.leader, drawn, leader,
+            _draw_delays(ctx.step_hashes[env_ids], self.stream, p.min_steps, p.max_steps, p.leader, drawn, leader,
                          0, len(drawn))
             link.delay[env_ids], link.leader_delay[env_ids] = drawn, leader
 
-    def channel(self, engine, link, envs: slice) -> None:
-        p = self.params
+    def channel(self, ctx) -> None:
+        p, link, envs = self.params, ctx.link, ctx.envs
         if p.mode == "time_varying":
-            _draw_delays(engine.step_hashes, self.stream, p.min_steps, p.max_steps, p.leader, link.delay,
+            _draw_delays(ctx.step_hashes, self.stream, p.min_steps, p.max_steps, p.leader, link.delay,
                          link.leader_delay, envs.start, envs.stop)
 
 

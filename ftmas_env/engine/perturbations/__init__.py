@@ -20,8 +20,8 @@ Built-in kinds (parameters and units in each class's docstring):
 ``docs/PERTURBATIONS.md`` shows how to add a kind.
 """
 
-from ftmas_env.perturbations import delay, loss, noise, switching  # noqa: E402,F401  (register the kinds)
-from ftmas_env.perturbations.base import (
+from ftmas_env.engine.perturbations import delay, loss, noise, switching  # noqa: E402,F401  (register the kinds)
+from ftmas_env.engine.perturbations.base import (
     STAGES,
     Perturbation,
     PerturbationSpec,
@@ -29,9 +29,8 @@ from ftmas_env.perturbations.base import (
     check_perturbations,
     kind_class,
     perturbation_kinds,
-    perturbed_overrides,
     register_perturbation,
 )
 
 __all__ = ["STAGES", "Perturbation", "PerturbationSpec", "build_perturbations", "check_perturbations", "kind_class",
-           "perturbation_kinds", "perturbed_overrides", "register_perturbation"]
+           "perturbation_kinds", "register_perturbation"]

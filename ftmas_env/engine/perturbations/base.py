@@ -8,11 +8,9 @@ from dataclasses import dataclass
 from types import MappingProxyType
 from typing import ClassVar
 
-from ftmas_env.errors import OptionError, ScenarioError, suggest
+from ftmas_env.engine.pipeline import STAGES
+from ftmas_env.errors import ScenarioError, suggest
 from ftmas_env.validation import check_finite_tree, check_keys
-
-#: The stages of one step, in the order the engine runs them.
-STAGES = ("action", "dynamics", "channel", "sensing")
 
 _KINDS: dict[str, type[Perturbation]] = {}
 
@@ -136,17 +134,20 @@ class Perturbation:
     """One kind of perturbation, batched over envs. Subclasses set ``kind``, ``stage``, ``Params`` (a frozen
     dataclass validating its fields) and implement the hook of their stage:
 
-    - ``action(engine, u)``: change the saturated input u (B, N, m) in place;
-    - ``dynamics(engine)``: change the state after the exact step;
-    - ``channel(engine, link, envs)``: set fields of ``link`` (``ftmas_env.core.Link``) for the envs of the
-      slice ``envs``: the current graph, the per-link delays, the delivered mask;
-    - ``sensing(engine, obs, envs)``: change the observations obs[envs] in place (obs is (B, N, obs_dim)).
+    - ``action(ctx)``: change the saturated input ``ctx.u`` (B, N, m) in place;
+    - ``dynamics(ctx)``: change the state ``ctx.x``, ``ctx.w`` after the exact step (the outputs are refreshed
+      after the stage);
+    - ``channel(ctx)``: set fields of ``ctx.link`` (``ftmas_env.engine.pipeline.Link``) for the envs of the slice
+      ``ctx.envs``: the current graph, the per-link delays, the delivered mask;
+    - ``sensing(ctx)``: change the observations ``ctx.obs[ctx.envs]`` in place (``ctx.obs`` is (B, N, obs_dim)).
 
-    The channel and sensing stages run block by block of envs (``envs`` a slice, ``BLOCK_BYTES`` in
-    ``ftmas_env.core``), so that a block stays in the processor's cache between them. ``allocate(engine)``
-    makes per-env state arrays, ``reset(engine, env_ids)`` resets them. Random numbers come from per-env
-    counter-based streams: ``engine.uniform(stream, shape, envs)`` / ``engine.normal(...)`` in numpy, or
-    ``uniform_at`` / ``normal_at`` of ``ftmas_env.seeding`` inside a compiled kernel.
+    Every hook takes the one narrow context of ``ftmas_env.engine.pipeline.StepContext``, never the engine. The
+    channel and sensing stages run block by block of envs (``ctx.envs`` a slice, ``BLOCK_BYTES`` in
+    ``ftmas_env.engine.core``), so that a block stays in the processor's cache between them. ``allocate(ctx)``
+    makes per-env state arrays (``ctx.batch`` envs), ``reset(ctx)`` resets them for the envs ``ctx.env_ids``.
+    Random numbers come from per-env counter-based streams: ``ctx.uniform(stream, shape)`` /
+    ``ctx.normal(...)`` in numpy, or ``uniform_at`` / ``normal_at`` of ``ftmas_env.engine.streams`` inside a
+    compiled kernel.
     """
 
     kind: ClassVar[str]
@@ -184,26 +185,8 @@ class Perturbation:
         """The graphs this kind switches between (None: the scenario's own topology only)."""
         return None
 
-    def allocate(self, engine) -> None:
+    def allocate(self, ctx) -> None:
         pass
 
-    def reset(self, engine, env_ids) -> None:
+    def reset(self, ctx) -> None:
         pass
-
-
-def perturbed_overrides(scenario: str, kind: str, param: str, value) -> dict:
-    """The ``perturbations`` override that sets ``params[param] = value`` in the scenario's ``kind``."""
-    from ftmas_env.registry import get_scenario
-
-    if kind not in perturbation_kinds():
-        raise OptionError(f"unknown perturbation kind {kind!r}{suggest(kind, perturbation_kinds())}; known kinds: "
-                          f"{', '.join(perturbation_kinds())}")
-    specs = [s.to_dict() for s in get_scenario(scenario).perturbations]
-    if not any(s["kind"] == kind for s in specs):
-        specs.append({"kind": kind, "params": {}})
-    for s in specs:
-        if s["kind"] == kind:
-            s["params"][param] = value
-    overrides = {"perturbations": specs}
-    get_scenario(scenario, **overrides)  # a bad name or value fails here, before anything runs
-    return overrides

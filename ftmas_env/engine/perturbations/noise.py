@@ -15,10 +15,10 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from ftmas_env.compiled import kernel
+from ftmas_env.engine.compiled import kernel
+from ftmas_env.engine.perturbations.base import Perturbation, register_perturbation
+from ftmas_env.engine.streams import entry_offsets, normals_at
 from ftmas_env.errors import ScenarioError
-from ftmas_env.perturbations.base import Perturbation, register_perturbation
-from ftmas_env.seeding import entry_offsets, normals_at
 from ftmas_env.validation import real_number
 
 #: Above the largest |z| the streams' normal returns: r + 53 ln 2 / r = 13.7, the ziggurat's tail (r = 3.654) from
@@ -87,12 +87,12 @@ class MeasurementNoise(Perturbation):
                                     f"observation, more than half the largest {dtype} ({limit:.3g}): the "
                                     "observations would not be finite; lower them")
 
-    def allocate(self, engine) -> None:
+    def allocate(self, ctx) -> None:
         """The noisy entries of one env's (N, obs_dim) observations, agent-major (entry e = i W + j over the W
         noisy columns): flat index, std and bias; and per communication graph the entries that are measured
         in it (the leader block for pinned followers only, a neighbour slot's output for real slots only)."""
-        p, obs_layout, buffer_layout = self.params, engine.observer.layout, engine.layout
-        sl, N, G = obs_layout.slices, engine.N, engine.layout.G
+        p, obs_layout, buffer_layout = self.params, ctx.observation, ctx.layout
+        sl, N, G = obs_layout.slices, ctx.agents, buffer_layout.G
         columns, std, bias, agent_gate = [], [], [], []
         for name, s, b in (("own", p.std_own, p.bias_own), ("leader", p.std_leader, p.bias_leader),
                            ("neighbor_output", p.std_neighbor, p.bias_neighbor)):
@@ -122,7 +122,7 @@ class MeasurementNoise(Perturbation):
             if listed.size:
                 self._entries[g] = np.r_[listed, np.full(width - listed.size, listed[-1])]
 
-    def sensing(self, engine, obs: np.ndarray, envs: slice) -> None:
+    def sensing(self, ctx) -> None:
         if self._counts.any():
-            _add_noise(obs, engine.step_hashes, engine.link.graph, self.stream, self._entries, self._counts,
-                       self._target, self._std, self._bias, envs.start, envs.stop)
+            _add_noise(ctx.obs, ctx.step_hashes, ctx.link.graph, self.stream, self._entries, self._counts,
+                       self._target, self._std, self._bias, ctx.envs.start, ctx.envs.stop)

@@ -12,53 +12,25 @@ One step, from time t_k = k dt to t_{k+1}:
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
-from ftmas_env.buffer import BufferLayout, ChannelState, consecutive_slices
+from ftmas_env.engine.channel import ChannelState
+from ftmas_env.engine.layout import BufferLayout, engine_bytes
+from ftmas_env.engine.observations import ObservationBuilder
+from ftmas_env.engine.perturbations import build_perturbations
+from ftmas_env.engine.pipeline import STAGES, Link, StepContext
+from ftmas_env.engine.simulator import LinearSimulator
+from ftmas_env.engine.streams import step_hash
 from ftmas_env.errors import ActionError, OptionError
-from ftmas_env.observations import ObservationBuilder
-from ftmas_env.perturbations import STAGES, build_perturbations
+from ftmas_env.rewards import Score
 from ftmas_env.scenario import Scenario
-from ftmas_env.seeding import counter_normal, counter_uniform, perturbation_keys, step_hash
-from ftmas_env.simulator import LinearSimulator, rowwise_matmul
+from ftmas_env.seeding import perturbation_keys
 from ftmas_env.validation import check_keys, check_memory, integer
 
 INITIAL_CONDITION_KEYS = ("leader_state", "follower_states", "disturbance_states")
 #: Observation bytes of one block of envs: the channel and sensing stages run block by block, so that a
 #: block's source rows, receiver slots and observations stay in the processor's cache between the stages.
 BLOCK_BYTES = 1024 * 1024
-
-
-def state_slices(scenario: Scenario) -> dict[str, slice]:
-    """Slices of the global state vector [x_0 (n), v (s), x (N n), w (N r), messages (N k), t (1)]."""
-    a, N = scenario.agent, scenario.n_agents
-    return consecutive_slices([("x0", a.n), ("v", scenario.leader.s), ("x", N * a.n), ("w", N * a.r),
-                               ("messages", N * scenario.info.message_size), ("t", 1)])
-
-
-def engine_bytes(scenario: Scenario, batch_size: int) -> int:
-    """Bytes an engine of ``batch_size`` envs allocates: its buffer, the observation index, and the
-    observations of one step (float64 and a float32 copy), estimated before allocating them."""
-    a, N, D = scenario.agent, scenario.n_agents, scenario.topology.max_degree
-    k = scenario.info.message_size
-    obs_dim = 2 * a.n + a.r + 2 + a.m * scenario.leader.q + D * (2 + a.p + k)
-    source = N * (a.n + a.r + a.m + a.p + k + 1 + 2 * D) + 64
-    return 8 * (batch_size * source + N * obs_dim) + 12 * batch_size * N * obs_dim
-
-
-@dataclass
-class Link:
-    """What the channel stage decides for one step, per env: the current graph (B,), the delay in steps of
-    every neighbour slot (B, N, D) and of the leader information (B, N), and which slots deliver (B, N, D)."""
-
-    graph: np.ndarray
-    delay: np.ndarray
-    delivered: np.ndarray
-    leader_delay: np.ndarray
-    #: steps taken by each env (B,) int64, the step whose channel is decided
-    step: np.ndarray
 
 
 class BatchedFTMAS:
@@ -79,15 +51,12 @@ class BatchedFTMAS:
         check_memory(engine_bytes(sc, B), f"{B} env(s) of {sc.id} with {N} followers",
                      "use a smaller batch_size or fewer followers", error=OptionError)
         self.sim = sim = LinearSimulator(a, sc.leader, sc.dt, u_scale=sc.u_max)
-        self.layout = BufferLayout(sc, sim)
+        self.layout = BufferLayout(sc)
         self.observer = ObservationBuilder(sc, self.layout)
         self.obs_dim = self.observer.layout.dim
         self.act_dim = sc.action_dim
-        self.T_steps = int(np.floor(sc.ftb.T / sc.dt + 1e-9))
-        self._R = None if np.array_equal(sc.ftb.R, np.eye(n)) else sc.ftb.R  # skip the product for R = I
-        self._check_T = self.T_steps < sc.n_steps  # FTB only constrains steps k <= T / dt
-        self._reward_scale = (-sc.dt * N / sc.ftb.c2, -sc.dt * sc.reward.effort_weight)
-        self._c2, self._n_steps, self._u_max = sc.ftb.c2, sc.n_steps, sc.u_max
+        self._score = Score(sc)
+        self._u_max = sc.u_max
         self._action_bound = sc.info.action_bound
         self.buffer = np.zeros((B, self.layout.dim))
         src = self.layout.slices
@@ -98,18 +67,15 @@ class BatchedFTMAS:
         f, ld = sim.follower_fields, sim.leader_fields
         self.x = self.rows[..., f["x"]:f["x"] + n]
         self.w = self.rows[..., f["w"]:f["w"] + r]
-        self.z = self.rows[..., : n + r]
+        self.z = self.rows[..., : f["u"]]  # [x_i, w_i]
         self.u_normalized = self.rows[..., f["u"]:f["u"] + m]  # u_i / u_max, saturated to [-1, 1]
+        self.y = self.rows[..., f["y"]:]
         self.x0 = self.leader_rows[:, ld["x0"]:ld["x0"] + n]
         self._x0_bcast = self.x0[:, None, :]
-        self.z0 = self.leader_rows[:, : n + sc.leader.s]
+        self.z0 = self.leader_rows[:, : ld["k"]]  # [x_0, v]
         self._k = self.leader_rows[:, ld["k"]]
         self._t = self.leader_rows[:, ld["t"]]
         self._gamma = self.leader_rows[:, ld["gamma"]:ld["t"]]
-        src_idx = np.arange(self.layout.dim)
-        rows_idx = src_idx[src["rows"]].reshape(N, -1)
-        self._state_index = np.r_[src_idx[src["leader"]][: n + sc.leader.s], rows_idx[:, :n].ravel(),
-                                  rows_idx[:, n:n + r].ravel(), src_idx[src["msg"]], src["leader"].start + ld["t"]]
         self.z0[:, n:] = sc.leader.v0
         sim.refresh_outputs(self.rows, self.leader_rows)
         self._init_perturbations()
@@ -131,12 +97,16 @@ class BatchedFTMAS:
         self.channel, self._no_receivers = None, np.zeros((B, 0))
         if self.layout.has_receivers:  # also without neighbour slots (D = 0): the leader information may be delayed
             lay, max_delay = self.layout, max(p.max_delay for p in self.perturbations)
-            check_memory(ChannelState.nbytes(B, lay, max_delay),
+            check_memory(lay.channel_bytes(B, max_delay),
                          f"the delay buffer of {B} env(s)", "use a shorter delay, a smaller batch or fewer followers",
                          error=OptionError)
             self.channel = ChannelState(B, lay, max_delay)
+        #: the one argument of every hook (``ftmas_env.engine.pipeline``)
+        self.context = StepContext(u=self.u_normalized, x=self.x, w=self.w, y=self.y, x0=self.x0, link=self.link,
+                                   step_hashes=self.step_hashes, layout=self.layout, observation=self.observer.layout,
+                                   batch=B, agents=N, envs=slice(0, B))
         for pert in self.perturbations:
-            pert.allocate(self)
+            pert.allocate(self.context)
 
     # ----- copies and pickles: the views are rebuilt over the copied buffer ----------------------------
     def _dynamic_arrays(self) -> dict[str, np.ndarray]:
@@ -198,36 +168,32 @@ class BatchedFTMAS:
         return self._run_blocks(advance=False)
 
     def _run_blocks(self, advance: bool) -> np.ndarray:
-        """Block by block of envs: the channel stage of this step if ``advance``, then the observations."""
+        """Block by block of envs: the channel stage of this step if ``advance``, then the sensing stage (the
+        gather of the observations, then the sensing kinds)."""
         obs = np.empty((self.B, self.N, self.obs_dim))
-        link, channel = self.link, self.channel
+        link, channel, ctx = self.link, self.channel, self.context
         receivers = self._no_receivers if channel is None else channel.receivers
+        ctx.obs = obs
         for envs in self._blocks:
+            ctx.envs = envs
             if advance:
                 for pert in self._stages["channel"]:
-                    pert.channel(self, link, envs)
+                    pert.channel(ctx)
                 if channel is not None:
                     channel.advance(envs, self.buffer, link)
             self.observer.build(self.buffer, receivers, link.graph, obs, envs)
             for pert in self._stages["sensing"]:
-                pert.sensing(self, obs, envs)
+                pert.sensing(ctx)
+        ctx.envs, ctx.obs = slice(0, self.B), None
         return obs
 
-    def uniform(self, stream: int, shape: tuple[int, ...], env_ids=None) -> np.ndarray:
-        """Per-env uniform numbers in [0, 1), (B, *shape) (or (len(env_ids), *shape)), for this step."""
-        return counter_uniform(self.step_hashes if env_ids is None else self.step_hashes[env_ids], stream, shape)
-
-    def normal(self, stream: int, shape: tuple[int, ...], env_ids=None) -> np.ndarray:
-        """Per-env standard normal numbers, (B, *shape), for this step."""
-        return counter_normal(self.step_hashes if env_ids is None else self.step_hashes[env_ids], stream, shape)
-
     def state(self) -> np.ndarray:
-        """Global state (B, state_dim) = [x_0, v, x_1..x_N, w_1..w_N, messages, t]."""
-        return self.buffer[:, self._state_index]
+        """Global state (B, state_dim) = [x_0, v, x_1..x_N, w_1..w_N, messages, t] (``state_slices``)."""
+        return self.buffer[:, self.layout.state_index]
 
     @property
     def state_dim(self) -> int:
-        return self._state_index.size
+        return self.layout.state_index.size
 
     # ----- reset and step -----------------------------------------------------------------------
     def reset(self, rng: np.random.Generator, env_ids=None, initial: dict | None = None) -> None:
@@ -265,8 +231,11 @@ class BatchedFTMAS:
         self.link.delay[ids] = 0
         self.link.leader_delay[ids] = 0
         self.link.delivered[ids] = True
+        ctx = self.context
+        ctx.env_ids = ids
         for pert in self.perturbations:
-            pert.reset(self, ids)
+            pert.reset(ctx)
+        ctx.env_ids = None
         if self.channel is not None:
             self.channel.reset(ids, self.buffer[ids])
 
@@ -328,35 +297,34 @@ class BatchedFTMAS:
         """Advance every env one step. Returns obs (B,N,obs_dim), reward (B,N), terminated (B,),
         truncated (B,), info {"error" (B,N,n), "ftb_value" (B,), "u" (B,N,m), "time" (B,)}.
 
-        The actions are validated before any state changes, so a rejected step leaves the engine as it was.
+        The stages of ``ftmas_env.engine.pipeline`` in order: action, dynamics, channel and sensing (block by
+        block of envs), score. The actions are validated before any state changes, so a rejected step leaves
+        the engine as it was.
         """
         a = self.validate_actions(actions)
+        ctx, stages = self.context, self._stages
+        # action: saturation, then the action kinds
         u = self.u_normalized
         np.maximum(a[..., : self.m], -1.0, out=u)
         np.minimum(u, 1.0, out=u)
-        for pert in self._stages["action"]:
-            pert.action(self, u)
+        for pert in stages["action"]:
+            pert.action(ctx)
         self.messages[...] = a[..., self.m:]
+        # dynamics: the exact step (with the outputs of the new state), then the dynamics kinds
         self.sim.step(self.rows, self.leader_rows)
-        for pert in self._stages["dynamics"]:
-            pert.dynamics(self)
+        if stages["dynamics"]:
+            before = self.x.copy()
+            for pert in stages["dynamics"]:
+                pert.dynamics(ctx)
+            # y = C x of the followers whose state a kind changed (the others keep the product's bits)
+            self.sim.refresh_follower_outputs(self.rows, np.any(self.x != before, axis=-1))
+        # channel and sensing, block by block
+        if self.perturbations:
+            np.copyto(self.link.step, self._k, casting="unsafe")
+            step_hash(self._keys, self.link.step, out=self.step_hashes)
+        obs = self._run_blocks(advance=bool(self.perturbations))
+        # score, from the true state
         e = self.x - self._x0_bcast
-        cost = np.vecdot(e, e) if self._R is None else np.vecdot(rowwise_matmul(e, self._R), e)
-        V = cost.sum(axis=1)
-        reward = cost * self._reward_scale[0]
-        reward += np.vecdot(u, u) * self._reward_scale[1]
-        k = self._k
-        terminated = V >= self._c2
-        if self._check_T:
-            terminated &= k <= self.T_steps
-        truncated = k >= self._n_steps
-        if np.count_nonzero(terminated):
-            truncated &= ~terminated
-            sc = self.scenario
-            reward[terminated] -= sc.reward.penalty(sc.horizon, self._t[terminated])[:, None]
+        reward, V, terminated, truncated = self._score(e, u, self._k, self._t)
         info = {"error": e, "ftb_value": V, "u": u * self._u_max, "time": self._t.copy()}
-        if not self.perturbations:
-            return self.observe(), reward, terminated, truncated, info
-        np.copyto(self.link.step, self._k, casting="unsafe")
-        step_hash(self._keys, self.link.step, out=self.step_hashes)
-        return self._run_blocks(advance=True), reward, terminated, truncated, info
+        return obs, reward, terminated, truncated, info

@@ -1,0 +1,27 @@
+"""The batched engine: B copies of a scenario's followers and leader, stepped exactly, with the perturbation
+seam. Every face (``ftmas_env.env``, ``centralized``, ``vector``) is a thin layer over ``core.BatchedFTMAS``.
+
+API (stable names the faces, the baselines, the trainers and user code may use):
+
+  core.BatchedFTMAS            the engine: reset, step, observe, state; arrays (B, N, dim)
+  core.INITIAL_CONDITION_KEYS  the explicit initial conditions ``reset`` accepts
+  layout.state_slices          slices of the global state vector ``BatchedFTMAS.state()``
+  layout.engine_bytes          the memory an engine of B envs will allocate, before allocating it
+  observations.ObservationLayout, observations.bounds
+                               the named blocks of one follower's observation and their bounds
+  simulator.discretize, simulator.rowwise_matmul
+                               the exact ZOH pair, and the batch-size-independent row product
+  perturbations                the seam: ``Perturbation``, ``register_perturbation``, ``STAGES``, the specs
+                               (``docs/PERTURBATIONS.md``)
+
+Engine-private (may change without notice): the buffer layout's offsets and index arrays
+(``layout.BufferLayout``), the channel state (``channel``), the observation gather (``observations.
+ObservationBuilder``), the compiled kernels and their options (``compiled``), the counter-based streams
+(``streams``), the simulator's row maps.
+
+Modules, each with one job: ``layout`` (every offset and byte count), ``simulator`` (exact ZOH of the rows),
+``channel`` (history ring and receiver slots), ``observations`` (the observation blocks and their gather),
+``streams`` (counter-based random numbers of the perturbations), ``compiled`` (numba options and cache),
+``perturbations`` (the kinds), ``core`` (the step that walks them). This package imports nothing at import
+time, so that ``ftmas_env.scenario`` can import ``perturbations`` without importing the engine.
+"""

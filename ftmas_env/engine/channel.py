@@ -1,0 +1,115 @@
+"""The channel stage's state: the history ring of what every follower sent, and each receiver slot's value,
+age and delivered flag (their offsets: ``ftmas_env.engine.layout``).
+
+Memory: ``BufferLayout.channel_bytes``, O(batch * links * max delay): the ring.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ftmas_env.engine.compiled import kernel
+from ftmas_env.engine.layout import BufferLayout
+
+
+class ChannelState:
+    """History ring and receiver slots of the channel stage (see the module docstring). The receiver slots
+    ``hold`` (B, N, D, p + k), ``age`` (B, N, D), ``delivered`` (B, N, D) (0 or 1) and ``leader_hold``
+    (B, N, n_leader) are views of ``receivers`` (B, receiver_dim)."""
+
+    def __init__(self, B: int, layout: BufferLayout, max_delay: int):
+        N, D, W, L = layout.N, layout.D, layout.channel_width, layout.leader_info[1]
+        self.H = H = max_delay + 1
+        self.ring = np.zeros((H, B, N, W))  # slot-major: a step writes one contiguous plane
+        self.leader_ring = np.zeros((H, B, L))
+        self.sender = np.full((B, N, D), -1, dtype=np.int64)
+        self.receivers = np.zeros((B, layout.receiver_dim))
+        sl = layout.receiver_slices
+        self.hold = self.receivers[:, sl["values"]].reshape(B, N, D, W)
+        self.age = self.receivers[:, sl["age"]].reshape(B, N, D)
+        self.delivered = self.receivers[:, sl["delivered"]].reshape(B, N, D)
+        self.leader_hold = self.receivers[:, sl["leader"]].reshape(B, N, L)
+        self.value_columns, self.leader_columns = layout.channel_columns()
+        self.senders = layout.senders  # (G, N, D)
+        self.pinned = layout.pinned
+        self.switching = layout.G > 1
+
+    def reset(self, env_ids, source: np.ndarray) -> None:
+        """From the envs' source rows (b, source_dim): every ring slot holds the first values (what a delayed
+        receiver sees before the episode), every real slot of graph 0 holds its neighbour's first value,
+        delivered, age 0, and every follower the leader's first information."""
+        values, leader = source[:, self.value_columns], source[:, self.leader_columns]
+        senders = self.senders[0]
+        self.ring[:, env_ids] = values[None]
+        self.leader_ring[:, env_ids] = leader[None]
+        real = senders >= 0  # (N, D) in graph 0
+        self.hold[env_ids] = np.where(real[None, ..., None], values[:, np.maximum(senders, 0)], 0.0)
+        self.sender[env_ids] = senders
+        self.age[env_ids] = 0.0
+        self.delivered[env_ids] = real
+        self.leader_hold[env_ids] = leader[:, None, :]
+
+    def advance(self, envs: slice, source: np.ndarray, link) -> None:
+        """One channel step of the envs ``envs`` (a slice): write this step's values into ring slot step mod H
+        (read from the source buffer (B, source_dim)), then update every receiver slot. ``link``
+        (``ftmas_env.engine.pipeline.Link``) gives each env's step, graph, delays and delivered slots. A delivered slot
+        takes its sender's value of ``delay`` steps ago (age min(delay, step)); an undelivered slot keeps its
+        value and ages by one step; under switching graphs, a slot whose sender changed and got
+        nothing holds 0 and no sender (age step + 1), and a slot that is padding in the current graph holds 0
+        (age 0). Each pinned follower's leader information is that of link.leader_delay steps ago (at most
+        the env's step); an unpinned follower's is not shown and not updated."""
+        _advance(link.step, source, self.value_columns, self.leader_columns, self.senders, self.pinned, link.graph,
+                 link.delay, link.delivered, link.leader_delay, self.switching, self.ring, self.leader_ring,
+                 self.hold, self.sender, self.age, self.delivered, self.leader_hold, envs.start, envs.stop)
+
+
+@kernel
+def _advance(step, source, value_columns, leader_columns, senders, pinned, graph, delay, delivered_in, leader_delay,
+             switching, ring, leader_ring, hold, sender, age, delivered, leader_hold, start, stop):
+    H, _, N, W = ring.shape
+    D, L = hold.shape[2], leader_ring.shape[2]
+    for b in range(start, stop):
+        k = step[b]
+        slot = k % H  # the only division of the env: the slot of a lag is slot - lag, wrapped once
+        if H > 1:
+            for j in range(N):
+                for c in range(W):
+                    ring[slot, b, j, c] = source[b, value_columns[j, c]]
+            for c in range(L):
+                leader_ring[slot, b, c] = source[b, leader_columns[c]]
+        g = graph[b]
+        for i in range(N):
+            for d in range(D):
+                s = senders[g, i, d]
+                real = s >= 0
+                take = real and delivered_in[b, i, d]
+                if switching:
+                    if not real:  # padding in this graph: shows nothing, whatever it held before
+                        sender[b, i, d] = -1
+                        hold[b, i, d, :] = 0.0
+                        age[b, i, d] = 0.0
+                    elif take or sender[b, i, d] == s:
+                        sender[b, i, d] = s
+                    else:  # a new sender that sent nothing yet
+                        sender[b, i, d] = -1
+                        hold[b, i, d, :] = 0.0
+                        age[b, i, d] = k
+                if take:
+                    if H > 1:
+                        lag = min(delay[b, i, d], k)
+                        read = slot - lag if slot >= lag else slot - lag + H
+                        for c in range(W):
+                            hold[b, i, d, c] = ring[read, b, s, c]
+                    else:
+                        lag = 0
+                        for c in range(W):
+                            hold[b, i, d, c] = source[b, value_columns[s, c]]
+                    age[b, i, d] = lag
+                elif real:
+                    age[b, i, d] += 1.0
+                delivered[b, i, d] = 1.0 if take else 0.0
+            if pinned[g, i]:  # only a pinned follower sees the leader
+                lag = min(leader_delay[b, i], k) if H > 1 else 0
+                read = slot - lag if slot >= lag else slot - lag + H
+                for c in range(L):
+                    leader_hold[b, i, c] = leader_ring[read, b, c] if H > 1 else source[b, leader_columns[c]]
