@@ -22,8 +22,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ftmas_env.engine.compiled import inline, kernel
 from ftmas_env.errors import ModelError, ScenarioError
-from ftmas_env.linalg import rowwise_matmul
 from ftmas_env.systems import as_matrix
 from ftmas_env.validation import real_number
 
@@ -89,26 +89,50 @@ class RewardWeights:
         return 1.0 + (horizon - np.asarray(t, dtype=float)) * (1.0 + self.effort_weight)
 
 
+@inline
+def agent_score(e, u, R, weighted, cost_scale, effort_scale):
+    """(e_i^T R e_i, r_i before any penalty) of one follower from its error e (n,) and input u (m,) = u_i / u_max;
+    ``weighted`` False: R = I (e_i^T e_i); the scales are -dt N / c2 and -dt effort_weight."""
+    cost = np.dot(np.dot(e, R), e) if weighted else np.dot(e, e)
+    return cost, cost * cost_scale + np.dot(u, u) * effort_scale
+
+
+@kernel
+def _score_agents(e, u, R, weighted, cost_scale, effort_scale, cost, reward):
+    """cost[b, i], reward[b, i] = ``agent_score`` of e[b, i] (B, N, n) and u[b, i] (B, N, m)."""
+    for b in range(e.shape[0]):
+        for i in range(e.shape[1]):
+            cost[b, i], reward[b, i] = agent_score(np.ascontiguousarray(e[b, i]), np.ascontiguousarray(u[b, i]), R,
+                                                   weighted, cost_scale, effort_scale)
+
+
 class Score:
     """The score stage of a step for a scenario: from e (B, N, n) = x_i - x_0, u (B, N, m) = u_i / u_max, the
     steps k (B,) and times t (B,) after the step, the reward r_i (B, N), V (B,), terminated (B,) (V >= c2 at a
-    step k <= T / dt) and truncated (B,) (k >= n_steps, unless terminated), as the module docstring says."""
+    step k <= T / dt) and truncated (B,) (k >= n_steps, unless terminated), as the module docstring says.
+    Each follower's part is ``agent_score`` (which the engine's fused step calls too), the rest ``finish``."""
 
     def __init__(self, scenario):
         sc, n = scenario, scenario.agent.n
         self.T_steps = int(np.floor(sc.ftb.T / sc.dt + 1e-9))
-        self._R = None if np.array_equal(sc.ftb.R, np.eye(n)) else sc.ftb.R  # skip the product for R = I
+        #: (R, weighted, -dt N / c2, -dt effort_weight): the arguments of ``agent_score`` after e and u
+        weighted = not np.array_equal(sc.ftb.R, np.eye(n))  # skip the product for R = I
+        self.weights = (np.ascontiguousarray(sc.ftb.R, dtype=np.float64), weighted,
+                        -sc.dt * sc.n_agents / sc.ftb.c2, -sc.dt * sc.reward.effort_weight)
         self._check_T = self.T_steps < sc.n_steps  # FTB only constrains steps k <= T / dt
-        self._scale = (-sc.dt * sc.n_agents / sc.ftb.c2, -sc.dt * sc.reward.effort_weight)
         self._c2, self._n_steps = sc.ftb.c2, sc.n_steps
         self._penalty, self._horizon = sc.reward.penalty, sc.horizon
 
     def __call__(self, e: np.ndarray, u: np.ndarray, k: np.ndarray, t: np.ndarray):
         """(reward (B, N), V (B,), terminated (B,), truncated (B,))."""
-        cost = np.vecdot(e, e) if self._R is None else np.vecdot(rowwise_matmul(e, self._R), e)
+        cost, reward = np.empty(e.shape[:2]), np.empty(e.shape[:2])
+        _score_agents(e, u, *self.weights, cost, reward)
+        return self.finish(cost, reward, k, t)
+
+    def finish(self, cost: np.ndarray, reward: np.ndarray, k: np.ndarray, t: np.ndarray):
+        """From each follower's cost and reward (B, N): (reward with the penalty of a termination, V,
+        terminated, truncated)."""
         V = cost.sum(axis=1)
-        reward = cost * self._scale[0]
-        reward += np.vecdot(u, u) * self._scale[1]
         terminated = V >= self._c2
         if self._check_T:
             terminated &= k <= self.T_steps

@@ -98,3 +98,42 @@ def test_every_hook_gets_the_one_step_context_and_nothing_else(kinds):
     ctx = _Recorder.calls[0][1][0]
     assert ctx.batch == 3 and ctx.agents == sc.n_agents and ctx.envs == slice(0, 3) and ctx.obs is None
     assert np.shares_memory(ctx.x, engine.buffer) and np.shares_memory(ctx.u, engine.buffer)
+
+
+UNPERTURBED = [s for s in ftmas_env.list_scenarios() if not ftmas_env.get_scenario(s).perturbations]
+
+
+@pytest.mark.parametrize("name", UNPERTURBED)
+def test_the_fused_step_gives_the_numbers_of_the_stage_walk_bit_for_bit(name):
+    """Every output of every step, over an episode's first steps with actions beyond the saturation, float32
+    actions, and one env started beyond c2 (an FTB termination and its penalty)."""
+    sc = ftmas_env.get_scenario(name)
+    batch = max(1, 128 // sc.n_agents)
+    fused, walked = BatchedFTMAS(sc, batch), BatchedFTMAS(sc, batch)
+    assert fused._fused is not None
+    walked._fused = None
+    far = {"follower_states": np.full((sc.n_agents, sc.agent.n), 2 * np.sqrt(sc.ftb.c2))}  # V >= c2 at once
+    for engine in (fused, walked):
+        engine.reset(np.random.default_rng(4))
+        engine.reset(np.random.default_rng(6), env_ids=[0], initial=far)
+    rng = np.random.default_rng(5)
+    terminated = 0
+    for step in range(60):
+        a = rng.uniform(-3, 3, (batch, sc.n_agents, sc.action_dim)) * min(1.0, sc.info.action_bound / 3)
+        a = a.astype(np.float32) if step % 2 else a
+        got, want = fused.step(a), walked.step(a)
+        for g, w in zip(got[:4], want[:4]):
+            assert np.array_equal(g, w), (step, name)
+        assert all(np.array_equal(got[4][key], want[4][key]) for key in want[4]), step
+        terminated += int(got[2].sum())
+    assert terminated >= 1  # the penalty path ran
+    assert np.array_equal(fused.buffer, walked.buffer) and np.array_equal(fused.state(), walked.state())
+
+
+def test_the_fused_step_is_used_only_where_it_is_faster():
+    from ftmas_env.engine.core import FUSED_MAX_ROWS
+
+    sc = ftmas_env.get_scenario("paper-v0")
+    assert BatchedFTMAS(sc, FUSED_MAX_ROWS // sc.n_agents)._fused is not None
+    assert BatchedFTMAS(sc, FUSED_MAX_ROWS // sc.n_agents + 1)._fused is None
+    assert BatchedFTMAS(ftmas_env.get_scenario("paper-noise-v0"), 1)._fused is None

@@ -3,11 +3,13 @@
 Every face of the project (the PettingZoo ParallelEnv, the Gymnasium centralized view, the SB3
 VecEnv) is a thin layer over ``BatchedFTMAS``; arrays are (B, N, dim) throughout.
 
-One step, from time t_k = k dt to t_{k+1}:
+One step, from time t_k = k dt to t_{k+1}, walks the stages of ``ftmas_env.engine.pipeline``:
     actions (B, N, m + k) -> u = u_max * clip(a[..., :m], -1, 1) (the documented input saturation),
                              messages = a[..., m:] (delivered in the observation at t_{k+1});
-    exact ZOH step of followers and leader; e_i = x_i - x_0 at t_{k+1};
+    exact ZOH step of followers and leader; channel; observations; e_i = x_i - x_0 at t_{k+1};
     reward (B, N) and termination (B,) per ``ftmas_env.rewards``; truncation at the horizon.
+Without perturbation kinds and at small batch x agents, the same step runs as one compiled kernel
+(``ftmas_env.engine.fused``), with the same numbers bit for bit.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from ftmas_env.engine.channel import ChannelState
+from ftmas_env.engine.fused import Gather, row_maps, unperturbed_step
 from ftmas_env.engine.layout import BufferLayout, engine_bytes
 from ftmas_env.engine.observations import ObservationBuilder
 from ftmas_env.engine.perturbations import build_perturbations
@@ -31,6 +34,9 @@ INITIAL_CONDITION_KEYS = ("leader_state", "follower_states", "disturbance_states
 #: Observation bytes of one block of envs: the channel and sensing stages run block by block, so that a
 #: block's source rows, receiver slots and observations stay in the processor's cache between the stages.
 BLOCK_BYTES = 1024 * 1024
+#: Follower rows (batch x agents) up to which an unperturbed step runs as one kernel: beyond, numpy's stacked
+#: row products are faster than the kernel's row by row ones (measured: the two cost the same at about 128-192).
+FUSED_MAX_ROWS = 128
 
 
 class BatchedFTMAS:
@@ -107,6 +113,12 @@ class BatchedFTMAS:
                                    batch=B, agents=N, envs=slice(0, B))
         for pert in self.perturbations:
             pert.allocate(self.context)
+        #: without kinds and at most FUSED_MAX_ROWS follower rows, the whole step is one kernel
+        #: (``ftmas_env.engine.fused``), bit-identical to the stage walk
+        fused = not self.perturbations and B * N <= FUSED_MAX_ROWS
+        self._fused = (row_maps(self.sim, self.layout), Gather(
+            self.observer.index, self._no_receivers, self.observer.receiver_index, self.observer.receiver_columns,
+            self.link.graph)) if fused else None
 
     # ----- copies and pickles: the views are rebuilt over the copied buffer ----------------------------
     def _dynamic_arrays(self) -> dict[str, np.ndarray]:
@@ -302,6 +314,8 @@ class BatchedFTMAS:
         the engine as it was.
         """
         a = self.validate_actions(actions)
+        if self._fused is not None:
+            return self._fused_step(a)
         ctx, stages = self.context, self._stages
         # action: saturation, then the action kinds
         u = self.u_normalized
@@ -327,4 +341,16 @@ class BatchedFTMAS:
         e = self.x - self._x0_bcast
         reward, V, terminated, truncated = self._score(e, u, self._k, self._t)
         info = {"error": e, "ftb_value": V, "u": u * self._u_max, "time": self._t.copy()}
+        return obs, reward, terminated, truncated, info
+
+    def _fused_step(self, a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
+        """``step`` without perturbation kinds: the stages in one compiled kernel, then ``Score.finish``."""
+        B, N = self.B, self.N
+        cost, reward, obs = np.empty((B, N)), np.empty((B, N)), np.empty((B, N, self.obs_dim))
+        maps, gather = self._fused
+        unperturbed_step(np.asarray(a, dtype=np.float64), self.buffer, maps, self._score.weights, gather, cost, reward,
+                         obs)
+        reward, V, terminated, truncated = self._score.finish(cost, reward, self._k, self._t)
+        info = {"error": self.x - self._x0_bcast, "ftb_value": V, "u": self.u_normalized * self._u_max,
+                "time": self._t.copy()}
         return obs, reward, terminated, truncated, info

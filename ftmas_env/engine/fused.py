@@ -1,0 +1,83 @@
+"""The unperturbed step as one compiled kernel: saturation, messages, the exact ZOH rows, each follower's score
+and the observation gather, env by env, for a scenario without perturbation kinds.
+
+It is the stage walk of ``ftmas_env.engine.pipeline`` with nothing to perturb, and gives the same numbers bit
+for bit: the row products are the same BLAS calls as ``linalg.rowwise_matmul`` (``np.dot`` of a row and the
+map), the score is ``rewards.agent_score``, the gather is the observation builder's kernel. What is left to
+numpy is what spans agents (V = sum_i e_i^T R e_i, termination, truncation: ``rewards.Score.finish``). At
+N = 4 this saves most of the step's numpy calls (about 1 us each).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from ftmas_env.engine.compiled import kernel
+from ftmas_env.engine.observations import _gather
+from ftmas_env.rewards import agent_score
+
+
+class RowMaps(NamedTuple):
+    """The simulator's row maps and where their rows sit in a source row (``ftmas_env.engine.layout``)."""
+
+    follower: np.ndarray  # (inputs, follower_width): [x, w, u] -> [x', w', u, y']
+    leader: np.ndarray  # (leader_inputs, leader_width): [x0, v, k, 1] -> the new leader row
+    rows0: int  # offset of follower 0's row
+    follower_width: int
+    u: int  # offset of u in a follower row
+    inputs: int  # [x, w, u]: the first ``inputs`` entries of a follower row
+    leader0: int  # offset of the leader row
+    leader_width: int
+    leader_inputs: int
+    msg0: int  # offset of follower 0's message
+    m: int
+    k: int
+    n: int
+
+
+class Gather(NamedTuple):
+    """The arguments of the observation gather (``ObservationBuilder``) besides the source and the output."""
+
+    index: np.ndarray
+    receivers: np.ndarray
+    receiver_index: np.ndarray
+    receiver_columns: np.ndarray
+    graph: np.ndarray
+
+
+def row_maps(sim, layout) -> RowMaps:
+    """The ``RowMaps`` of a ``LinearSimulator`` laid out by a ``BufferLayout``."""
+    f, ld = sim.follower_fields, sim.leader_fields
+    return RowMaps(sim.follower_map_T, sim.leader_map_T, layout.slices["rows"].start, sim.follower_width, f["u"],
+                   f["y"], layout.slices["leader"].start, sim.leader_width, ld["y0"], layout.msg0, sim.m,
+                   layout.k, sim.n)
+
+
+@kernel
+def unperturbed_step(actions, source, maps, weights, gather, cost, reward, obs):
+    """One step of every env: actions (B, N, m + k) float64 (validated), the source rows (B, source_dim) advanced
+    in place; cost, reward (B, N) and obs (B, N, obs_dim) written."""
+    B, N, _ = actions.shape
+    R, weighted, cost_scale, effort_scale = weights
+    fw, m, k, n, u0 = maps.follower_width, maps.m, maps.k, maps.n, maps.u
+    l0 = maps.leader0
+    for b in range(B):
+        for i in range(N):
+            r0 = maps.rows0 + i * fw
+            for c in range(m):  # u_i / u_max = clip(a, -1, 1)
+                v = actions[b, i, c]
+                v = v if v > -1.0 else -1.0
+                source[b, r0 + u0 + c] = v if v < 1.0 else 1.0
+            for c in range(k):
+                source[b, maps.msg0 + i * k + c] = actions[b, i, m + c]
+            source[b, r0:r0 + fw] = np.dot(source[b, r0:r0 + maps.inputs], maps.follower)
+        source[b, l0:l0 + maps.leader_width] = np.dot(source[b, l0:l0 + maps.leader_inputs], maps.leader)
+        for i in range(N):
+            r0 = maps.rows0 + i * fw
+            e = source[b, r0:r0 + n] - source[b, l0:l0 + n]
+            cost[b, i], reward[b, i] = agent_score(e, source[b, r0 + u0:r0 + u0 + m], R, weighted, cost_scale,
+                                                   effort_scale)
+    _gather(source, gather.index, gather.receivers, gather.receiver_index, gather.receiver_columns, gather.graph,
+            obs, 0, B)
