@@ -166,3 +166,23 @@ def test_paper_printed_gains_and_options_run():
     smooth = rollout(sc, ObserverSMCPolicy(sc, boundary_layer=0.05), seeds=[0], record_every=100).metrics[0]
     sharp = rollout(sc, ObserverSMCPolicy(sc), seeds=[0], record_every=100).metrics[0]
     assert smooth["chattering"] < 0.5 * sharp["chattering"]  # the observer sign term still chatters through e
+
+
+@pytest.mark.parametrize("ahead_bytes", [1, 8 * 3 * 4 * 5, 2**22])
+def test_random_draws_ahead_what_it_would_draw_step_by_step(monkeypatch, ahead_bytes):
+    """The action of env b at step t is the t-th draw U(-scale, scale)^(N, m) of policy_rng(seeds[b]), whatever
+    the size of the blocks it draws ahead (across their boundaries too)."""
+    import baselines.simple
+    from ftmas_env.seeding import policy_rng
+
+    monkeypatch.setattr(baselines.simple, "DRAW_AHEAD_BYTES", ahead_bytes)
+    sc = ftmas_env.get_scenario("paper-rl-v0")
+    policy = make_policy("random", sc, scale=0.5)
+    seeds = [3, 20100, 7]
+    policy.reset(seeds)
+    obs = np.zeros((3, sc.n_agents, 1))
+    streams = [policy_rng(s) for s in seeds]
+    for _ in range(12):
+        a = policy.act(obs, np.zeros(3, dtype=bool))
+        want = np.stack([rng.uniform(-0.5, 0.5, (sc.n_agents, sc.agent.m)) for rng in streams])
+        assert np.array_equal(a[..., : sc.agent.m], want) and not a[..., sc.agent.m:].any()
