@@ -66,7 +66,7 @@ class CentralizedFTMASEnv(gym.Env):
         try:
             obs, reward, terminated, truncated, info = self.core.step(a.reshape(1, self.core.N, -1))
         except ActionError as exc:
-            raise ActionError(str(exc).replace("env 0, agent ", "the block of follower_")) from None
+            raise exc.for_agent("the block of follower_{}".format) from None
         V, t = float(info["ftb_value"][0]), float(info["time"][0])
         if self._renderer is not None:
             self._renderer.record(t, np.linalg.norm(info["error"][0], axis=1), V / self.scenario.ftb.c2)

@@ -219,9 +219,31 @@ def design_observer(agent: AgentModel, kappa: float | None = None, solver: str |
     """Best-conditioned P1 of LMI (12): the smallest kappa_P = lambda_max/lambda_min found by bisection.
 
     A bare trace minimization drives lambda_min(P1) to zero and G = 1/2 P1^{-1} C^T to huge values;
-    bounding the condition number keeps G moderate. ``kappa`` >= 1 scales C^T C (1 = the paper); with
-    ``kappa=None`` the first feasible value of KAPPA_LADDER is used (LMI (12) with kappa = 1 is infeasible
-    for some detectable pairs, e.g. integrator chains measured by position).
+    bounding the condition number keeps G moderate.
+
+    Parameters
+    ----------
+    agent : AgentModel
+        The follower model; (A, C) is used.
+    kappa : float >= 1 or None
+        Scales C^T C in (12) (1 = the paper). None: the first feasible value of KAPPA_LADDER (LMI (12) with
+        kappa = 1 is infeasible for some detectable pairs, e.g. integrator chains measured by position).
+    solver : str or None
+        A cvxpy solver of SOLVERS; None tries them in turn.
+    max_condition : float
+        The largest condition number of P1 searched.
+
+    Returns
+    -------
+    ObserverDesign
+        P1 (n, n) > 0, G = 1/2 P1^{-1} C^T (n, p), kappa, the verified lambda_max of (12) and cond(P1).
+
+    Raises
+    ------
+    DesignInfeasibleError
+        No verified solution (infeasible, or every solver's point failed the eigenvalue check).
+    OptionError
+        kappa < 1.
     """
     if kappa is None:
         errors = []
@@ -370,9 +392,39 @@ def design_sliding_mode(agent: AgentModel, ftb: FTBSpec, alpha: float, T1: float
                         L: np.ndarray | None = None, solver: str | None = None) -> SlidingModeDesign:
     """Theorem 2 at one alpha: minimize c2 subject to (39)-(41) with L fixed (default B^T), then verify.
 
-    mu bounds ||theta(T1) - 1 (x) theta0||^2 ||Gamma0||^2 (55); the term mu (T - T1) is kept in (41),
-    which the paper drops in (56), so that the certificate is sufficient. The returned L is the one the
-    controller uses, B^T P2^{-1}; (39) is re-checked with it and, if it fails, re-solved with it fixed.
+    The term mu (T - T1) is kept in (41), which the paper drops in (56), so that the certificate is
+    sufficient. The returned L is the one the controller uses, B^T P2^{-1}; (39) is re-checked with it and,
+    if it fails, re-solved with it fixed.
+
+    Parameters
+    ----------
+    agent : AgentModel
+        The follower model (A, B, F, Phi).
+    ftb : FTBSpec
+        c1, delta, T and R of the bound; its c2 is not used (it is minimized).
+    alpha : float > 0
+        The decay rate of (39)-(41), 1/s.
+    T1 : float in [0, T)
+        The switch time, s: the certificate covers [T1, T].
+    mu : float >= 0
+        Bound on ||theta(T1) - 1 (x) theta0||^2 ||Gamma0||^2, eq. (55).
+    L : ndarray (m, n) or None
+        The sliding-surface matrix held fixed while solving (None: B^T).
+    solver : str or None
+        A cvxpy solver of SOLVERS; None tries them in turn.
+
+    Returns
+    -------
+    SlidingModeDesign
+        P2, P3, mu1, mu2, K = -B^T P2, L = B^T P2^{-1}, alpha, the smallest certified c2 and the verified
+        lambda_max of each LMI.
+
+    Raises
+    ------
+    DesignInfeasibleError
+        No solution, or its point fails verification with L = B^T P2^{-1}.
+    OptionError
+        alpha <= 0 or T1 outside [0, T).
     """
     if not alpha > 0:
         raise OptionError(f"alpha must be > 0, got {alpha}")
@@ -405,7 +457,22 @@ def certify_c2(agent: AgentModel, ftb: FTBSpec, T1: float = 0.0, mu: float = 0.0
                alphas: np.ndarray | None = None, solver: str | None = None) -> SlidingModeDesign:
     """The smallest certified c2 over alpha: a log grid (default 1e-3 .. 1) refined by golden section.
 
-    ``ftb.c2`` is not used; see ``check_c2`` for a given c2.
+    Parameters
+    ----------
+    agent, ftb, T1, mu, solver
+        As for ``design_sliding_mode``; ``ftb.c2`` is not used (see ``check_c2`` for a given c2).
+    alphas : ndarray or None
+        The grid of alpha (1/s) searched before the refinement; None: 13 points from 1e-3 to 1.
+
+    Returns
+    -------
+    SlidingModeDesign
+        The design of the alpha with the smallest c2.
+
+    Raises
+    ------
+    DesignInfeasibleError
+        No alpha of the grid gives a verified design.
     """
     grid = np.geomspace(1e-3, 1.0, 13) if alphas is None else np.asarray(alphas, dtype=float)
     results, failures = {}, []
@@ -437,7 +504,22 @@ def certify_c2(agent: AgentModel, ftb: FTBSpec, T1: float = 0.0, mu: float = 0.0
 
 
 def check_c2(design: SlidingModeDesign, ftb: FTBSpec, T1: float = 0.0) -> tuple[bool, float]:
-    """Whether ftb.c2 is certified by ``design``: (41) at c2 = ftb.c2, and its lambda_max."""
+    """Whether ftb.c2 is certified by ``design``: LMI (41) at c2 = ftb.c2.
+
+    Parameters
+    ----------
+    design : SlidingModeDesign
+        mu1, mu2, alpha and the mu term of a Theorem 2 design.
+    ftb : FTBSpec
+        c1, c2, delta and T of the bound to certify.
+    T1 : float
+        The switch time, s.
+
+    Returns
+    -------
+    (bool, float)
+        Whether (41) holds (its lambda_max < 0), and that lambda_max.
+    """
     value = max_eig(lmi41(ftb.c1, ftb.c2, ftb.delta, design.mu1, design.mu2,
                           math.exp(-design.alpha * (ftb.T - T1)), design.mu_term))
     return value < 0, value
@@ -562,6 +644,34 @@ def design_for(scenario, d1: float = 5.0, eta: float = 0.1, theta_error_bound: f
 
     T1 in Theorem 2 (``T1_certificate``) is the corrected Theorem 1 bound, capped at T/2;
     mu = N theta_error_bound^2 sup||Gamma0||^2.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The agent, leader, topology, FTB bounds and initial box.
+    d1 : float >= 0
+        The observer's sign gain of (11).
+    eta : float > 0
+        The reaching margin of (58).
+    theta_error_bound : float >= 0
+        The bound on ||theta_i(T1) - theta0|| used in d2 and mu.
+    m_tilde : float > 0
+        The bound on the adaptive gain's error in the d1 condition.
+    solver : str or None
+        A cvxpy solver of SOLVERS; None tries them in turn.
+
+    Returns
+    -------
+    ScenarioDesign
+        The observer and sliding-mode designs, the Theorem 1 and 2 bounds (corrected and printed forms),
+        whether ``ftb.c2`` is certified, and the reaching-time bound.
+
+    Raises
+    ------
+    DesignInfeasibleError
+        An LMI has no verified solution.
+    OptionError
+        A parameter out of its range, or an unknown solver.
     """
     a, topo, ftb, ldr = scenario.agent, scenario.topology, scenario.ftb, scenario.leader
     if solver is not None and solver not in SOLVERS:

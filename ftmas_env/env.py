@@ -203,7 +203,7 @@ class FTMASParallelEnv(ParallelEnv):
         try:
             obs, reward, terminated, truncated, info = self.core.step(a)
         except ActionError as exc:
-            raise ActionError(str(exc).replace("env 0, agent ", "follower_")) from None
+            raise exc.for_agent(self.possible_agents.__getitem__) from None
         V, t = info["ftb_value"].item(), info["time"].item()
         e = info["error"][0]
         agents = self.agents

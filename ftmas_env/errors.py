@@ -22,7 +22,20 @@ class ScenarioError(FTMASError):
 
 
 class ActionError(FTMASError):
-    """An action with the wrong keys, shape, dtype or a non-finite value."""
+    """An action with the wrong keys, shape, dtype or a non-finite value. Where one entry is at fault, ``env``
+    and ``agent`` (indices) say whose action it is and ``reason`` what is wrong with it, so that each face
+    names the agent in its own terms (``for_agent``)."""
+
+    def __init__(self, message: str, *, env: int | None = None, agent: int | None = None, reason: str | None = None):
+        super().__init__(message)
+        self.env, self.agent, self.reason = env, agent, reason
+
+    def for_agent(self, name) -> ActionError:
+        """The same error with its agent called ``name(agent)`` ("action of NAME ..."); itself without an agent."""
+        if self.agent is None:
+            return self
+        return ActionError(f"action of {name(self.agent)} {self.reason}", env=self.env, agent=self.agent,
+                           reason=self.reason)
 
 
 class OptionError(FTMASError):

@@ -256,6 +256,17 @@ def test_action_errors_name_the_agent_and_the_fix():
     actions["follower_2"] = ["a"] * 5
     with pytest.raises(ActionError, match="follower_2 must be an array of 5 real numbers"):
         env.step(actions)
+    actions["follower_2"] = [0.0, 0.0, 2e6, 0.0, 0.0]  # beyond action_bound: found by the engine, named by the face
+    with pytest.raises(ActionError, match="^action of follower_2 has the entry 2e[+]06 beyond action_bound; every "
+                                          "entry must be finite") as raised:
+        env.step(actions)
+    assert (raised.value.env, raised.value.agent) == (0, 2)
+    joint = CentralizedFTMASEnv("paper-v0")
+    joint.reset(seed=0)
+    bad = np.zeros(joint.action_space.shape)
+    bad[3 * 5 + 1] = np.inf
+    with pytest.raises(ActionError, match="^action of the block of follower_3 has a NaN or inf entry"):
+        joint.step(bad)
     venv = ftmas_env.make_vec_env("paper-rl-v0", num_envs=2, seed=0)
     venv.reset()
     venv.step_async(np.zeros((3, 5), np.float32))

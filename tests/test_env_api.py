@@ -7,7 +7,7 @@ import numpy as np
 import pettingzoo
 import pytest
 from gymnasium.utils.env_checker import check_env
-from pettingzoo.test import api_test, parallel_api_test, render_test
+from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test, render_test
 from pettingzoo.test.state_test import state_test
 
 import ftmas_env
@@ -24,6 +24,13 @@ def test_parallel_api(scenario_id):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)  # the test passes an unused {"options": 1}
         parallel_api_test(ftmas_env.parallel_env(scenario_id, **kw), num_cycles=300)
+
+
+@pytest.mark.parametrize("scenario_id", IDS)
+def test_parallel_seed(scenario_id):
+    """PettingZoo's seed test: the same seed gives the same observations, rewards and action samples."""
+    kw = SMALL_OVERRIDES.get(scenario_id, {})
+    parallel_seed_test(lambda: ftmas_env.parallel_env(scenario_id, **kw), num_cycles=100)
 
 
 @pytest.mark.parametrize("scenario_id", IDS)

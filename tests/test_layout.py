@@ -31,7 +31,7 @@ def _scenario(name):
 def _allocated(engine: BatchedFTMAS) -> int:
     """Bytes of the arrays an engine holds (its channel state apart) and of one step's observations, float64
     and the float32 copy the faces make."""
-    link = sum(v.nbytes for v in vars(engine.link).values())
+    link = sum(v.nbytes for v in engine.link._asdict().values())
     index = engine.observer.index.nbytes + engine.observer.receiver_index.nbytes
     obs = engine.observe()
     return (engine.buffer.nbytes + index + link + engine._keys.nbytes + engine.step_hashes.nbytes + obs.nbytes

@@ -6,10 +6,38 @@ Memory: ``BufferLayout.channel_bytes``, O(batch * links * max delay): the ring.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from ftmas_env.engine.compiled import kernel
 from ftmas_env.engine.layout import BufferLayout
+
+
+class ChannelTables(NamedTuple):
+    """What the channel kernel reads of the layout: the source columns of each follower's [y_j, m_j] (N, p + k)
+    and of the leader information (n_leader,), each graph's senders (G, N, D) and pinned followers (G, N), and
+    whether there are several graphs."""
+
+    value_columns: np.ndarray
+    leader_columns: np.ndarray
+    senders: np.ndarray
+    pinned: np.ndarray
+    switching: bool
+
+
+class ChannelSlots(NamedTuple):
+    """The channel state the kernel writes: the rings (H, B, N, p + k) and (H, B, n_leader), and each receiver
+    slot's value (B, N, D, p + k), sender (B, N, D), age and delivered flag (B, N, D), and each follower's leader
+    information (B, N, n_leader)."""
+
+    ring: np.ndarray
+    leader_ring: np.ndarray
+    hold: np.ndarray
+    sender: np.ndarray
+    age: np.ndarray
+    delivered: np.ndarray
+    leader_hold: np.ndarray
 
 
 class ChannelState:
@@ -33,6 +61,9 @@ class ChannelState:
         self.senders = layout.senders  # (G, N, D)
         self.pinned = layout.pinned
         self.switching = layout.G > 1
+        self._tables = ChannelTables(self.value_columns, self.leader_columns, self.senders, self.pinned, self.switching)
+        self._slots = ChannelSlots(self.ring, self.leader_ring, self.hold, self.sender, self.age, self.delivered,
+                                   self.leader_hold)
 
     def reset(self, env_ids, source: np.ndarray) -> None:
         """From the envs' source rows (b, source_dim): every ring slot holds the first values (what a delayed
@@ -58,14 +89,16 @@ class ChannelState:
         nothing holds 0 and no sender (age step + 1), and a slot that is padding in the current graph holds 0
         (age 0). Each pinned follower's leader information is that of link.leader_delay steps ago (at most
         the env's step); an unpinned follower's is not shown and not updated."""
-        _advance(link.step, source, self.value_columns, self.leader_columns, self.senders, self.pinned, link.graph,
-                 link.delay, link.delivered, link.leader_delay, self.switching, self.ring, self.leader_ring,
-                 self.hold, self.sender, self.age, self.delivered, self.leader_hold, envs.start, envs.stop)
+        _advance(source, self._tables, self._slots, link, envs.start, envs.stop)
 
 
 @kernel
-def _advance(step, source, value_columns, leader_columns, senders, pinned, graph, delay, delivered_in, leader_delay,
-             switching, ring, leader_ring, hold, sender, age, delivered, leader_hold, start, stop):
+def _advance(source, tables, slots, link, start, stop):
+    """``ChannelState.advance`` of the envs start <= b < stop: ``tables`` a ChannelTables, ``slots`` the
+    ChannelSlots written, ``link`` the step's Link."""
+    value_columns, leader_columns, senders, pinned, switching = tables
+    ring, leader_ring, hold, sender, age, delivered, leader_hold = slots
+    graph, delay, delivered_in, leader_delay, step = link  # the fields of Link, in their order
     H, _, N, W = ring.shape
     D, L = hold.shape[2], leader_ring.shape[2]
     for b in range(start, stop):

@@ -124,7 +124,7 @@ class BatchedFTMAS:
     def _dynamic_arrays(self) -> dict[str, np.ndarray]:
         """Every array of the perturbation pipeline that changes during an episode, by a stable name."""
         out = {"keys": self._keys, "hash": self.step_hashes}
-        out.update({f"link.{k}": v for k, v in vars(self.link).items()})
+        out.update({f"link.{k}": v for k, v in self.link._asdict().items()})
         if self.channel is not None:
             out.update({f"channel.{k}": v for k, v in vars(self.channel).items() if isinstance(v, np.ndarray)})
         for i, pert in enumerate(self.perturbations):
@@ -301,8 +301,9 @@ class BatchedFTMAS:
             bad = np.argwhere(~(np.abs(a) <= self._action_bound))[0]
             value = a[tuple(bad)]
             what = "a NaN or inf entry" if not np.isfinite(value) else f"the entry {value:g} beyond action_bound"
-            raise ActionError(f"action of env {bad[0]}, agent {bad[1]} has {what}; every entry must be finite "
-                              f"with |a| <= {self._action_bound:g}")
+            reason = f"has {what}; every entry must be finite with |a| <= {self._action_bound:g}"
+            raise ActionError(f"action of env {bad[0]}, agent {bad[1]} {reason}", env=int(bad[0]), agent=int(bad[1]),
+                              reason=reason)
         return a
 
     def step(self, actions) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:

@@ -19,6 +19,7 @@ engine: only the views and values below.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -28,10 +29,10 @@ from ftmas_env.engine.streams import counter_normal, counter_uniform
 STAGES = ("action", "dynamics", "channel", "sensing")
 
 
-@dataclass
-class Link:
+class Link(NamedTuple):
     """What the channel stage decides for one step, per env: the current graph (B,), the delay in steps of
-    every neighbour slot (B, N, D) and of the leader information (B, N), and which slots deliver (B, N, D)."""
+    every neighbour slot (B, N, D) and of the leader information (B, N), and which slots deliver (B, N, D).
+    A kernel takes it as it is (its arrays are written in place)."""
 
     graph: np.ndarray
     delay: np.ndarray

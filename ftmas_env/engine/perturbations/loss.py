@@ -71,8 +71,8 @@ class PacketLoss(Perturbation):
         if p.model == "bernoulli":
             _bernoulli(ctx.step_hashes, self.stream, p.p, link.delivered, envs.start, envs.stop)
         else:
-            _gilbert_elliott(ctx.step_hashes, self.stream, p.p_good_to_bad, p.p_bad_to_good, p.loss_good,
-                             p.loss_bad, self.bad, link.delivered, envs.start, envs.stop)
+            chain = (p.p_good_to_bad, p.p_bad_to_good, p.loss_good, p.loss_bad)
+            _gilbert_elliott(ctx.step_hashes, self.stream, chain, self.bad, link.delivered, envs.start, envs.stop)
 
 
 @kernel
@@ -87,10 +87,11 @@ def _bernoulli(step_hashes, stream, p, delivered, start, stop):
 
 
 @kernel
-def _gilbert_elliott(step_hashes, stream, p_good_to_bad, p_bad_to_good, loss_good, loss_bad, bad, delivered, start,
-                     stop):
+def _gilbert_elliott(step_hashes, stream, chain, bad, delivered, start, stop):
     """Each link's chain moves first (entry N D + i D + d of the stream decides), then its packet is lost
-    with the loss probability of the new state (entry i D + d); for start <= b < stop."""
+    with the loss probability of the new state (entry i D + d); for start <= b < stop. ``chain`` is
+    (p_good_to_bad, p_bad_to_good, loss_good, loss_bad)."""
+    p_good_to_bad, p_bad_to_good, loss_good, loss_bad = chain
     _, N, D = delivered.shape
     offsets = entry_offsets(stream, 2 * N * D)
     for b in range(start, stop):

@@ -12,6 +12,7 @@ measured one.
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
+from typing import NamedTuple
 
 import numpy as np
 
@@ -42,13 +43,26 @@ class NoiseParams:
             object.__setattr__(self, f.name, value)
 
 
+class NoiseTable(NamedTuple):
+    """The noisy entries of one env's (N, obs_dim) observations: per graph g the list ``entries[g, :counts[g]]``
+    of entries measured in it (G, E), and per entry e its flat index ``target[e]`` and its ``std[e]`` and
+    ``bias[e]``."""
+
+    entries: np.ndarray
+    counts: np.ndarray
+    target: np.ndarray
+    std: np.ndarray
+    bias: np.ndarray
+
+
 @kernel
-def _add_noise(obs, step_hashes, graph, stream, entries, counts, target, std, bias, start, stop):
+def _add_noise(obs, step_hashes, graph, stream, table, start, stop):
     """For start <= b < stop, with g = graph[b]: observation entry target[e] += bias[e] + std[e] * normal for
-    each entry e of the graph's list entries[g, :counts[g]], the normal being entry e of the stream; target
-    holds flat indices into one env's (N * obs_dim) observations. Only these entries are drawn (a list is
-    padded to the longest by repeating its last entry, whose extra draws are dropped): an entry's number does
-    not depend on which others are drawn."""
+    each entry e of the graph's list entries[g, :counts[g]] (``table``, a NoiseTable), the normal being entry e
+    of the stream; target holds flat indices into one env's (N * obs_dim) observations. Only these entries are
+    drawn (a list is padded to the longest by repeating its last entry, whose extra draws are dropped): an
+    entry's number does not depend on which others are drawn."""
+    entries, counts, target, std, bias = table
     B = obs.shape[0]
     G, E = entries.shape
     view = obs.reshape((B, -1))
@@ -110,19 +124,20 @@ class MeasurementNoise(Perturbation):
             else:  # the real slots (G, N, D), each p columns wide
                 agent_gate.append(np.repeat(buffer_layout.senders >= 0, size // buffer_layout.D, axis=2))
         cols = np.concatenate(columns) if columns else np.zeros(0, dtype=np.intp)
-        self._target = (np.arange(N)[:, None] * obs_layout.dim + cols).ravel()
-        self._std, self._bias = (np.tile(np.concatenate(v) if v else np.zeros(0), N) for v in (std, bias))
+        target = (np.arange(N)[:, None] * obs_layout.dim + cols).ravel()
+        std, bias = (np.tile(np.concatenate(v) if v else np.zeros(0), N) for v in (std, bias))
         measured = (np.concatenate(agent_gate, axis=2) if agent_gate else np.zeros((G, N, 0), dtype=bool)
                     ).reshape(G, -1)  # (G, N W)
-        self._counts = measured.sum(axis=1)
-        width = max(1, int(self._counts.max(initial=0)))
-        self._entries = np.zeros((G, width), dtype=np.intp)
+        counts = measured.sum(axis=1)
+        width = max(1, int(counts.max(initial=0)))
+        entries = np.zeros((G, width), dtype=np.intp)
         for g, row in enumerate(measured):
             listed = np.flatnonzero(row)
             if listed.size:
-                self._entries[g] = np.r_[listed, np.full(width - listed.size, listed[-1])]
+                entries[g] = np.r_[listed, np.full(width - listed.size, listed[-1])]
+        self._table = NoiseTable(entries, counts, target, std, bias)
 
     def sensing(self, ctx) -> None:
-        if self._counts.any():
-            _add_noise(ctx.obs, ctx.step_hashes, ctx.link.graph, self.stream, self._entries, self._counts,
-                       self._target, self._std, self._bias, ctx.envs.start, ctx.envs.stop)
+        if self._table.counts.any():
+            _add_noise(ctx.obs, ctx.step_hashes, ctx.link.graph, self.stream, self._table, ctx.envs.start,
+                       ctx.envs.stop)
