@@ -102,8 +102,7 @@ def _score_agents(e, u, R, weighted, cost_scale, effort_scale, cost, reward):
     """cost[b, i], reward[b, i] = ``agent_score`` of e[b, i] (B, N, n) and u[b, i] (B, N, m)."""
     for b in range(e.shape[0]):
         for i in range(e.shape[1]):
-            cost[b, i], reward[b, i] = agent_score(np.ascontiguousarray(e[b, i]), np.ascontiguousarray(u[b, i]), R,
-                                                   weighted, cost_scale, effort_scale)
+            cost[b, i], reward[b, i] = agent_score(e[b, i], u[b, i], R, weighted, cost_scale, effort_scale)
 
 
 class Score:
@@ -126,7 +125,7 @@ class Score:
     def __call__(self, e: np.ndarray, u: np.ndarray, k: np.ndarray, t: np.ndarray):
         """(reward (B, N), V (B,), terminated (B,), truncated (B,))."""
         cost, reward = np.empty(e.shape[:2]), np.empty(e.shape[:2])
-        _score_agents(e, u, *self.weights, cost, reward)
+        _score_agents(np.ascontiguousarray(e), np.ascontiguousarray(u), *self.weights, cost, reward)
         return self.finish(cost, reward, k, t)
 
     def finish(self, cost: np.ndarray, reward: np.ndarray, k: np.ndarray, t: np.ndarray):

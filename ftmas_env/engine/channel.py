@@ -61,9 +61,11 @@ class ChannelState:
         self.senders = layout.senders  # (G, N, D)
         self.pinned = layout.pinned
         self.switching = layout.G > 1
-        self._tables = ChannelTables(self.value_columns, self.leader_columns, self.senders, self.pinned, self.switching)
-        self._slots = ChannelSlots(self.ring, self.leader_ring, self.hold, self.sender, self.age, self.delivered,
-                                   self.leader_hold)
+        # built by name, handed to the kernel as plain tuples (numba unboxes a tuple faster than a NamedTuple)
+        self._tables = tuple(ChannelTables(self.value_columns, self.leader_columns, self.senders, self.pinned,
+                                           self.switching))
+        self._slots = tuple(ChannelSlots(self.ring, self.leader_ring, self.hold, self.sender, self.age,
+                                         self.delivered, self.leader_hold))
 
     def reset(self, env_ids, source: np.ndarray) -> None:
         """From the envs' source rows (b, source_dim): every ring slot holds the first values (what a delayed
@@ -89,13 +91,13 @@ class ChannelState:
         nothing holds 0 and no sender (age step + 1), and a slot that is padding in the current graph holds 0
         (age 0). Each pinned follower's leader information is that of link.leader_delay steps ago (at most
         the env's step); an unpinned follower's is not shown and not updated."""
-        _advance(source, self._tables, self._slots, link, envs.start, envs.stop)
+        _advance(source, self._tables, self._slots, tuple(link), envs.start, envs.stop)
 
 
 @kernel
 def _advance(source, tables, slots, link, start, stop):
-    """``ChannelState.advance`` of the envs start <= b < stop: ``tables`` a ChannelTables, ``slots`` the
-    ChannelSlots written, ``link`` the step's Link."""
+    """``ChannelState.advance`` of the envs start <= b < stop: ``tables`` the fields of a ChannelTables,
+    ``slots`` those of the ChannelSlots written, ``link`` those of the step's Link, in their order."""
     value_columns, leader_columns, senders, pinned, switching = tables
     ring, leader_ring, hold, sender, age, delivered, leader_hold = slots
     graph, delay, delivered_in, leader_delay, step = link  # the fields of Link, in their order

@@ -116,9 +116,9 @@ class BatchedFTMAS:
         #: without kinds and at most FUSED_MAX_ROWS follower rows, the whole step is one kernel
         #: (``ftmas_env.engine.fused``), bit-identical to the stage walk
         fused = not self.perturbations and B * N <= FUSED_MAX_ROWS
-        self._fused = (row_maps(self.sim, self.layout), Gather(
+        self._fused = (row_maps(self.sim, self.layout), tuple(Gather(
             self.observer.index, self._no_receivers, self.observer.receiver_index, self.observer.receiver_columns,
-            self.link.graph)) if fused else None
+            self.link.graph))) if fused else None
 
     # ----- copies and pickles: the views are rebuilt over the copied buffer ----------------------------
     def _dynamic_arrays(self) -> dict[str, np.ndarray]:

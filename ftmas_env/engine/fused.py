@@ -47,37 +47,38 @@ class Gather(NamedTuple):
     graph: np.ndarray
 
 
-def row_maps(sim, layout) -> RowMaps:
-    """The ``RowMaps`` of a ``LinearSimulator`` laid out by a ``BufferLayout``."""
+def row_maps(sim, layout) -> tuple:
+    """The fields of the ``RowMaps`` of a ``LinearSimulator`` laid out by a ``BufferLayout``, as a plain tuple
+    (numba unboxes a tuple faster than a NamedTuple)."""
     f, ld = sim.follower_fields, sim.leader_fields
-    return RowMaps(sim.follower_map_T, sim.leader_map_T, layout.slices["rows"].start, sim.follower_width, f["u"],
-                   f["y"], layout.slices["leader"].start, sim.leader_width, ld["y0"], layout.msg0, sim.m,
-                   layout.k, sim.n)
+    return tuple(RowMaps(sim.follower_map_T, sim.leader_map_T, layout.slices["rows"].start, sim.follower_width,
+                         f["u"], f["y"], layout.slices["leader"].start, sim.leader_width, ld["y0"], layout.msg0,
+                         sim.m, layout.k, sim.n))
 
 
 @kernel
 def unperturbed_step(actions, source, maps, weights, gather, cost, reward, obs):
     """One step of every env: actions (B, N, m + k) float64 (validated), the source rows (B, source_dim) advanced
-    in place; cost, reward (B, N) and obs (B, N, obs_dim) written."""
+    in place; cost, reward (B, N) and obs (B, N, obs_dim) written. ``maps`` and ``gather`` are the fields of a
+    RowMaps and a Gather in their order, ``weights`` those of ``Score.weights``."""
     B, N, _ = actions.shape
+    follower, leader, rows0, fw, u0, inputs, l0, leader_width, leader_inputs, msg0, m, k, n = maps  # RowMaps
     R, weighted, cost_scale, effort_scale = weights
-    fw, m, k, n, u0 = maps.follower_width, maps.m, maps.k, maps.n, maps.u
-    l0 = maps.leader0
+    index, receivers, receiver_index, receiver_columns, graph = gather  # Gather
     for b in range(B):
         for i in range(N):
-            r0 = maps.rows0 + i * fw
+            r0 = rows0 + i * fw
             for c in range(m):  # u_i / u_max = clip(a, -1, 1)
                 v = actions[b, i, c]
                 v = v if v > -1.0 else -1.0
                 source[b, r0 + u0 + c] = v if v < 1.0 else 1.0
             for c in range(k):
-                source[b, maps.msg0 + i * k + c] = actions[b, i, m + c]
-            source[b, r0:r0 + fw] = np.dot(source[b, r0:r0 + maps.inputs], maps.follower)
-        source[b, l0:l0 + maps.leader_width] = np.dot(source[b, l0:l0 + maps.leader_inputs], maps.leader)
+                source[b, msg0 + i * k + c] = actions[b, i, m + c]
+            source[b, r0:r0 + fw] = np.dot(source[b, r0:r0 + inputs], follower)
+        source[b, l0:l0 + leader_width] = np.dot(source[b, l0:l0 + leader_inputs], leader)
         for i in range(N):
-            r0 = maps.rows0 + i * fw
+            r0 = rows0 + i * fw
             e = source[b, r0:r0 + n] - source[b, l0:l0 + n]
             cost[b, i], reward[b, i] = agent_score(e, source[b, r0 + u0:r0 + u0 + m], R, weighted, cost_scale,
                                                    effort_scale)
-    _gather(source, gather.index, gather.receivers, gather.receiver_index, gather.receiver_columns, gather.graph,
-            obs, 0, B)
+    _gather(source, index, receivers, receiver_index, receiver_columns, graph, obs, 0, B)

@@ -58,10 +58,10 @@ class NoiseTable(NamedTuple):
 @kernel
 def _add_noise(obs, step_hashes, graph, stream, table, start, stop):
     """For start <= b < stop, with g = graph[b]: observation entry target[e] += bias[e] + std[e] * normal for
-    each entry e of the graph's list entries[g, :counts[g]] (``table``, a NoiseTable), the normal being entry e
-    of the stream; target holds flat indices into one env's (N * obs_dim) observations. Only these entries are
-    drawn (a list is padded to the longest by repeating its last entry, whose extra draws are dropped): an
-    entry's number does not depend on which others are drawn."""
+    each entry e of the graph's list entries[g, :counts[g]] (``table``: the fields of a NoiseTable), the normal
+    being entry e of the stream; target holds flat indices into one env's (N * obs_dim) observations. Only
+    these entries are drawn (a list is padded to the longest by repeating its last entry, whose extra draws are
+    dropped): an entry's number does not depend on which others are drawn."""
     entries, counts, target, std, bias = table
     B = obs.shape[0]
     G, E = entries.shape
@@ -135,9 +135,9 @@ class MeasurementNoise(Perturbation):
             listed = np.flatnonzero(row)
             if listed.size:
                 entries[g] = np.r_[listed, np.full(width - listed.size, listed[-1])]
-        self._table = NoiseTable(entries, counts, target, std, bias)
+        self._table = tuple(NoiseTable(entries, counts, target, std, bias))  # a plain tuple: faster to unbox
 
     def sensing(self, ctx) -> None:
-        if self._table.counts.any():
+        if self._table[1].any():  # counts
             _add_noise(ctx.obs, ctx.step_hashes, ctx.link.graph, self.stream, self._table, ctx.envs.start,
                        ctx.envs.stop)
