@@ -12,10 +12,11 @@ import gymnasium as gym
 import numpy as np
 
 from ftmas_env.engine.core import BatchedFTMAS
-from ftmas_env.env import action_box, check_reset_options, check_seed
+from ftmas_env.env import action_box, check_reset_options
 from ftmas_env.errors import ActionError, OptionError
 from ftmas_env.registry import get_scenario
 from ftmas_env.render import Renderer
+from ftmas_env.seeding import check_seed
 
 
 class CentralizedFTMASEnv(gym.Env):

@@ -17,7 +17,7 @@ from ftmas_env.engine.observations import time_bound
 from ftmas_env.errors import ActionError, OptionError, suggest
 from ftmas_env.registry import get_scenario
 from ftmas_env.render import Renderer
-from ftmas_env.validation import integer
+from ftmas_env.seeding import check_seed, episode_rng
 
 
 def action_box(m: int, k: int, bound: float, copies: int = 1) -> spaces.Box:
@@ -141,7 +141,7 @@ class FTMASParallelEnv(ParallelEnv):
         options = check_reset_options(options, stacklevel=3)
         core = self.core
         given = core.validate_initial(options, 1)
-        rng = self.np_random if seed is None else seeding.np_random(check_seed(seed))[0]
+        rng = self.np_random if seed is None else episode_rng(check_seed(seed))
         core.reset(rng, initial=given)
         if seed is not None:
             self.np_random, self._np_random_seed = rng, seed
@@ -254,11 +254,6 @@ class FTMASAECEnv(parallel_to_aec_wrapper):
 def env(scenario="paper-v0", render_mode: str | None = None, **overrides):
     """The same task as a PettingZoo AEC env (agents act in turn, the step happens after the last)."""
     return OrderEnforcingWrapper(FTMASAECEnv(parallel_env(scenario, render_mode=render_mode, **overrides)))
-
-
-def check_seed(seed) -> int:
-    """A reset seed: an integer >= 0 (what numpy's SeedSequence takes), else OptionError."""
-    return integer(seed, "seed", minimum=0, error=OptionError)
 
 
 def check_reset_options(options, stacklevel: int = 2) -> dict:

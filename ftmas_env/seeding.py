@@ -47,20 +47,25 @@ def policy_rng(seed: int | None) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(POLICY_STREAM,)))
 
 
+def check_seed(seed, field: str = "seed") -> int:
+    """An episode seed: an integer >= 0 (what numpy's SeedSequence takes), else OptionError naming ``field``.
+    Every path that takes a seed (a reset, a rollout's seeds, a policy's streams) checks it here."""
+    return integer(seed, field, minimum=0, error=OptionError)
+
+
 def check_seeds(seeds) -> list[int]:
     """Episode seeds as a non-empty list of integers >= 0."""
     values = [seeds] if np.isscalar(seeds) else list(seeds)
     if not values:
         raise OptionError("seeds must hold at least one episode seed")
-    return [integer(s, f"seeds[{i}]", minimum=0, error=OptionError) for i, s in enumerate(values)]
+    return [check_seed(s, f"seeds[{i}]") for i, s in enumerate(values)]
 
 
 def policy_streams(seeds) -> list[np.random.Generator]:
     """One policy stream per env, ``policy_rng(seeds[b])``, for ``Policy.reset(seeds)``."""
     if seeds is None or isinstance(seeds, (str, bytes)) or np.isscalar(seeds):
         raise OptionError(f"reset(seeds) takes one episode seed per env (a list such as [0, 1]), got {seeds!r}")
-    return [policy_rng(None if s is None else integer(s, f"seeds[{i}]", minimum=0, error=OptionError))
-            for i, s in enumerate(seeds)]
+    return [policy_rng(None if s is None else check_seed(s, f"seeds[{i}]")) for i, s in enumerate(seeds)]
 
 
 def streams_for_batch(streams: list[np.random.Generator] | None, batch: int) -> list[np.random.Generator]:

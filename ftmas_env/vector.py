@@ -20,11 +20,11 @@ import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
 from ftmas_env.engine.core import BatchedFTMAS
-from ftmas_env.env import action_box, check_seed
+from ftmas_env.env import action_box
 from ftmas_env.errors import ActionError, OptionError
 from ftmas_env.registry import get_scenario
 from ftmas_env.render import Renderer
-from ftmas_env.seeding import training_rng
+from ftmas_env.seeding import check_seed, training_rng
 from ftmas_env.validation import integer, real_number
 
 

@@ -113,6 +113,7 @@ def _direct_optimum(sc, zeta0, K_samples=4000):
     return float(np.sqrt(resid @ resid / (len(base))))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("scenario_id, overrides", [("paper-v0", {"horizon": 40.0}),
                                                      ("paper-distributed-v0", {"horizon": 40.0}),
                                                      ("paper-matched-v0", {"horizon": 40.0}),

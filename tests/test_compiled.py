@@ -5,6 +5,8 @@ import shutil
 import subprocess
 import sys
 
+import pytest
+
 import ftmas_env
 
 STEP_THREE_TIMES = """
@@ -47,11 +49,13 @@ def _run_read_only(tmp_path, **variables):
     return proc
 
 
+@pytest.mark.slow
 def test_a_read_only_install_without_a_cache_folder_imports_and_steps(tmp_path):
     proc = _run_read_only(tmp_path)
     assert proc.stderr.count("UncachedWarning") == 1 and "set NUMBA_CACHE_DIR" in proc.stderr
 
 
+@pytest.mark.slow
 def test_a_read_only_install_caches_the_kernels_in_numba_cache_dir(tmp_path):
     proc = _run_read_only(tmp_path, NUMBA_CACHE_DIR=str(tmp_path / "numba"))
     assert "UncachedWarning" not in proc.stderr

@@ -179,6 +179,7 @@ def test_ftb_certificate_holds_in_simulation(scenario_id):
     assert worst < sm.c2
 
 
+@pytest.mark.slow
 def test_scs_certifies_the_design_that_clarabel_certifies():
     sc = ftmas_env.get_scenario("paper-rl-v0")
     clarabel, scs = design.design_for(sc, solver="CLARABEL"), design.design_for(sc, solver="SCS")

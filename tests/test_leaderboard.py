@@ -29,6 +29,7 @@ def _same(a: dict, b: dict) -> bool:
                                                                                  sort_keys=True)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("suite_id", ["suite-v1", "suite-v0"])
 def test_quick_run_reproduces_the_checked_in_leaderboard(tmp_path, suite_id):
     """The scripted entries' episodes of the checked-in tables (suite-v0's were run one episode per
@@ -89,6 +90,7 @@ def test_a_batched_cell_gives_the_numbers_of_one_episode_at_a_time(entry, path):
                 assert json.dumps(value) == json.dumps(b[name]), name
 
 
+@pytest.mark.slow
 def test_cells_run_in_chunks_give_the_same_table(tmp_path, monkeypatch):
     entries = ["observer-smc", "tests.lb_entries:fails_on_seed"]
     whole, _ = lb.run_leaderboard("suite-v0", policies=entries, out=tmp_path / "a", quick=True, workers=1,
@@ -131,6 +133,7 @@ def test_failing_entries_give_failure_rows_and_the_rest_goes_on(tmp_path):
     assert {a["policy"]: a["failed"] for a in aggs if a["scenario"] == "chain3-v0"}["tests.lb_entries:nan"] == 2
 
 
+@pytest.mark.slow
 def test_finished_cells_are_cached_and_workers_do_not_change_results(tmp_path, monkeypatch):
     entries = ["zero", "observer-smc"]
     one, _ = lb.run_leaderboard(policies=entries, out=tmp_path / "a", quick=True, workers=1, progress=False)
@@ -166,6 +169,7 @@ def test_aggregates():
         get_suite("suite-v9")
 
 
+@pytest.mark.slow
 def test_ray_executor_gives_the_local_table(tmp_path):
     ray = pytest.importorskip("ray")
     entries = ["zero", "oracle"]

@@ -31,6 +31,7 @@ def _by_policy(rows):
     return out
 
 
+@pytest.mark.slow
 def test_hostile_entries_give_failure_rows_and_the_rest_of_the_table_completes(tmp_path):
     entries = list(HOSTILE) + ["tests.lb_entries:fails_on_seed", "tests.lb_entries:reads_global_state", "zero"]
     start = time.monotonic()
@@ -107,6 +108,7 @@ def tiny_suite(monkeypatch, tmp_path):
     return scenario
 
 
+@pytest.mark.slow
 def test_a_cache_hit_needs_every_input_unchanged(monkeypatch, tmp_path, tiny_suite):
     ran = _counting(monkeypatch, tmp_path)
     pkg = tmp_path / "entrypkg"

@@ -151,6 +151,7 @@ def _dagger_cfg(**changes):
     return cfg
 
 
+@pytest.mark.slow
 def test_dagger_student_learns_from_local_observations_only(tmp_path):
     cfg = _dagger_cfg()
     sc = ftmas_env.get_scenario("chain3-v0")
@@ -173,7 +174,9 @@ def test_dagger_student_learns_from_local_observations_only(tmp_path):
     before = evaluate_model(untrained, iface, None, cfg["eval_seeds"])
     after = json.loads((tmp_path / "final_eval.json").read_text())
     assert before["ftb_success_rate"] == 0.0 and after["ftb_success_rate"] == 1.0, (before, after)
-    assert json.loads((tmp_path / "config.json").read_text())["label"] == "imitation of oracle"
+    recorded = json.loads((tmp_path / "config.json").read_text())
+    assert recorded["label"] == "imitation of oracle"
+    assert (recorded["trainer"], recorded["model_format"], "algorithm" in recorded) == ("dagger", "ppo", False)
     # save/load: the loaded student acts as the one in memory
     from stable_baselines3.common.vec_env import VecNormalize
 
@@ -207,6 +210,7 @@ def _rl_cfg(algorithm, **changes):
     return cfg
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("algorithm", ["sac", "td3"])
 def test_short_off_policy_training_improves_clearly(tmp_path, algorithm):
     from training.sb3_policy import algorithm_class
@@ -225,6 +229,7 @@ def test_short_off_policy_training_improves_clearly(tmp_path, algorithm):
     _assert_round_trip(tmp_path, algorithm)
 
 
+@pytest.mark.slow
 def test_short_residual_training_improves_on_its_base(tmp_path):
     cfg = _rl_cfg("ppo", timesteps=40_000, features="relative", residual="static-consensus", num_envs=8)
     cfg["ppo"].update(n_steps=256, batch_size=1024)
@@ -257,6 +262,7 @@ def _assert_round_trip(path, algorithm):
     assert np.array_equal(loaded.act(core.observe(), start), by_hand.act(core.observe(), start))
 
 
+@pytest.mark.slow
 def test_init_from_must_match_the_run(tmp_path):
     cfg = _dagger_cfg(iterations=1, steps_per_iteration=50)
     train_dagger(cfg, tmp_path / "dagger")
@@ -264,6 +270,11 @@ def test_init_from_must_match_the_run(tmp_path):
     bad.update(scenario="chain3-v0", init_from=str(tmp_path / "dagger"), features="raw")
     with pytest.raises(OptionError, match="its features is 'relative'"):
         train(bad, tmp_path / "ft")
+    other = config_for("sac")
+    other.update(scenario="chain3-v0", init_from=str(tmp_path / "dagger"), features="relative", messages="offset",
+                 message_scale=2.0)
+    with pytest.raises(OptionError, match="its model is a ppo model, this run trains sac"):
+        train(other, tmp_path / "ft")
     good = config_for("ppo")
     good.update(scenario="chain3-v0", init_from=str(tmp_path / "dagger"), features="relative", messages="offset",
                 message_scale=2.0, timesteps=512, num_envs=1, eval_every=10**9, checkpoint_every=10**9,
@@ -278,6 +289,7 @@ def test_init_from_must_match_the_run(tmp_path):
 # ----- ARS ------------------------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_short_ars_run_learns_to_keep_the_bound_from_scratch(tmp_path):
     from training.ars import DEFAULTS as ARS_DEFAULTS
     from training.ars import train as train_ars
@@ -290,7 +302,9 @@ def test_short_ars_run_learns_to_keep_the_bound_from_scratch(tmp_path):
     first, last = (dict(zip(rows[0].split(","), r.split(","))) for r in (rows[1], rows[-1]))
     assert float(first["ftb_success_rate"]) == 0.0 and float(last["ftb_success_rate"]) == 1.0, (first, last)
     assert float(last["return"]) > 0.5 * float(first["return"])
-    assert json.loads((tmp_path / "config.json").read_text())["label"] == "learned"
+    recorded = json.loads((tmp_path / "config.json").read_text())
+    assert recorded["label"] == "learned"
+    assert (recorded["trainer"], recorded["model_format"], "algorithm" in recorded) == ("ars", "ppo", False)
     assert model.policy.action_net.weight.abs().sum() > 0
     _assert_round_trip(tmp_path, "ppo")
 
@@ -340,6 +354,7 @@ def test_interface_env_passes_the_pettingzoo_parallel_api_test_and_keeps_obs_loc
         env.step(dict(good, follower_0=np.array([np.nan, 0, 0, 0])))
 
 
+@pytest.mark.slow
 def test_rllib_route_trains_on_a_local_ray_runtime_and_exports_a_policy(tmp_path):
     pytest.importorskip("ray.rllib")
     from training.exported import ExportedPolicy

@@ -110,3 +110,18 @@ def test_scaled_weights_fail(folder):
 @pytest.mark.parametrize(("folder", "other"), _same_scenario_pairs(), ids=_name)
 def test_another_model_fails(folder, other):
     assert action_error(load_model(other), _record(folder)) > ATOL
+
+
+@pytest.mark.parametrize("folder", sorted(p.parent for p in MODELS.rglob("config.json")), ids=_name)
+def test_a_shipped_run_records_the_trainer_that_made_it(folder):
+    """ARS and DAgger save their linear policy as a PPO model: their config says so (model_format) without
+    claiming the PPO trainer made them; the trainer is the one the model's training config names."""
+    from benchmarks.speed_train_runs import trainer_of
+    from training.runs import config_path
+
+    config = model_config(folder)
+    parts = folder.relative_to(MODELS).parts
+    base = parts[1] if parts[0] == "seeds" else parts[0]
+    assert config["trainer"] == trainer_of(config_path(base))
+    if config["trainer"] in ("ars", "dagger"):
+        assert config["model_format"] == "ppo" and "algorithm" not in config

@@ -153,6 +153,7 @@ def _quick_cfg(**changes):
     return cfg
 
 
+@pytest.mark.slow
 def test_short_training_improves_clearly(tmp_path):
     cfg = _quick_cfg()
     sc = ftmas_env.get_scenario("paper-rl-v0")

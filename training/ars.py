@@ -169,7 +169,7 @@ def train(cfg: dict, out: str | Path, force: bool = False):
     search = training_rng(cfg["seed"], SEARCH_STREAM)
     M = np.zeros((A, F))
     cfg["label"] = default_label(cfg)
-    with run.writing(dict(cfg, algorithm="ppo", normalize=True)) as out:
+    with run.writing(dict(cfg, model_format="ppo", normalize=True)) as out:
         steps, next_eval = 0, 0
         for k in range(cfg["iterations"]):
             if steps >= next_eval:

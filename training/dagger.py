@@ -143,7 +143,7 @@ def train(cfg: dict, out: str | Path, force: bool = False):
     optimizer = torch.optim.Adam(actor_parameters(model), lr=cfg["learning_rate"])
     normalizer = VecNormalize(LearningVecEnv(scenario, 1, settings=settings), norm_obs=True, norm_reward=False)
     rng = training_rng(cfg["seed"], 10**6)  # the mixing and minibatch stream, apart from every env copy's
-    with run.writing(dict(cfg, algorithm="ppo", normalize=True)) as out:
+    with run.writing(dict(cfg, model_format="ppo", normalize=True)) as out:
         B, N = venv.n_copies, venv.n_agents
         flat = venv.reset()
         start = np.ones(B, dtype=bool)

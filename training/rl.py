@@ -36,7 +36,7 @@ from training.runs import (
     start_run,
     trainer_parser,
 )
-from training.sb3_policy import ALGORITHMS, algorithm_class, load_run
+from training.sb3_policy import ALGORITHMS, algorithm_class, load_run, model_format
 
 ALGORITHM_DEFAULTS = {
     "ppo": {"n_steps": 256, "batch_size": 1024, "learning_rate": 3e-4, "gamma": 0.99, "gae_lambda": 0.95,
@@ -245,7 +245,10 @@ def _init_files(cfg: dict):
     """(model.zip, vecnormalize.pkl or None, its label) of the ``init_from`` run, checked against this run's
     settings."""
     model, stats, source, _ = load_run(cfg["init_from"])
-    for key in ("algorithm", "scenario", "features", "messages", "message_scale", "residual"):
+    if model_format(source) != cfg["algorithm"]:
+        raise OptionError(f"init_from {cfg['init_from']}: its model is a {model_format(source)} model, this run "
+                          f"trains {cfg['algorithm']}; they must agree")
+    for key in ("scenario", "features", "messages", "message_scale", "residual"):
         if source.get(key, DEFAULTS.get(key)) != cfg[key]:
             raise OptionError(f"init_from {cfg['init_from']}: its {key} is {source.get(key)!r}, this run's is "
                               f"{cfg[key]!r}; they must agree")

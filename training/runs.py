@@ -2,8 +2,9 @@
 
 A run folder holds ``.ftmas-run`` (the run marker: the trainer, and whether the run is complete),
 ``model.zip`` (an SB3 model), ``config.json`` (everything needed to rebuild the policy: scenario,
-overrides, algorithm, interface settings, and ``normalize``: whether the model observes through
-``vecnormalize.pkl``, the observation statistics), ``eval.csv`` (the leaderboard's metrics on held-out
+overrides, the ``trainer`` that made the run, the SB3 class of model.zip (``model_format``), interface
+settings, and ``normalize``: whether the model observes through ``vecnormalize.pkl``, the observation
+statistics), ``eval.csv`` (the leaderboard's metrics on held-out
 seeds during training), ``final_eval.json``, ``learning_curve.png`` and ``train_time.json``. A trainer
 writes only into a new or empty folder, replaces (``--force``) only a run a trainer wrote, and only once
 the new run is complete (``RunFolder``).
@@ -199,7 +200,7 @@ class RunFolder:
             shutil.rmtree(self.path)  # an earlier try at replacing ``out``, stopped before it was complete
         self.path.mkdir(parents=True, exist_ok=True)
         self._mark("incomplete")
-        (self.path / "config.json").write_text(json.dumps(config, indent=2))
+        (self.path / "config.json").write_text(json.dumps(dict(config, trainer=self.trainer), indent=2))
         try:
             yield self.path
         except KeyboardInterrupt:

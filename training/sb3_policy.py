@@ -83,6 +83,12 @@ def trained_on(config: dict) -> str:
     return f"{config.get('scenario')}" + (f" with overrides {json.dumps(overrides)}" if overrides else "")
 
 
+def model_format(config: dict) -> str:
+    """The SB3 algorithm whose class loads a run's model.zip: ``model_format`` (ARS and DAgger save their linear
+    policy as a PPO model), else the ``algorithm`` of an SB3 run (and of a run from before ``model_format``)."""
+    return config.get("model_format", config.get("algorithm", "ppo"))
+
+
 def load_run(path: str | Path, scenario=None):
     """(the model file, vecnormalize.pkl or None, the training config, its ``PolicyInterface`` on
     ``scenario``, by default the scenario recorded at training) of a run folder or model file; OptionError
@@ -185,7 +191,7 @@ class SB3Policy:
     def __init__(self, path: str | Path, scenario=None, deterministic: bool = True, device: str = "cpu"):
         model_path, stats, config, self.interface = load_run(path, scenario)
         warn_unpickle([model_path, stats])
-        self.model = load_model(model_path, config.get("algorithm", "ppo"), device)
+        self.model = load_model(model_path, model_format(config), device)
         self._check(model_path, config)
         self.normalizer = None if stats is None else load_statistics(stats, self.interface)
         self.deterministic = deterministic
