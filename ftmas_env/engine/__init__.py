@@ -9,19 +9,23 @@ API (stable names the faces, the baselines, the trainers and user code may use):
   layout.engine_bytes          the memory an engine of B envs will allocate, before allocating it
   observations.ObservationLayout, observations.bounds
                                the named blocks of one follower's observation and their bounds
-  simulator.discretize, simulator.rowwise_matmul
-                               the exact ZOH pair, and the batch-size-independent row product
-  perturbations                the seam: ``Perturbation``, ``register_perturbation``, ``STAGES``, the specs
+  pipeline.STAGES, pipeline.StepContext, pipeline.Link
+                               the declared stages of a step, the one argument of every hook, the channel's
+                               decisions
+  perturbations                the seam: ``Perturbation``, ``register_perturbation``, the specs
                                (``docs/PERTURBATIONS.md``)
+
+(The exact ZOH pair and the batch-size-independent row product are ``ftmas_env.linalg``'s.)
 
 Engine-private (may change without notice): the buffer layout's offsets and index arrays
 (``layout.BufferLayout``), the channel state (``channel``), the observation gather (``observations.
 ObservationBuilder``), the compiled kernels and their options (``compiled``), the counter-based streams
-(``streams``), the simulator's row maps.
+(``streams``), the simulator's row maps, the fused unperturbed step (``fused``).
 
 Modules, each with one job: ``layout`` (every offset and byte count), ``simulator`` (exact ZOH of the rows),
 ``channel`` (history ring and receiver slots), ``observations`` (the observation blocks and their gather),
 ``streams`` (counter-based random numbers of the perturbations), ``compiled`` (numba options and cache),
-``perturbations`` (the kinds), ``core`` (the step that walks them). This package imports nothing at import
+``pipeline`` (the stages and the hooks' context), ``perturbations`` (the kinds), ``fused`` (the unperturbed
+step as one kernel), ``core`` (the step that walks the stages). This package imports nothing at import
 time, so that ``ftmas_env.scenario`` can import ``perturbations`` without importing the engine.
 """
