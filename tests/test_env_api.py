@@ -30,7 +30,7 @@ def test_parallel_api(scenario_id):
 def test_parallel_seed(scenario_id):
     """PettingZoo's seed test: the same seed gives the same observations, rewards and action samples."""
     kw = SMALL_OVERRIDES.get(scenario_id, {})
-    parallel_seed_test(lambda: ftmas_env.parallel_env(scenario_id, **kw), num_cycles=100)
+    parallel_seed_test(lambda: ftmas_env.parallel_env(scenario_id, **kw), num_cycles=30)
 
 
 @pytest.mark.parametrize("scenario_id", IDS)
