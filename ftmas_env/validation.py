@@ -74,7 +74,12 @@ def check_finite_tree(value, path: str, error: type[FTMASError] = ScenarioError)
             bad = np.argwhere(~np.isfinite(value))[0]
             raise error(f"{path}{list(bad.tolist())} is {value[tuple(bad)]!r}: every number must be finite")
     elif isinstance(value, (numbers.Real, np.floating)) and not isinstance(value, bool):
-        if not math.isfinite(float(value)):
+        try:
+            finite = math.isfinite(float(value))
+        except OverflowError:  # an integer beyond float64 (a JSON file may hold one)
+            raise error(f"{path} is an integer of {len(str(abs(value)))} digits, beyond float64: every number in a "
+                        "scenario must be finite") from None
+        if not finite:
             raise error(f"{path} is {value!r}: every number in a scenario must be finite")
 
 

@@ -191,3 +191,15 @@ def test_cli_is_quiet_on_a_closed_pipe():
     proc = subprocess.run(f"{sys.executable} -m ftmas_env.cli show paper-large-v0 | head -n 1", shell=True,
                           capture_output=True, text=True, timeout=300)
     assert proc.stdout.strip() == "{" and proc.stderr == ""
+
+
+@pytest.mark.parametrize("where", ["dt", "pinning"])
+def test_an_integer_beyond_float64_is_named_not_a_traceback(where):
+    d = ftmas_env.get_scenario("paper-v0").to_dict()
+    if where == "dt":
+        d["dt"] = 10**400
+    else:
+        d["topology"]["pinning"][2] = 10**400
+    field = "dt" if where == "dt" else r"topology.pinning\[2\]"
+    with pytest.raises(ScenarioError, match=rf"{field} is an integer of 401 digits, beyond float64"):
+        scenario_from_dict(d)
