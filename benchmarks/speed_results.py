@@ -22,7 +22,12 @@ def options(doc: str, argv=None, parser: argparse.ArgumentParser | None = None) 
     parser = parser or argparse.ArgumentParser(description=" ".join(doc.split("\n\n")[0].split()))
     parser.add_argument("--out", type=Path, help=f"the folder for the results (default: ./{CHECKOUT_RESULTS} in a "
                                                  "checkout, else the current folder)")
-    return parser.parse_args(argv)
+    args = parser.parse_args(argv)
+    try:
+        results_dir(args.out)  # a file named by --out is refused before the measurements, not after them
+    except OptionError as exc:
+        parser.error(str(exc))
+    return args
 
 
 def results_dir(out: str | Path | None = None) -> Path:

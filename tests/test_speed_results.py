@@ -42,6 +42,15 @@ def test_out_naming_a_file_is_an_option_error(tmp_path):
 
 
 @pytest.mark.parametrize("script", SCRIPTS)
+def test_every_speed_script_refuses_an_out_that_is_a_file_before_measuring(script, tmp_path, capsys):
+    module = importlib.import_module(f"benchmarks.{script}")
+    (tmp_path / "taken").write_text("")
+    with pytest.raises(SystemExit) as stop:
+        module.main(["--out", str(tmp_path / "taken")])
+    assert stop.value.code == 2 and "taken is a file: name a folder" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("script", SCRIPTS)
 def test_every_speed_script_takes_out(script, capsys):
     module = importlib.import_module(f"benchmarks.{script}")
     with pytest.raises(SystemExit) as stop:
