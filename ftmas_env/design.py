@@ -527,7 +527,24 @@ def check_c2(design: SlidingModeDesign, ftb: FTBSpec, T1: float = 0.0) -> tuple[
 
 # ----- bounds -----------------------------------------------------------------------------------------
 def observer_V1_bound(P1: np.ndarray, topology: Topology, halfwidth: float, n: int) -> float:
-    """sup V1(0) = e^(0)^T (H (x) P1) e^(0) when x^_i(0) - x_0(0) lies in [-halfwidth, halfwidth]^n."""
+    """sup V1(0) = e^(0)^T (H (x) P1) e^(0) when x^_i(0) - x_0(0) lies in [-halfwidth, halfwidth]^n.
+
+    Parameters
+    ----------
+    P1 : ndarray (n, n)
+        The observer's Lyapunov matrix of LMI (12).
+    topology : Topology
+        The graph; H = L + G is its leader-augmented Laplacian.
+    halfwidth : float
+        Half-width of the box of the initial estimate errors x^_i(0) - x_0(0).
+    n : int
+        The state dimension.
+
+    Returns
+    -------
+    float
+        lambda_max(H) lambda_max(P1) N n halfwidth^2.
+    """
     _, h_max = topology.eigenvalues_H()
     return h_max * float(np.linalg.eigvalsh(_sym(P1))[-1]) * topology.n_agents * n * halfwidth**2
 
@@ -543,8 +560,34 @@ def d1_condition(P1: np.ndarray, topology: Topology, agent: AgentModel, V1_0: fl
     """Lower bound on d1 of (31): (m~ h1 V1(0)^{1/2} + h2) / k, with k = lambda_min(H) lambda_min(P1).
 
     h1 = lambda_max(H^2) lambda_max(C^T C) / k, h2 = theta~ ||Gamma0 B^T|| lambda_max(H) lambda_max(P1) / lambda_min(H).
-    ``form="printed"`` uses k as printed; ``"corrected"`` uses k = sqrt(lambda_min(H) lambda_min(P1)), the radical
-    that (25)-(26) need (docs/MODEL.md section 2).
+
+    Parameters
+    ----------
+    P1 : ndarray (n, n)
+        The observer's Lyapunov matrix.
+    topology : Topology
+        The graph (H = L + G).
+    agent : AgentModel
+        B and C are used.
+    V1_0 : float
+        A bound on V1(0) (``observer_V1_bound``).
+    m_tilde, theta_tilde : float
+        Bounds on the adaptive gain's error and on ||theta_i - theta0||.
+    gamma_norm : float
+        sup_t ||Gamma0(t)|| (``gamma_sup_norm``).
+    form : {"corrected", "printed"}
+        "printed" uses k as printed; "corrected" k = sqrt(lambda_min(H) lambda_min(P1)), the radical that
+        (25)-(26) need (docs/MODEL.md section 2).
+
+    Returns
+    -------
+    float
+        The smallest d1 that (31) allows.
+
+    Raises
+    ------
+    OptionError
+        An unknown ``form``.
     """
     h_min, h_max, p_min, p_max = _eigs(P1, topology)
     k = h_min * p_min if form == "printed" else math.sqrt(h_min * p_min)
@@ -561,6 +604,29 @@ def observer_settling_bound(P1: np.ndarray, topology: Topology, d1: float, V1_0:
 
     T1 = 2 lambda_max(P1) ln((V1(0)^{1/2} / lambda_max(P1) + lambda2) / lambda2), lambda2 = d1 lambda_min(H)
     lambda_min(P1) as printed, or 2 d1 sqrt(lambda_min(H) lambda_min(P1)) in the corrected form.
+
+    Parameters
+    ----------
+    P1 : ndarray (n, n)
+        The observer's Lyapunov matrix.
+    topology : Topology
+        The graph (H = L + G).
+    d1 : float >= 0
+        The observer's sign gain of (11).
+    V1_0 : float
+        A bound on V1(0).
+    form : {"corrected", "printed"}
+        Which lambda2.
+
+    Returns
+    -------
+    float
+        The settling-time bound in seconds; inf for d1 = 0.
+
+    Raises
+    ------
+    OptionError
+        d1 < 0 or an unknown ``form``.
     """
     if form not in ("printed", "corrected"):
         raise OptionError(f"form must be 'printed' or 'corrected', got {form!r}")
@@ -579,6 +645,29 @@ def reaching_time_bound(s_T1: np.ndarray, B: np.ndarray, P2: np.ndarray, eta: fl
 
     corrected: max_i ||s_i(T1)|| lambda_max((B^T P2^{-1} B)^{-1}) / eta (from V' <= -eta ||s||_1);
     printed:   2 ||s(T1)|| / (lambda_max((B^T P2^{-1} B)^{-1}) eta) (the literal reading of the text).
+
+    Parameters
+    ----------
+    s_T1 : ndarray (N, m) or (m,)
+        The sliding variables at the switch time.
+    B : ndarray (n, m)
+        The input matrix.
+    P2 : ndarray (n, n)
+        The sliding-mode design's P2.
+    eta : float > 0
+        The reaching margin of (58).
+    form : {"corrected", "printed"}
+        Which reading of the theorem.
+
+    Returns
+    -------
+    float
+        The reaching-time bound in seconds after T1.
+
+    Raises
+    ------
+    OptionError
+        eta <= 0 or an unknown ``form``.
     """
     if not eta > 0:
         raise OptionError(f"eta must be > 0, got {eta}")
@@ -623,7 +712,22 @@ class ScenarioDesign(_Result):
 
 
 def gamma_sup_norm(leader, T: float, samples: int = 4001) -> float:
-    """sup over t in [0, T] of ||Gamma0(t)^T||_2, sampled exactly along the exosystem."""
+    """sup over t in [0, T] of ||Gamma0(t)^T||_2, sampled exactly along the exosystem.
+
+    Parameters
+    ----------
+    leader : Leader
+        The leader's exosystem (S, v0) and its regressor map Gamma0(v).
+    T : float
+        The horizon, s.
+    samples : int
+        The number of equally spaced times of [0, T] (each reached by the exact transition e^{S dt}).
+
+    Returns
+    -------
+    float
+        The largest spectral norm of Gamma0(t)^T over the samples.
+    """
     from scipy.linalg import expm
 
     ts = np.linspace(0.0, T, samples)
