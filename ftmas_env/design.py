@@ -145,7 +145,18 @@ def _sym(X: np.ndarray) -> np.ndarray:
 
 
 def max_eig(X: np.ndarray) -> float:
-    """lambda_max of the symmetric part of X."""
+    """lambda_max of the symmetric part of X.
+
+    Parameters
+    ----------
+    X : array_like (k, k)
+        A square matrix (an LMI's left-hand side).
+
+    Returns
+    -------
+    float
+        The largest eigenvalue of (X + X^T) / 2: an LMI X < 0 holds iff it is negative.
+    """
     return float(np.linalg.eigvalsh(_sym(np.asarray(X, dtype=float)))[-1])
 
 
@@ -206,7 +217,22 @@ def _verify(lmi: str, value: float, solver: str, what: str = "lambda_max") -> No
 
 # ----- observer (Theorem 1) -------------------------------------------------------------------------
 def lmi12(A: np.ndarray, C: np.ndarray, P1: np.ndarray, kappa: float = 1.0) -> np.ndarray:
-    """Left side of LMI (12): A^T P1 + P1 A - kappa C^T C + I (evaluated with the symmetric part of P1)."""
+    """Left side of LMI (12): A^T P1 + P1 A - kappa C^T C + I (evaluated with the symmetric part of P1).
+
+    Parameters
+    ----------
+    A : ndarray (n, n)
+    C : ndarray (p, n)
+    P1 : ndarray (n, n)
+        The candidate; its symmetric part is used.
+    kappa : float
+        The scale of C^T C (1 = the paper).
+
+    Returns
+    -------
+    ndarray (n, n)
+        The left-hand side; (12) holds iff its ``max_eig`` is negative.
+    """
     P = _sym(P1)
     return A.T @ P + P @ A - kappa * C.T @ C + np.eye(A.shape[0])
 
@@ -303,7 +329,25 @@ def design_observer(agent: AgentModel, kappa: float | None = None, solver: str |
 
 # ----- sliding mode (Theorem 2) ---------------------------------------------------------------------
 def unmatched_projector(B: np.ndarray, L: np.ndarray) -> np.ndarray:
-    """I - B (L B)^{-1} L: the part of a disturbance the sliding mode cannot reject (eq. 38)."""
+    """I - B (L B)^{-1} L: the part of a disturbance the sliding mode cannot reject (eq. 38).
+
+    Parameters
+    ----------
+    B : ndarray (n, m)
+        The input matrix.
+    L : ndarray (m, n)
+        The sliding-surface matrix.
+
+    Returns
+    -------
+    ndarray (n, n)
+        The projector.
+
+    Raises
+    ------
+    DesignInfeasibleError
+        L B is singular.
+    """
     LB = L @ B
     if abs(np.linalg.det(LB)) < 1e-12:
         raise DesignInfeasibleError("L B is singular: choose L with L B nonsingular (e.g. L = B^T X, X > 0)")
@@ -311,7 +355,25 @@ def unmatched_projector(B: np.ndarray, L: np.ndarray) -> np.ndarray:
 
 
 def lmi39(agent: AgentModel, Q2, Q3, alpha: float, L: np.ndarray):
-    """Left side of (39) in Q2 = P2^{-1}, Q3 = P3^{-1} (numpy arrays or cvxpy expressions)."""
+    """Left side of (39) in Q2 = P2^{-1}, Q3 = P3^{-1} (numpy arrays or cvxpy expressions).
+
+    Parameters
+    ----------
+    agent : AgentModel
+        A, B, F and Phi are used.
+    Q2 : ndarray (n, n) or cvxpy expression
+    Q3 : ndarray (r, r) or cvxpy expression
+    alpha : float
+        The decay rate, 1/s.
+    L : ndarray (m, n)
+        The sliding-surface matrix (through ``unmatched_projector``).
+
+    Returns
+    -------
+    ndarray or cvxpy expression (n + r, n + r)
+        The block matrix [[Q2 A^T + A Q2 - B B^T - alpha Q2, E Q3], [(E Q3)^T, Q3 Phi^T + Phi Q3 - alpha Q3]],
+        E = (I - B (L B)^{-1} L) F.
+    """
     A, B, F, Phi = agent.A, agent.B, agent.F, agent.Phi
     E = unmatched_projector(B, L) @ F
     top = Q2 @ A.T + A @ Q2 - B @ B.T - alpha * Q2
@@ -322,7 +384,24 @@ def lmi39(agent: AgentModel, Q2, Q3, alpha: float, L: np.ndarray):
 
 
 def lmi41(c1: float, c2: float, delta: float, mu1: float, mu2: float, decay: float, mu_term: float) -> np.ndarray:
-    """(41) with the mu (T - T1) term of (55): [[-decay c2/2 + mu_term, sqrt c1, sqrt delta], ...] < 0."""
+    """(41) with the mu (T - T1) term of (55): [[-decay c2/2 + mu_term, sqrt c1, sqrt delta], ...] < 0.
+
+    Parameters
+    ----------
+    c1, c2, delta : float
+        The FTB bounds.
+    mu1, mu2 : float
+        The multipliers of (40).
+    decay : float
+        exp(-alpha (T - T1)).
+    mu_term : float
+        mu (T - T1), kept from (55).
+
+    Returns
+    -------
+    ndarray (3, 3)
+        The left-hand side; (41) holds iff its ``max_eig`` is negative.
+    """
     return np.array([[-decay * c2 / 2 + mu_term, math.sqrt(c1), math.sqrt(delta)],
                      [math.sqrt(c1), -mu1, 0.0], [math.sqrt(delta), 0.0, -mu2]])
 
@@ -821,7 +900,20 @@ def lmi39_best_with_P2(agent: AgentModel, P2: np.ndarray, alphas=None,
                        solver: str | None = None) -> tuple[float, float]:
     """min over alpha (grid) and Q3 > 0 of lambda_max of (39) with Q2 = P2^{-1} and L = B^T P2^{-1} fixed.
 
-    Returns (best lambda_max, its alpha): negative means the given P2 satisfies (39).
+    Parameters
+    ----------
+    agent : AgentModel
+    P2 : ndarray (n, n)
+        The given P2 (the paper's printed one, for instance).
+    alphas : array_like or None
+        The grid of alpha, 1/s; None: the default grid.
+    solver : str or None
+        A cvxpy solver of SOLVERS; None tries them in turn.
+
+    Returns
+    -------
+    (float, float)
+        The best lambda_max and its alpha: negative means the given P2 satisfies (39).
     """
     Q2 = np.linalg.inv(_sym(P2))
     L = agent.B.T @ Q2
@@ -844,7 +936,23 @@ def lmi39_best_with_P2(agent: AgentModel, P2: np.ndarray, alphas=None,
 
 
 def printed_gain_report(agent: AgentModel, printed: dict, R: np.ndarray) -> dict:
-    """Checks of the paper's printed P1, G, P2, K (Sec. 4) against their own equations and LMIs."""
+    """Checks of the paper's printed P1, G, P2, K (Sec. 4) against their own equations and LMIs.
+
+    Parameters
+    ----------
+    agent : AgentModel
+        The Sec. 4 follower.
+    printed : dict
+        "P1", "G", "P2", "K" as printed (nested lists).
+    R : ndarray (n, n)
+        The FTB weight.
+
+    Returns
+    -------
+    dict
+        Each check by name: P1's asymmetry and definiteness, (12) with sym(P1), G's residual against
+        1/2 P1^{-1} C^T, (40), K's residual against -B^T P2, and the best lambda_max of (39) with the printed P2.
+    """
     P1 = np.array(printed["P1"], dtype=float)
     G = np.array(printed["G"], dtype=float)
     P2 = np.array(printed["P2"], dtype=float)

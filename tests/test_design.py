@@ -202,3 +202,14 @@ def test_a_solver_failure_is_no_proof_of_infeasibility_and_names_clarabel(monkey
                               Phi=[[0.0]], check_assumptions=False)
     with pytest.raises(DesignInfeasibleError, match=r"is infeasible for every kappa.*infeasible \(solvers CLARABEL"):
         design.design_observer(undetectable)  # Clarabel's certificate: a proof
+
+
+def test_every_public_design_function_has_numpydoc_sections():
+    import inspect
+
+    public = [f for name, f in vars(design).items() if inspect.isfunction(f) and not name.startswith("_")
+              and f.__module__ == design.__name__]
+    assert len(public) >= 15
+    for f in public:
+        doc = inspect.getdoc(f)
+        assert "Parameters\n----------" in doc and "Returns\n-------" in doc, f.__name__
