@@ -245,8 +245,9 @@ def _init_files(cfg: dict):
     """(model.zip, vecnormalize.pkl or None, its label) of the ``init_from`` run, checked against this run's
     settings."""
     model, stats, source, _ = load_run(cfg["init_from"])
-    if model_format(source) != cfg["algorithm"]:
-        raise OptionError(f"init_from {cfg['init_from']}: its model is a {model_format(source)} model, this run "
+    source_format = model_format(source)
+    if source_format != cfg["algorithm"]:
+        raise OptionError(f"init_from {cfg['init_from']}: its model is a {source_format} model, this run "
                           f"trains {cfg['algorithm']}; they must agree")
     for key in ("scenario", "features", "messages", "message_scale", "residual"):
         if source.get(key, DEFAULTS.get(key)) != cfg[key]:

@@ -4,10 +4,9 @@ A run folder holds ``.ftmas-run`` (the run marker: the trainer, and whether the 
 ``model.zip`` (an SB3 model), ``config.json`` (everything needed to rebuild the policy: scenario,
 overrides, the ``trainer`` that made the run, the SB3 class of model.zip (``model_format``), interface
 settings, and ``normalize``: whether the model observes through ``vecnormalize.pkl``, the observation
-statistics), ``eval.csv`` (the leaderboard's metrics on held-out
-seeds during training), ``final_eval.json``, ``learning_curve.png`` and ``train_time.json``. A trainer
-writes only into a new or empty folder, replaces (``--force``) only a run a trainer wrote, and only once
-the new run is complete (``RunFolder``).
+statistics), ``eval.csv`` (the leaderboard's metrics on held-out seeds during training), ``final_eval.json``,
+``learning_curve.png`` and ``train_time.json``. A trainer writes only into a new or empty folder, replaces
+(``--force``) only a run a trainer wrote, and only once the new run is complete (``RunFolder``).
 """
 
 from __future__ import annotations

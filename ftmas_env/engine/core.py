@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from ftmas_env.engine.channel import ChannelState
-from ftmas_env.engine.fused import Gather, row_maps, unperturbed_step
+from ftmas_env.engine.fused import gather_of, row_maps, unperturbed_step
 from ftmas_env.engine.layout import BufferLayout, engine_bytes
 from ftmas_env.engine.observations import ObservationBuilder
 from ftmas_env.engine.perturbations import build_perturbations
@@ -116,9 +116,8 @@ class BatchedFTMAS:
         #: without kinds and at most FUSED_MAX_ROWS follower rows, the whole step is one kernel
         #: (``ftmas_env.engine.fused``), bit-identical to the stage walk
         fused = not self.perturbations and B * N <= FUSED_MAX_ROWS
-        self._fused = (row_maps(self.sim, self.layout), tuple(Gather(
-            self.observer.index, self._no_receivers, self.observer.receiver_index, self.observer.receiver_columns,
-            self.link.graph))) if fused else None
+        self._fused = (row_maps(self.sim, self.layout), gather_of(self.observer, self._no_receivers, self.link.graph)
+                       ) if fused else None
 
     # ----- copies and pickles: the views are rebuilt over the copied buffer ----------------------------
     def _dynamic_arrays(self) -> dict[str, np.ndarray]:
@@ -341,8 +340,7 @@ class BatchedFTMAS:
         # score, from the true state
         e = self.x - self._x0_bcast
         reward, V, terminated, truncated = self._score(e, u, self._k, self._t)
-        info = {"error": e, "ftb_value": V, "u": u * self._u_max, "time": self._t.copy()}
-        return obs, reward, terminated, truncated, info
+        return obs, reward, terminated, truncated, self._info(e, V)
 
     def _fused_step(self, a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
         """``step`` without perturbation kinds: the stages in one compiled kernel, then ``Score.finish``."""
@@ -352,6 +350,8 @@ class BatchedFTMAS:
         unperturbed_step(np.asarray(a, dtype=np.float64), self.buffer, maps, self._score.weights, gather, cost, reward,
                          obs)
         reward, V, terminated, truncated = self._score.finish(cost, reward, self._k, self._t)
-        info = {"error": self.x - self._x0_bcast, "ftb_value": V, "u": self.u_normalized * self._u_max,
-                "time": self._t.copy()}
-        return obs, reward, terminated, truncated, info
+        return obs, reward, terminated, truncated, self._info(self.x - self._x0_bcast, V)
+
+    def _info(self, e: np.ndarray, V: np.ndarray) -> dict:
+        """The info of a step (``step``'s docstring) from the error e (B, N, n) and V (B,) after it."""
+        return {"error": e, "ftb_value": V, "u": self.u_normalized * self._u_max, "time": self._t.copy()}

@@ -20,20 +20,16 @@ from ftmas_env.rewards import agent_score
 
 
 class RowMaps(NamedTuple):
-    """The simulator's row maps and where their rows sit in a source row (``ftmas_env.engine.layout``)."""
+    """The simulator's row maps and where their rows sit in a source row (``ftmas_env.engine.layout``); the
+    widths of the rows and of their inputs are the maps' shapes."""
 
     follower: np.ndarray  # (inputs, follower_width): [x, w, u] -> [x', w', u, y']
     leader: np.ndarray  # (leader_inputs, leader_width): [x0, v, k, 1] -> the new leader row
     rows0: int  # offset of follower 0's row
-    follower_width: int
     u: int  # offset of u in a follower row
-    inputs: int  # [x, w, u]: the first ``inputs`` entries of a follower row
     leader0: int  # offset of the leader row
-    leader_width: int
-    leader_inputs: int
     msg0: int  # offset of follower 0's message
     m: int
-    k: int
     n: int
 
 
@@ -50,10 +46,14 @@ class Gather(NamedTuple):
 def row_maps(sim, layout) -> tuple:
     """The fields of the ``RowMaps`` of a ``LinearSimulator`` laid out by a ``BufferLayout``, as a plain tuple
     (numba unboxes a tuple faster than a NamedTuple)."""
-    f, ld = sim.follower_fields, sim.leader_fields
-    return tuple(RowMaps(sim.follower_map_T, sim.leader_map_T, layout.slices["rows"].start, sim.follower_width,
-                         f["u"], f["y"], layout.slices["leader"].start, sim.leader_width, ld["y0"], layout.msg0,
-                         sim.m, layout.k, sim.n))
+    return tuple(RowMaps(sim.follower_map_T, sim.leader_map_T, layout.slices["rows"].start,
+                         sim.follower_fields["u"], layout.slices["leader"].start, layout.msg0, sim.m, sim.n))
+
+
+def gather_of(observer, receivers: np.ndarray, graph: np.ndarray) -> tuple:
+    """The fields of the ``Gather`` of an ``ObservationBuilder`` with these receivers and graphs, as a plain
+    tuple."""
+    return tuple(Gather(observer.index, receivers, observer.receiver_index, observer.receiver_columns, graph))
 
 
 @kernel
@@ -61,8 +61,9 @@ def unperturbed_step(actions, source, maps, weights, gather, cost, reward, obs):
     """One step of every env: actions (B, N, m + k) float64 (validated), the source rows (B, source_dim) advanced
     in place; cost, reward (B, N) and obs (B, N, obs_dim) written. ``maps`` and ``gather`` are the fields of a
     RowMaps and a Gather in their order, ``weights`` those of ``Score.weights``."""
-    B, N, _ = actions.shape
-    follower, leader, rows0, fw, u0, inputs, l0, leader_width, leader_inputs, msg0, m, k, n = maps  # RowMaps
+    B, N, A = actions.shape
+    follower, leader, rows0, u0, l0, msg0, m, n = maps  # RowMaps
+    (inputs, fw), (leader_inputs, leader_width), k = follower.shape, leader.shape, A - m
     R, weighted, cost_scale, effort_scale = weights
     index, receivers, receiver_index, receiver_columns, graph = gather  # Gather
     for b in range(B):

@@ -63,6 +63,18 @@ def leader_row(agent, leader) -> tuple[dict[str, int], int]:
                      ("gamma", leader.m * leader.q), ("t", 1)])
 
 
+def leader_info(scenario) -> tuple[str, int]:
+    """The leader information a pinned follower receives: (its leader-row field, width), ("x0", n) with
+    ``info.leader == "state"``, else ("y0", p)."""
+    a = scenario.agent
+    return ("x0", a.n) if scenario.info.leader == "state" else ("y0", a.p)
+
+
+def _const_width(D: int) -> int:
+    """Entries of one follower's constants in one graph: [g_i, neighbour mask (D), neighbour weights (D)]."""
+    return 1 + 2 * D
+
+
 def max_degree(scenario) -> int:
     """D, the number of neighbour slots: the largest degree of any communication graph (under switching, of the
     list)."""
@@ -80,7 +92,7 @@ def _source_sizes(scenario, D: int, G: int) -> list[tuple[str, int]]:
     """The blocks of a source row: the follower rows, the leader row, the messages, the constants of G graphs."""
     a, N = scenario.agent, scenario.n_agents
     return [("rows", N * follower_row(a)[1]), ("leader", leader_row(a, scenario.leader)[1]),
-            ("msg", N * scenario.info.message_size), ("const", G * N * (1 + 2 * D))]
+            ("msg", N * scenario.info.message_size), ("const", G * N * _const_width(D))]
 
 
 def _receiver_sizes(scenario, D: int) -> list[tuple[str, int]]:
@@ -88,9 +100,8 @@ def _receiver_sizes(scenario, D: int) -> list[tuple[str, int]]:
     if not scenario.uses_channel_state:
         return []
     a, N = scenario.agent, scenario.n_agents
-    n_leader = a.n if scenario.info.leader == "state" else a.p
     return [("values", N * D * (a.p + scenario.info.message_size)), ("age", N * D), ("delivered", N * D),
-            ("leader", N * n_leader)]
+            ("leader", N * leader_info(scenario)[1])]
 
 
 #: the observation blocks that, with channel state, are read from the receivers row (``receiver_index``)
@@ -108,7 +119,7 @@ def observation_shapes(scenario) -> dict[str, tuple[int, ...]]:
         ("own", (a.n if info.own == "state" else a.p,)),
         ("disturbance", (a.r if info.measure_disturbance else 0,)),
         ("pinning_weight", (1,)),
-        ("leader", (a.n if info.leader == "state" else a.p,)),
+        ("leader", (leader_info(scenario)[1],)),
         ("gamma", (a.m, scenario.leader.q)),
         ("time", (1,)),
         ("neighbor_mask", (D,)),
@@ -146,13 +157,13 @@ class BufferLayout:
         a, N, k = scenario.agent, scenario.n_agents, scenario.info.message_size
         self.N, self.D, self.G, self.k = N, max_degree(scenario), len(graphs), k
         D = self.D
-        #: the leader information a pinned follower receives: (source field, width), ("x0", n) or ("y0", p)
-        self.leader_info = ("x0", a.n) if scenario.info.leader == "state" else ("y0", a.p)
+        #: the leader information a pinned follower receives (``leader_info``)
+        self.leader_info = leader_info(scenario)
         #: the width of what a follower sends, [y_j, m_j]
         self.channel_width = a.p + k
         self.row_fields, self.follower_width = follower_row(a)
         leader_fields, _ = leader_row(a, scenario.leader)
-        self.per_graph = N * (1 + 2 * D)
+        self.per_graph = N * _const_width(D)
         self.slices = consecutive_slices(_source_sizes(scenario, D, self.G))
         self.dim = self.slices["const"].stop + 1
         self.zero = self.dim - 1
@@ -217,6 +228,6 @@ class BufferLayout:
     def const_index(self, graph: int) -> dict[str, np.ndarray]:
         """Source index of each follower's constants in graph ``graph``, by observation block: pinning_weight
         (N, 1), neighbor_mask (N, D), neighbor_weight (N, D)."""
-        start = self.const0 + graph * self.per_graph + np.arange(self.N)[:, None] * (1 + 2 * self.D)
+        start = self.const0 + graph * self.per_graph + np.arange(self.N)[:, None] * _const_width(self.D)
         return {"pinning_weight": start, "neighbor_mask": start + 1 + np.arange(self.D),
                 "neighbor_weight": start + 1 + self.D + np.arange(self.D)}

@@ -32,7 +32,7 @@ STAGES = ("action", "dynamics", "channel", "sensing")
 class Link(NamedTuple):
     """What the channel stage decides for one step, per env: the current graph (B,), the delay in steps of
     every neighbour slot (B, N, D) and of the leader information (B, N), and which slots deliver (B, N, D).
-    A kernel takes it as it is (its arrays are written in place)."""
+    Kernels take ``tuple(link)`` (its arrays are written in place)."""
 
     graph: np.ndarray
     delay: np.ndarray
