@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from baselines.observer_smc_kernel import Maps, Options, State, act_kernel
 from ftmas_env import get_scenario
 from ftmas_env.design import design_for
 from ftmas_env.engine.observations import ObservationLayout
@@ -111,14 +112,10 @@ class ObserverSMCPolicy:
         LB = L @ B
         self._dist_map = (np.linalg.solve(LB, L @ F)).T  # w -> (L B)^-1 L F w, (r, m)
         self._k = info.message_size
-        self._inv_u_max = 1.0 / sc.u_max
         self.layout = ObservationLayout(sc)
-        self.theta0 = sc.leader.theta0 if known_input else None
         self.T1_bound = dsg.T1_bound
         # (58): eta + theta_error_bound sup_t ||Gamma0(t)|| bounds eta + ||Gamma0^T theta~_i||.
-        self._d2_const = eta + theta_error_bound * dsg.gamma_norm
-        # column cuts of the product in act(): eps | P1 eps | G C eps | C eps | B^T P1 eps | K e | L e | L(A+BK)e | w
-        self._cuts = [int(v) for v in np.cumsum([n, n, n, C.shape[0], m, m, m, m])]
+        d2_const = eta + theta_error_bound * dsg.gamma_norm
         # The part of every agent's map that does not depend on the graph: [obs, x^] -> [K e, L e, ..., w term]
         lay, rows = self.layout, self.layout.dim + n
         X = np.zeros((rows, n))  # [obs, x^] -> e = x - x^
@@ -128,10 +125,21 @@ class ObserverSMCPolicy:
         if "disturbance" in lay.slices:
             Wd[lay.slices["disturbance"]] = self._dist_map
         self._fixed_map = np.concatenate([X @ self._e_map, Wd], axis=-1)
-        self._map_cols = self._cuts[4] + self._fixed_map.shape[1]
+        self._map_cols = 3 * n + C.shape[0] + m + self._fixed_map.shape[1]  # the columns: observer_smc_kernel
         graph_blocks = [name for name in ("pinning_weight", "neighbor_mask", "neighbor_weight") if name in lay.slices]
         self._graph_index = np.concatenate([np.arange(lay.dim)[lay.slices[name]] for name in graph_blocks])
         self.switch_time_fixed = self.T1_bound if switch == "bound" else (None if switch == "dwell" else float(switch))
+        sl = self.layout.slices
+        self._options = tuple(Options(
+            n=n, m=m, q=self.q, p=C.shape[0], leader0=sl["leader"].start, gamma0=sl["gamma"].start,
+            time_index=sl["time"].start, substeps=self.substeps, known_input=bool(known_input),
+            theta0=np.array(sc.leader.theta0 if known_input else np.zeros(self.q), dtype=np.float64),  # a copy
+            fixed_switch=self.switch_time_fixed is not None,
+            switch_time=np.nan if self.switch_time_fixed is None else self.switch_time_fixed,
+            switch_tol=float(switch_tol), dwell=float(dwell) - 1e-12, feedforward=before_switch == "feedforward",
+            boundary_layer=float(boundary_layer), d2_const=float(d2_const), measured=disturbance_bound is None,
+            disturbance_bound=np.nan if disturbance_bound is None else float(disturbance_bound),
+            inv_u_max=1.0 / sc.u_max))
         self._rngs: list[np.random.Generator] | None = None
         self._batch = None
         self.estimate: np.ndarray | None = None  # x^ (B, N, n), the leader-state estimate of every agent
@@ -168,7 +176,6 @@ class ObserverSMCPolicy:
         self._lin_map = np.zeros((B, N, rows, self._map_cols))
         self._graph = np.full((B, N, self._graph_index.size), np.nan)  # the graph the maps were built for
         self._g, self._deg = np.zeros((B, N, 1)), np.zeros((B, N, 1))
-        self._vec = np.zeros((B, N, 1, rows))
         self.estimate = np.zeros((B, N, n))
         self.m_gain = np.zeros((B, N, 1))
         self.theta = np.zeros((B, N, self.q))
@@ -233,96 +240,27 @@ class ObserverSMCPolicy:
         self._all_reached = False
 
     def act(self, obs: np.ndarray, episode_start: np.ndarray, state: np.ndarray | None = None) -> np.ndarray:
-        """Actions (B, N, m + k) = [u_i / u_max, x^_i(t + dt), 0 ...] from observations (B, N, obs_dim)."""
+        """Actions (B, N, m + k) = [u_i / u_max, x^_i(t + dt), 0 ...] from observations (B, N, obs_dim); one
+        compiled kernel for all agents (``baselines.observer_smc_kernel``)."""
+        obs = np.ascontiguousarray(obs, dtype=np.float64)  # float32 observations widen exactly
         B, N = obs.shape[:2]
         if self._batch != (B, N):
             self._allocate(B, N)
         self._refresh_maps(obs)
-        p, sl = self.params, self.layout.slices
-        n, m = self.n, self.m
         started = np.asarray(episode_start, dtype=bool).reshape(B)
-        any_started = np.count_nonzero(started)
-        if any_started:
+        if np.count_nonzero(started):
             self._start(np.flatnonzero(started))
-        t = obs[:, :1, sl["time"]]  # (B, 1, 1): each env's time
-        xhat = self.estimate
-        vec = self._vec
-        vec[:, :, 0, : self.layout.dim] = obs
-        vec[:, :, 0, self.layout.dim:] = xhat
-        lin = (vec @ self._lin_map)[:, :, 0]  # see _refresh_maps
-        c = self._cuts
-        if any_started:  # no message has arrived yet: only the leader term of (13) counts
-            eps0 = self._g * (xhat - obs[..., sl["leader"]])
-            lin = lin.copy()
-            at_start = np.concatenate([eps0, rowwise_matmul(eps0, self._eps_map)], axis=-1)
-            lin[..., : c[4]] = np.where(started[:, None, None], at_start, lin[..., : c[4]])
-        gamma = obs[..., sl["gamma"]].reshape(B, N, m, self.q)
-        theta = self.theta if self.theta0 is None else np.broadcast_to(self.theta0, self.theta.shape)
-        u_hat = np.vecdot(gamma, theta[..., None, :])  # Gamma0^T theta_i, (B, N, m)
-        # (11), (16), (17)
-        prod = lin[..., c[0]:c[4]]
-        for sub in range(self.substeps):  # neighbours' messages are held over the control period
-            if sub:
-                u_hat = np.vecdot(gamma, theta[..., None, :])
-                prod = rowwise_matmul(lin[..., : c[0]] + self._deg * (self.estimate - xhat), self._eps_map)
-            z = np.concatenate([self.estimate, u_hat, self.m_gain * prod[..., n:2 * n], np.sign(prod[..., :n])],
-                               axis=-1)
-            self.estimate = rowwise_matmul(z, self._est_map)
-            Ce = prod[..., 2 * n:c[3] - c[0]]
-            self.m_gain += np.vecdot(Ce, Ce)[..., None]
-            if self.theta0 is None:
-                self.theta -= np.vecdot(gamma, prod[..., c[3] - c[0]:, None], axis=-2)  # Gamma0 tau h B^T P1 eps
-        if not self._all_switched:
-            self._switch(t[:, :, 0], lin[..., : c[0]], theta)
-        # (35), (57), (58) with e = x - x^
-        s = lin[..., c[5]:c[6]] - self.integral
-        if not self._all_reached:
-            self._track_reaching(t[:, :, 0], s)
-        LAe = lin[..., c[6]:c[7]]
-        self.integral += LAe if self._all_switched else LAe * self.switched
-        if p["disturbance_bound"] is None:
-            d = lin[..., c[7]:]  # (L B)^-1 L F w_i; its norm is |d| when m = 1
-            d2 = self._d2_const + (np.abs(d) if m == 1 else np.sqrt(np.vecdot(d, d))[..., None])
-        else:
-            d2 = self._d2_const + p["disturbance_bound"]
-        phi = p["boundary_layer"]
-        sgn = np.clip(s / phi, -1.0, 1.0) if phi > 0 else np.sign(s)
-        Ke = lin[..., c[4]:c[5]]
-        u = np.vecdot(gamma, self.theta_frozen[..., None, :]) + Ke - d2 * sgn
-        if not self._all_switched:
-            u_pre = u_hat + Ke if p["before_switch"] == "feedforward" else 0.0
-            u = np.where(self.switched, u, u_pre)
-        parts = [u * self._inv_u_max, self.estimate]
-        if self._k > n:
-            parts.append(np.zeros((B, N, self._k - n)))
-        return np.concatenate(parts, axis=-1)
-
-    def _track_reaching(self, t: np.ndarray, s: np.ndarray) -> None:
-        """Record s_i(T1) at the switch and the first time after it that s_i reaches 0 (changes sign)."""
-        just = self.switched[..., 0] & np.isnan(self.s_at_switch[..., 0])
-        if np.count_nonzero(just):
-            self.s_at_switch[just] = s[just]
-        crossed = (self.switched[..., 0] & np.isinf(self.reach_times)
-                   & np.any(np.sign(s) != np.sign(self.s_at_switch), axis=-1))
-        if np.count_nonzero(crossed):
-            self.reach_times[crossed] = np.broadcast_to(t, crossed.shape)[crossed]
-            self._all_reached = bool(np.isfinite(self.reach_times).all())
-
-    def _switch(self, t: np.ndarray, eps: np.ndarray, theta: np.ndarray) -> None:
-        """Decide, per agent, the switch to the sliding-mode law; freeze theta_i and reset the integral.
-
-        t (B, 1): each env's time."""
-        fixed = self.switch_time_fixed
-        if fixed is not None:
-            now = np.broadcast_to(t >= fixed, self.switch_times.shape)
-        else:
-            calm = np.sqrt(np.vecdot(eps, eps)) < self.params["switch_tol"]
-            self.calm_since = np.where(calm, np.minimum(self.calm_since, t), np.inf)
-            now = calm & (t - self.calm_since >= self.params["dwell"] - 1e-12)
-        new = now & ~self.switched[..., 0]
-        if np.count_nonzero(new):
-            self.switched[..., 0] |= new
-            self.switch_times[new] = np.broadcast_to(t, new.shape)[new]
-            self.theta_frozen[new] = theta[new]
-            self.integral[new] = 0.0
+        actions = np.empty((B, N, self.m + self._k))
+        new_estimate = np.empty_like(self.estimate)
+        update_switch, update_reach = not self._all_switched, not self._all_reached
+        act_kernel(obs, started, self.estimate, tuple(Maps(self._lin_map, self._g, self._deg, self._eps_map,
+                                                           self._est_map)),
+                   tuple(State(self.m_gain, self.theta, self.theta_frozen, self.integral, self.switched,
+                               self.switch_times, self.calm_since, self.s_at_switch, self.reach_times)),
+                   self._options, update_switch, update_reach, actions, new_estimate)
+        self.estimate = new_estimate
+        if update_switch:
             self._all_switched = bool(self.switched.all())
+        if update_reach:
+            self._all_reached = bool(np.isfinite(self.reach_times).all())
+        return actions

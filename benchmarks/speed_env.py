@@ -7,6 +7,8 @@
 2. Raw batched stepping at batch x agents = 1e5 (LinearSimulator.step on the rows, and the whole
    BatchedFTMAS.step) against a bare numpy ``x @ Ad.T + u @ Bd.T`` of the same sizes.
 3. Cost per agent-step of BatchedFTMAS.step and of the ParallelEnv at N = 100 and N = 10,000.
+4. The unperturbed BatchedFTMAS.step fused into one kernel against the stage walk, at 4 to 1e5 follower rows
+   (batch x agents) of paper-v0: where the fused step pays (``core.FUSED_MAX_ROWS``).
 
 Run: ``python benchmarks/speed_env.py`` (needs the ``bench`` extra for mpe2).
 """
@@ -24,6 +26,7 @@ import numpy as np
 
 import ftmas_env
 from benchmarks.speed_results import options, write_results
+from ftmas_env.engine import core as engine_core
 from ftmas_env.engine.core import BatchedFTMAS
 from ftmas_env.errors import OptionError
 
@@ -122,6 +125,32 @@ def per_agent_cost() -> dict:
     return out
 
 
+def fused_against_walk(rows=(4, 32, 128, 384, 1024, 4096, 100_000)) -> dict:
+    """Steps/s of the unperturbed step of paper-v0 at each number of follower rows, fused and by the stage walk
+    (the two give the same bits: tests/test_pipeline.py)."""
+    sc = ftmas_env.get_scenario("paper-v0")
+    out, cap = {}, engine_core.FUSED_MAX_ROWS
+    for r in rows:
+        B = r // sc.n_agents
+        engine_core.FUSED_MAX_ROWS = r  # fused at this size, whatever the cap
+        try:
+            fused = BatchedFTMAS(sc, batch_size=B)
+        finally:
+            engine_core.FUSED_MAX_ROWS = cap
+        walk = BatchedFTMAS(sc, batch_size=B)
+        walk._fused = None
+        a = np.zeros((B, sc.n_agents, sc.action_dim))
+        for core in (fused, walk):
+            core.reset(np.random.default_rng(0))
+            core.step(a)  # compiles the kernels before any timing
+        steps = {"fused": lambda f=fused, a=a: f.step(a), "walk": lambda w=walk, a=a: w.step(a)}
+        rates = best_rates(steps, max(20, 400_000 // r), 5)
+        out[r] = {"fused_steps_per_s": rates["fused"], "walk_steps_per_s": rates["walk"],
+                  "fused_over_walk": rates["fused"] / rates["walk"]}
+    out["fused_max_rows"] = cap
+    return out
+
+
 def main(argv=None) -> None:
     args = options(__doc__, argv)
     warnings.filterwarnings("ignore")
@@ -131,6 +160,7 @@ def main(argv=None) -> None:
         "parallel_env_vs_mpe": parallel_env_vs_mpe(),
         "raw_batched_stepping": raw_batched_stepping(),
         "per_agent_cost": per_agent_cost(),
+        "fused_against_walk": fused_against_walk(),
     }
     write_results("speed_env", results, args.out)
 

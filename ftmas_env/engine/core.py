@@ -34,9 +34,10 @@ INITIAL_CONDITION_KEYS = ("leader_state", "follower_states", "disturbance_states
 #: Observation bytes of one block of envs: the channel and sensing stages run block by block, so that a
 #: block's source rows, receiver slots and observations stay in the processor's cache between the stages.
 BLOCK_BYTES = 1024 * 1024
-#: Follower rows (batch x agents) up to which an unperturbed step runs as one kernel: beyond, numpy's stacked
-#: row products are faster than the kernel's row by row ones (measured: the two cost the same at about 128-192).
-FUSED_MAX_ROWS = 128
+#: Follower rows (batch x agents) up to which an unperturbed step runs as one kernel: ``benchmarks/speed_env.py``
+#: measured it at 1.9x the stage walk's steps/s at 4 rows, 1.08x at 384 and 0.96x at 1,024 (beyond, the stage
+#: walk's passes over whole arrays win).
+FUSED_MAX_ROWS = 512
 
 
 class BatchedFTMAS:

@@ -2,8 +2,8 @@
 and the observation gather, env by env, for a scenario without perturbation kinds.
 
 It is the stage walk of ``ftmas_env.engine.pipeline`` with nothing to perturb, and gives the same numbers bit
-for bit: the row products are the same BLAS calls as ``linalg.rowwise_matmul`` (``np.dot`` of a row and the
-map), the score is ``rewards.agent_score``, the gather is the observation builder's kernel. What is left to
+for bit: the row products are the same BLAS calls as ``linalg.rowwise_matmul`` (``blas.row_times``), the
+score is ``rewards.agent_score``, the gather is the observation builder's kernel. What is left to
 numpy is what spans agents (V = sum_i e_i^T R e_i, termination, truncation: ``rewards.Score.finish``). At
 N = 4 this saves most of the step's numpy calls (about 1 us each).
 """
@@ -14,6 +14,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from ftmas_env.engine.blas import row_times
 from ftmas_env.engine.compiled import kernel
 from ftmas_env.engine.observations import _gather
 from ftmas_env.rewards import agent_score
@@ -66,6 +67,7 @@ def unperturbed_step(actions, source, maps, weights, gather, cost, reward, obs):
     (inputs, fw), (leader_inputs, leader_width), k = follower.shape, leader.shape, A - m
     R, weighted, cost_scale, effort_scale = weights
     index, receivers, receiver_index, receiver_columns, graph = gather  # Gather
+    row, leader_row = np.empty(fw), np.empty(leader_width)
     for b in range(B):
         for i in range(N):
             r0 = rows0 + i * fw
@@ -75,8 +77,10 @@ def unperturbed_step(actions, source, maps, weights, gather, cost, reward, obs):
                 source[b, r0 + u0 + c] = v if v < 1.0 else 1.0
             for c in range(k):
                 source[b, msg0 + i * k + c] = actions[b, i, m + c]
-            source[b, r0:r0 + fw] = np.dot(source[b, r0:r0 + inputs], follower)
-        source[b, l0:l0 + leader_width] = np.dot(source[b, l0:l0 + leader_inputs], leader)
+            row_times(source[b, r0:r0 + inputs], follower, row)
+            source[b, r0:r0 + fw] = row
+        row_times(source[b, l0:l0 + leader_inputs], leader, leader_row)
+        source[b, l0:l0 + leader_width] = leader_row
         for i in range(N):
             r0 = rows0 + i * fw
             e = source[b, r0:r0 + n] - source[b, l0:l0 + n]
