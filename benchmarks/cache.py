@@ -126,16 +126,16 @@ def module_fingerprint(module: str) -> str:
     return _sha(*(o.encode() + s for o, s in sorted(seen.items())))[:16]
 
 
-def entry_fingerprint(spec: str, path: str | None) -> str:
-    """Hash of what an entry runs beyond the project: its module's code, or every file its model loads."""
-    if ":" in spec and path is None:
-        return module_fingerprint(spec.partition(":")[0])
-    if path is None:
-        return ""  # a baseline: covered by code_fingerprint
+def entry_fingerprint(entry) -> str:
+    """Hash of what an ``Entry`` runs beyond the project: its module's code, or every file its model loads."""
+    if entry.kind == "factory":
+        return module_fingerprint(entry.module)
+    if entry.kind == "baseline":
+        return ""  # covered by code_fingerprint
     from training.sb3_policy import model_files
 
     try:
-        files = [f for f in model_files(path) if f is not None]
+        files = [f for f in model_files(entry.path) if f is not None]
     except Exception:
         return "missing"  # the cell fails and is not cached
     return _sha(*(f.name.encode() + f.read_bytes() for f in files))[:16]
@@ -144,7 +144,7 @@ def entry_fingerprint(spec: str, path: str | None) -> str:
 def cell_key(task: dict) -> str:
     """The cache key of a cell (see the module docstring); NotFingerprintable if it cannot be cached."""
     blob = json.dumps({k: task[k] for k in KEY_FIELDS}, sort_keys=True)
-    entry = entry_fingerprint(task["policy"], task["path"])
+    entry = entry_fingerprint(task["entry"])
     return _sha(blob.encode(), task["scenario_digest"].encode(), entry.encode(), code_fingerprint().encode(),
                 json.dumps(library_versions(), sort_keys=True).encode())[:24]
 

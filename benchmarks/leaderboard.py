@@ -34,17 +34,9 @@ from pathlib import Path
 from benchmarks.cache import CellCache
 from benchmarks.executors import Stopped
 from benchmarks.report import write_outputs
-from benchmarks.runner import (
-    check_model_support,
-    check_options,
-    entry_list,
-    make_cell,
-    resolve_entry,
-    run_cells,
-    scenario_facts,
-    variant_key,
-)
+from benchmarks.runner import check_options, make_cell, run_cells, scenario_facts, variant_key
 from benchmarks.suite import get_suite
+from training.entries import check_model_support, parse_entries
 
 
 def regenerate_command(suite_id: str, entries: list[str] | None, out: Path, quick: bool) -> str:
@@ -69,21 +61,20 @@ def run_leaderboard(suite_id: str = "suite-v1", policies: list[str] | None = Non
     suite = get_suite(suite_id)
     out = Path(out)
     shipped = policies is None
-    entries = entry_list(suite.entries() if shipped else policies)
-    paths = {entry: resolve_entry(entry, shipped) for entry in entries}
-    check_model_support(paths)
+    entries = parse_entries(suite.entries() if shipped else policies, shipped)
+    check_model_support(entries)
     limit = suite.time_limit_s if time_limit_s is None else time_limit_s
     cache = CellCache(out / ".cache")
     plan = suite.cells(quick)
     facts = scenario_facts((v.scenario, dict(v.overrides)) for v, _ in plan)
     skip = suite.other_runs() if shipped else set()
-    cells = [make_cell(suite.id, entry, paths[entry], v.label, v.scenario, dict(v.overrides), seeds, seeds[0], limit,
+    cells = [make_cell(suite.id, entry, v.label, v.scenario, dict(v.overrides), seeds, seeds[0], limit,
                        facts[variant_key(v.scenario, dict(v.overrides))])
-             for v, seeds in plan for entry in entries if not (v.out_of_distribution and entry in skip)]
+             for v, seeds in plan for entry in entries if not (v.out_of_distribution and entry.name in skip)]
     rows = run_cells(cells, cache, workers, executor, address, progress)
     ordered = sorted(rows, key=lambda r: (r["scenario"], r["policy"], r["seed"]))
     seeds = sorted({seed for _, s in plan for seed in s})
-    command = regenerate_command(suite.id, None if shipped else entries, out, quick)
+    command = regenerate_command(suite.id, None if shipped else [e.name for e in entries], out, quick)
     aggregates = write_outputs(out, suite, ordered, command, seeds, cache.problems)
     return ordered, aggregates
 

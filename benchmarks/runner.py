@@ -27,68 +27,18 @@ import sys
 import time
 import traceback
 import warnings
-from pathlib import Path
 
 import numpy as np
 
-from benchmarks.cache import PROJECT_ROOT, CellCache, NotFingerprintable, cell_key, scenario_digest
+from benchmarks.cache import CellCache, NotFingerprintable, cell_key, scenario_digest
 from benchmarks.executors import run_local, run_ray
-from ftmas_env.errors import OptionError, suggest
+from ftmas_env.errors import OptionError
 from ftmas_env.policy import rollout_bytes
 from ftmas_env.validation import integer, real_number
+from training.entries import Entry
 
 TRACE_POINTS = 400
 CHUNK_BYTES = 2 << 30  # the rollout traces of one chunk, per worker (2 GiB: 100 envs of paper-v0)
-
-
-def is_model_entry(path: str | None) -> bool:
-    """A learned model (a .zip or a run folder): its numbers are reproducible to float32 precision only."""
-    return path is not None
-
-
-def resolve_entry(spec: str, shipped: bool = False) -> str | None:
-    """The file path an entry loads (None for a baseline or ``module:factory``).
-
-    A shipped default entry resolves only to the project's own files, and must be there; an entry the
-    user names is a path relative to the working directory, or else a shipped model of that name
-    (``models/<name>``, found wherever the project is installed), and must exist.
-    """
-    from baselines import POLICIES
-    from training.sb3_policy import shipped_model
-
-    if spec in POLICIES or ":" in spec:
-        return None
-    path = PROJECT_ROOT / spec if shipped else Path(spec)
-    if not shipped and not path.exists():
-        path = shipped_model(spec) or path
-    if not path.exists():
-        if shipped:
-            raise OptionError(f"the shipped model {spec} is missing from this installation ({path}): reinstall "
-                              "ftmas-env, or name the entries to run with --policy")
-        raise OptionError(f"entry {spec!r} is not a baseline{suggest(spec, POLICIES)}, not module:factory, and "
-                          f"{path} does not exist: give a baseline name ({', '.join(sorted(POLICIES))}), "
-                          "package.module:factory, or a model .zip or run folder")
-    return str(path)
-
-
-def check_model_support(paths: dict[str, str | None]) -> None:
-    """OptionError, before anything runs, when model entries are named but the ``rl`` extra (torch and
-    stable-baselines3) that loads them is not installed."""
-    import importlib.util
-
-    models = [entry for entry, path in paths.items() if path is not None]
-    if models and importlib.util.find_spec("stable_baselines3") is None:
-        raise OptionError(f"the model entries ({', '.join(models[:3])}{', ...' if len(models) > 3 else ''}) need the "
-                          "rl extra: pip install \"torch==2.13.0\" \"ftmas-env[rl]\", or name the entries to run "
-                          "with --policy")
-
-
-def entry_list(policies) -> list[str]:
-    """The entries named, each once, in order; OptionError for an empty list or a non-string entry."""
-    if isinstance(policies, str) or not policies or not all(isinstance(p, str) and p for p in policies):
-        raise OptionError(f"give the entries as a non-empty list of names, paths or module:factory, got "
-                          f"{policies!r}")
-    return list(dict.fromkeys(policies))
 
 
 def check_options(workers, time_limit_s, executor: str) -> tuple[int, float | None]:
@@ -115,12 +65,12 @@ def chunk_envs(scenario) -> int:
     return max(1, CHUNK_BYTES // rollout_bytes(scenario, 1, record_every(scenario)))
 
 
-def make_cell(suite_id: str, entry: str, path: str | None, name: str, scenario: str, overrides: dict, seeds,
+def make_cell(suite_id: str, entry: Entry, name: str, scenario: str, overrides: dict, seeds,
               trace_seed: int | None, time_limit_s: float, built: dict) -> dict:
     """One cell: everything a worker needs to run it and everything its episodes' cache keys cover.
 
     ``built``: what ``scenario_facts`` gives for (scenario, overrides)."""
-    return {"suite": suite_id, "policy": entry, "path": path, "name": name, "scenario": scenario,
+    return {"suite": suite_id, "entry": entry, "policy": entry.name, "name": name, "scenario": scenario,
             "overrides": overrides, "seeds": list(seeds), "trace_seed": trace_seed, "time_limit_s": time_limit_s,
             "scenario_digest": built["digest"], "chunk_envs": built["chunk_envs"]}
 
@@ -144,7 +94,7 @@ def variant_key(scenario: str, overrides: dict) -> str:
 
 def episode_task(cell: dict, seed: int) -> dict:
     """The fields of one episode of a cell that its cache key and cache file name."""
-    return {"suite": cell["suite"], "policy": cell["policy"], "path": cell["path"], "scenario": cell["name"],
+    return {"suite": cell["suite"], "policy": cell["policy"], "entry": cell["entry"], "scenario": cell["name"],
             "overrides": cell["overrides"], "seed": seed, "trace": seed == cell["trace_seed"],
             "scenario_digest": cell["scenario_digest"]}
 
@@ -156,19 +106,18 @@ def run_cell(task: dict) -> list[dict]:
     """The rows of one chunk (one per seed, in order); never raises (a failure is a row with its error)."""
     from ftmas_env import get_scenario
     from ftmas_env.policy import uses_global_state
-    from training.evaluate import load_policy
     from training.sb3_policy import LayoutMismatch
 
-    seeds = task["seeds"]
-    base = {"policy": task["policy"], "scenario": task["name"],
-            "arithmetic": "float32" if is_model_entry(task["path"]) else "float64", "centralized": False}
+    seeds, entry = task["seeds"], task["entry"]
+    base = {"policy": entry.name, "scenario": task["name"],
+            "arithmetic": "float32" if entry.learned else "float64", "centralized": False}
     start = time.perf_counter()
     try:
-        if task["path"] is not None:
+        if entry.learned:
             from training.runs import default_label
             from training.sb3_policy import model_config
 
-            config = model_config(task["path"])
+            config = model_config(entry.path)
             trained_on = config.get("scenario")
             if trained_on is not None and trained_on != task["scenario"]:
                 return [dict(base, seed=s, status="n/a", error=f"trained on {trained_on}") for s in seeds]
@@ -178,12 +127,12 @@ def run_cell(task: dict) -> list[dict]:
             torch.set_num_threads(1)  # the same kernels on every run: numbers depend on the CPU only
         sc = get_scenario(task["scenario"], **task["overrides"])
         try:
-            policy = load_policy(task["path"] or task["policy"], sc)
+            policy = entry.load(sc)
         except LayoutMismatch as exc:
             return [dict(base, seed=s, status="n/a", error=str(exc)) for s in seeds]
         base["centralized"] = uses_global_state(policy)
-        if task["path"] is None:
-            base["uses"] = ("global state" if base["centralized"] else "user code" if ":" in task["policy"]
+        if not entry.learned:
+            base["uses"] = ("global state" if base["centralized"] else "user code" if entry.kind == "factory"
                             else getattr(policy, "uses", "scripted"))
     except Exception as exc:  # a failing entry must not stop the others
         return [_failed(base, s, exc, (time.perf_counter() - start) / len(seeds)) for s in seeds]
@@ -300,7 +249,7 @@ def _warm_imports(chunks: list[dict]) -> None:
     import baselines  # noqa: F401
     import training.evaluate  # noqa: F401
 
-    if any(c["path"] is not None for c in chunks):
+    if any(c["entry"].learned for c in chunks):
         import torch  # noqa: F401
 
         import training.sb3_policy  # noqa: F401

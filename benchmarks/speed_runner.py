@@ -26,6 +26,7 @@ from benchmarks.cache import CellCache
 from benchmarks.runner import make_cell, record_every, run_cells, scenario_facts, variant_key
 from benchmarks.speed_results import options, write_results
 from benchmarks.suite import get_suite
+from training.entries import Entry
 
 CELLS = (("observer-smc", "paper-rl-v0"), ("static-consensus", "chain3-v0"), ("observer-smc", "paper-v0"))
 
@@ -46,7 +47,7 @@ def bare_rollout(entry: str, scenario: str, seeds) -> float:
 def through_runner(entry: str, scenario: str, seeds, folder: Path) -> float:
     """Seconds of the same cell through the runner, into an empty cache, on one worker."""
     facts = scenario_facts([(scenario, {})])
-    cell = make_cell("speed", entry, None, scenario, scenario, {}, seeds, seeds[0], 3600.0,
+    cell = make_cell("speed", Entry.parse(entry), scenario, scenario, {}, seeds, seeds[0], 3600.0,
                      facts[variant_key(scenario, {})])
     start = time.perf_counter()
     rows = run_cells([cell], CellCache(folder), 1, "local", None, progress=False)

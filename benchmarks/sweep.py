@@ -29,21 +29,13 @@ import numpy as np
 from benchmarks.cache import CellCache, write_atomic
 from benchmarks.executors import Stopped
 from benchmarks.report import aggregate, format_seeds, machine_info
-from benchmarks.runner import (
-    check_model_support,
-    check_options,
-    entry_list,
-    make_cell,
-    resolve_entry,
-    run_cells,
-    scenario_facts,
-    variant_key,
-)
+from benchmarks.runner import check_options, make_cell, run_cells, scenario_facts, variant_key
 from benchmarks.suite import get_suite
 from ftmas_env.errors import OptionError
 from ftmas_env.metrics import format_metric
 from ftmas_env.registry import perturbed_overrides
 from ftmas_env.seeding import check_seeds
+from training.entries import check_model_support, parse_entries
 
 SWEEP_SUITE = "sweep-v1"
 SWEEP_SEEDS = 20  # the first seeds of suite-v1 by default
@@ -89,12 +81,11 @@ def run_sweep(scenario: str, kind: str, param: str, values, policies=BASELINES, 
     suite = get_suite("suite-v1")
     seeds = list(dict.fromkeys(check_seeds(suite.seeds[:SWEEP_SEEDS] if seeds is None else seeds)))
     limit = suite.time_limit_s if time_limit_s is None else time_limit_s
-    entries = entry_list(policies)
-    paths = {entry: resolve_entry(entry, shipped=shipped) for entry in entries}
-    check_model_support(paths)
+    entries = parse_entries(policies, shipped)
+    check_model_support(entries)
     variants = [(scenario, perturbed_overrides(scenario, kind, param, v)) for v in values]
     facts = scenario_facts(variants)
-    cells = [make_cell(SWEEP_SUITE, entry, paths[entry], json.dumps(v), sc, overrides, seeds, None, limit,
+    cells = [make_cell(SWEEP_SUITE, entry, json.dumps(v), sc, overrides, seeds, None, limit,
                        facts[variant_key(sc, overrides)])
              for v, (sc, overrides) in zip(values, variants) for entry in entries]
     out = Path(out)
@@ -103,9 +94,9 @@ def run_sweep(scenario: str, kind: str, param: str, values, policies=BASELINES, 
     for i, row in enumerate(rows):
         row["value"] = values[i // (len(seeds) * len(entries))]
         row["scenario"] = scenario
-    table = summarize(rows, values, entries)
+    table = summarize(rows, values, [e.name for e in entries])
     command = shlex.join(["ftmas", "sweep", "--scenario", scenario, "--perturbation", kind, "--param", param,
-                          "--values", *map(json.dumps, values), *[a for e in entries for a in ("--policy", e)],
+                          "--values", *map(json.dumps, values), *[a for e in entries for a in ("--policy", e.name)],
                           "--seeds", *map(str, seeds), "--out", str(out)])
     write_sweep(out, rows, table, dict(scenario=scenario, kind=kind, param=param, unit=unit, seeds=seeds,
                                        command=command, problems=cache.problems))

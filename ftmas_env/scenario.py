@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from ftmas_env import graphs
-from ftmas_env.engine.perturbations import build_perturbations, check_perturbations, kind_class
+from ftmas_env.engine.perturbations import check_perturbations, kind_class
 from ftmas_env.errors import FTMASError, ScenarioError, suggest
 from ftmas_env.rewards import FTBSpec, RewardWeights
 from ftmas_env.systems import AgentModel, Leader
@@ -136,12 +136,27 @@ class Scenario:
         if self.ftb.delta < w_sup * (1 - 1e-9):
             raise ScenarioError(f"FTB delta = {self.ftb.delta} is below sum_i |w_i(0)|^2 <= {w_sup:.4g} "
                                 "of the initial distribution: raise delta")
-        object.__setattr__(self, "perturbations", check_perturbations(self.perturbations, self))
+        specs, kinds = check_perturbations(self.perturbations, self)
+        object.__setattr__(self, "perturbations", specs)
+        object.__setattr__(self, "_kinds", kinds)
+
+    def __getstate__(self) -> dict:  # the kinds hold frozen mappings that do not pickle: built again on load
+        return {k: v for k, v in self.__dict__.items() if k != "_kinds"}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        object.__setattr__(self, "_kinds", check_perturbations(self.perturbations, self)[1])
+
+    @property
+    def perturbation_kinds(self) -> tuple:
+        """The kinds of ``perturbations``, built once when the scenario was checked, in stage order: an engine
+        takes a shallow copy of each (``ftmas_env.engine.perturbations.Perturbation``)."""
+        return self._kinds
 
     @cached_property
     def communication_graphs(self) -> tuple[graphs.Topology, ...]:
         """The graphs the followers may communicate on: a switching list, else the scenario's topology."""
-        for pert in build_perturbations(self):
+        for pert in self._kinds:
             listed = pert.graphs()
             if listed:
                 return tuple(listed)

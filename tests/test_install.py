@@ -8,9 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from benchmarks.runner import resolve_entry
 from ftmas_env.errors import OptionError
-from training.evaluate import model_path
+from training.entries import Entry
 from training.runs import CONFIGS, config_path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -29,12 +28,11 @@ def test_a_shipped_config_is_found_by_its_name_from_any_folder(tmp_path, monkeyp
 
 def test_a_shipped_model_is_found_from_any_folder(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    assert model_path("models/chain3-ars-v0") == ROOT / "models" / "chain3-ars-v0"
-    assert resolve_entry("models/chain3-ars-v0") == str(ROOT / "models" / "chain3-ars-v0")
+    assert Entry.parse("models/chain3-ars-v0").path == str(ROOT / "models" / "chain3-ars-v0")
     with pytest.raises(OptionError, match="does not exist"):
-        resolve_entry("models/../models/chain3-ars-v0")  # only the project's own folder names
+        Entry.parse("models/../models/chain3-ars-v0")  # only the project's own folder names
     (tmp_path / "models" / "chain3-ars-v0").mkdir(parents=True)
-    assert model_path("models/chain3-ars-v0") == Path("models/chain3-ars-v0")  # a folder here comes first
+    assert Entry.parse("models/chain3-ars-v0").path == "models/chain3-ars-v0"  # a folder here comes first
 
 
 def test_the_package_data_holds_every_shipped_model_file_and_config():

@@ -12,6 +12,8 @@ import benchmarks.leaderboard as lb
 import benchmarks.runner as runner
 from benchmarks.report import aggregate
 from benchmarks.suite import get_suite
+from training import sb3_policy
+from training.entries import Entry
 
 ROOT = Path(__file__).resolve().parents[1]
 CHECKED_IN = {"suite-v1": ROOT / "leaderboard" / "results.json",
@@ -64,7 +66,8 @@ def test_quick_run_reproduces_the_checked_in_leaderboard(tmp_path, suite_id):
 def _cell(entry, path=None, scenario="chain3-v0", seeds=(20000, 20001, 20002), overrides=None):
     overrides = overrides or {}
     facts = runner.scenario_facts([(scenario, overrides)])
-    return runner.make_cell("test", entry, path, scenario, scenario, overrides, seeds, None, 600.0,
+    parsed = Entry.parse(entry) if path is None else Entry(entry, "model", path)
+    return runner.make_cell("test", parsed, scenario, scenario, overrides, seeds, None, 600.0,
                             facts[runner.variant_key(scenario, overrides)])
 
 
@@ -114,9 +117,9 @@ def test_an_episode_that_fails_in_a_chunk_fails_alone():
 def test_a_shipped_entry_that_is_missing_is_an_error_up_front(monkeypatch, tmp_path):
     from ftmas_env.errors import OptionError
 
-    monkeypatch.setattr(runner, "PROJECT_ROOT", tmp_path)
+    monkeypatch.setattr(sb3_policy, "SHIPPED_ROOT", tmp_path)
     with pytest.raises(OptionError, match="missing from this installation"):
-        runner.resolve_entry("models/chain3-ars-v0", shipped=True)
+        Entry.parse("models/chain3-ars-v0", shipped=True)
 
 
 def test_failing_entries_give_failure_rows_and_the_rest_goes_on(tmp_path):

@@ -17,6 +17,7 @@ import benchmarks.runner as runner
 from benchmarks.report import aggregate
 from benchmarks.suite import SUITES, Suite, Variant
 from ftmas_env.errors import OptionError
+from training.entries import Entry
 
 ROOT = Path(__file__).resolve().parents[1]
 HOSTILE = {"tests.lb_entries:catches_everything": "ChunkTimeout", "tests.lb_entries:exits": "SystemExit: 3",
@@ -157,8 +158,8 @@ def test_a_cache_hit_needs_every_input_unchanged(monkeypatch, tmp_path, tiny_sui
     monkeypatch.setattr(cache_mod, "code_fingerprint", lambda: "changed")  # the project's code
     run()
     assert ran() == 3
-    base = {"suite": "tiny-v0", "policy": "zero", "path": None, "scenario": "s", "overrides": {}, "seed": 1,
-            "trace": False, "scenario_digest": "d"}
+    base = {"suite": "tiny-v0", "policy": "zero", "entry": Entry.parse("zero"), "scenario": "s", "overrides": {},
+            "seed": 1, "trace": False, "scenario_digest": "d"}
     keys = {cache_mod.cell_key(dict(base, **change)) for change in ({}, {"seed": 2}, {"suite": "other-v0"},
                                                                   {"overrides": {"dt": 0.1}}, {"trace": True})}
     assert len(keys) == 5
@@ -210,10 +211,10 @@ def test_default_entries_resolve_only_to_the_project_and_loading_a_model_warns(m
     planted.mkdir(parents=True)
     (planted / "model.zip").write_text("planted")
     monkeypatch.chdir(tmp_path)
-    assert runner.resolve_entry("models/paper-rl-v0", shipped=True) == str(ROOT / "models" / "paper-rl-v0")
-    assert runner.resolve_entry("models/paper-rl-v0") == "models/paper-rl-v0"  # a path the user names
+    assert Entry.parse("models/paper-rl-v0", shipped=True).path == str(ROOT / "models" / "paper-rl-v0")
+    assert Entry.parse("models/paper-rl-v0").path == "models/paper-rl-v0"  # a path the user names
     with pytest.raises(OptionError, match="does not exist"):
-        runner.resolve_entry("models/nothing-here")
+        Entry.parse("models/nothing-here")
     from training import SB3Policy
 
     with pytest.warns(UserWarning, match="unpickles"):

@@ -27,6 +27,20 @@ class _Kick(Perturbation):
         ctx.x[:, 0] += self.params.kick
 
 
+class _Counted(Perturbation):
+    """Counts its constructions and keeps a per-env array."""
+
+    kind, stage, Params, built = "test_counted", "action", _KickParams, []
+
+    def __init__(self, params, scenario, stream, where):
+        super().__init__(params, scenario, stream, where)
+        self.built.append(where)
+        self.derived = np.arange(3.0)  # what the constructor derives: shared by the engines
+
+    def allocate(self, ctx):
+        self.since = np.zeros(ctx.batch)
+
+
 class _Recorder(Perturbation):
     """Records what each of its hooks is called with."""
 
@@ -44,7 +58,7 @@ class _Recorder(Perturbation):
 
 @pytest.fixture
 def kinds(monkeypatch):
-    for cls in (_Kick, _Recorder):
+    for cls in (_Kick, _Recorder, _Counted):
         monkeypatch.setitem(perturbation_base._KINDS, cls.kind, cls)
 
 
@@ -53,6 +67,17 @@ def _engine(perturbations, batch=2):
     engine = BatchedFTMAS(sc, batch)
     engine.reset(np.random.default_rng(0))
     return sc, engine
+
+
+def test_a_scenario_builds_each_kind_once_and_every_engine_copies_it(kinds):
+    _Counted.built.clear()
+    sc = ftmas_env.get_scenario("paper-rl-v0", perturbations=[{"kind": "test_counted", "params": {"kick": 1.0}}])
+    assert sc.communication_graphs == (sc.topology,)
+    first, second = BatchedFTMAS(sc, 2), BatchedFTMAS(sc, 3)
+    assert _Counted.built == ["perturbations[0]"]
+    a, b = first.perturbations[0], second.perturbations[0]
+    assert a is not b and a is not sc.perturbation_kinds[0]
+    assert a.derived is b.derived and a.since.shape == (2,) and b.since.shape == (3,)
 
 
 def test_the_stages_are_declared_in_the_order_a_step_runs_them():

@@ -8,7 +8,6 @@ Policy``). A model file is unpickled and a module is imported and run with your 
 from __future__ import annotations
 
 import argparse
-import importlib
 import json
 import sys
 from pathlib import Path
@@ -16,71 +15,28 @@ from pathlib import Path
 import numpy as np
 
 from ftmas_env import get_scenario
-from ftmas_env.errors import OptionError, suggest
 from ftmas_env.metrics import EPISODE_METRICS, format_metric
 from ftmas_env.policy import rollout
 from ftmas_env.seeding import HELD_OUT_SEEDS
+from training.entries import Entry
 
 
 def load_policy(spec: str, scenario):
-    """A Policy for ``scenario`` from a baseline name, a model path, or ``module:factory``."""
-    from baselines import POLICIES, make_policy
-
-    if spec in POLICIES:
-        return make_policy(spec, scenario)
-    path = model_path(spec)
-    if path is not None:
-        from training.sb3_policy import SB3Policy, model_files
-
-        if model_files(path)[0].suffix == ".pt2":
-            from training.exported import ExportedPolicy
-
-            return ExportedPolicy(path, scenario)
-        return SB3Policy(path, scenario)
-    if ":" in spec:
-        module, _, attr = spec.partition(":")
-        try:
-            factory = getattr(importlib.import_module(module), attr)
-        except ModuleNotFoundError as exc:
-            raise OptionError(f"entry {spec!r}: module {exc.name!r} is not importable (is its folder on the "
-                              "Python path, and is it spelled right?)") from None
-        except AttributeError:
-            raise OptionError(f"entry {spec!r}: module {module!r} has no attribute {attr!r}") from None
-        if not callable(factory):
-            raise OptionError(f"entry {spec!r}: {attr!r} is not callable; give a factory(scenario) -> Policy")
-        return factory(get_scenario(scenario))
-    raise OptionError(f"unknown policy {spec!r}{suggest(spec, POLICIES)}: use a baseline name "
-                      f"({', '.join(sorted(POLICIES))}), a model .zip "
-                      "or run folder, or module:factory")
+    """A Policy for ``scenario`` from a baseline name, a model path, or ``module:factory``:
+    ``Entry.parse(spec).load(scenario)`` (``training.entries``)."""
+    return Entry.parse(spec).load(scenario)
 
 
-def model_path(spec: str) -> Path | None:
-    """``spec`` as the path of a trained model (a .zip, a .pt2 or a run folder; a shipped model's
-    ``models/<name>`` is found in the installed project when no such folder is here), None for other
-    policies."""
-    from baselines import POLICIES
-    from training.sb3_policy import shipped_model
-
-    if spec in POLICIES:
-        return None
-    path = Path(spec)
-    shipped = None if path.exists() else shipped_model(spec)
-    if shipped is not None:
-        return shipped
-    return path if path.suffix in (".zip", ".pt2") or path.is_dir() else None
-
-
-def other_scenario_note(spec: str, scenario: str) -> str | None:
+def other_scenario_note(entry: Entry, scenario: str) -> str | None:
     """What to tell of a model evaluated on another scenario (or overrides) than its config.json records."""
     from training.sb3_policy import model_config, trained_on
 
-    path = model_path(spec)
-    if path is None:
+    if not entry.learned:
         return None
-    config = model_config(path)
+    config = model_config(entry.path)
     if config.get("scenario") == scenario and not config.get("overrides"):
         return None
-    return f"{spec} was trained on {trained_on(config)}, not on {scenario} (its config.json)"
+    return f"{entry.name} was trained on {trained_on(config)}, not on {scenario} (its config.json)"
 
 
 def plot_trajectories(res, out: Path, label: str) -> list[Path]:
@@ -120,8 +76,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--json", action="store_true", help="print the metrics as JSON")
     args = p.parse_args(argv)
     sc = get_scenario(args.scenario)
-    policy = load_policy(args.policy, sc)
-    note = other_scenario_note(args.policy, args.scenario)
+    entry = Entry.parse(args.policy)
+    policy = entry.load(sc)
+    note = other_scenario_note(entry, args.scenario)
     if note:
         print(f"note: {note}", file=sys.stderr)
     every = max(1, sc.n_steps // 2000)

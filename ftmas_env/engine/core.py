@@ -14,13 +14,14 @@ Without perturbation kinds and at small batch x agents, the same step runs as on
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 
 from ftmas_env.engine.channel import ChannelState
 from ftmas_env.engine.fused import gather_of, row_maps, unperturbed_step
 from ftmas_env.engine.layout import BufferLayout, engine_bytes
 from ftmas_env.engine.observations import ObservationBuilder
-from ftmas_env.engine.perturbations import build_perturbations
 from ftmas_env.engine.pipeline import STAGES, Link, StepContext
 from ftmas_env.engine.simulator import LinearSimulator
 from ftmas_env.engine.streams import step_hash
@@ -90,7 +91,7 @@ class BatchedFTMAS:
     def _init_perturbations(self) -> None:
         """The perturbation pipeline: the kinds by stage, their per-env state, the channel state."""
         sc, B, N, D = self.scenario, self.B, self.N, self.layout.D
-        self.perturbations = build_perturbations(sc)
+        self.perturbations = [copy.copy(kind) for kind in sc.perturbation_kinds]  # each allocates its own state
         self._stages = {stage: [p for p in self.perturbations if p.stage == stage] for stage in STAGES}
         self._keys = np.zeros(B, dtype=np.uint64)  # per-env key of the counter-based streams
         #: (B,) uint64: the hash of each env's key and current step, from which the step's numbers come

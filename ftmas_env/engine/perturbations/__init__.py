@@ -25,12 +25,11 @@ from ftmas_env.engine.perturbations.base import (
     STAGES,
     Perturbation,
     PerturbationSpec,
-    build_perturbations,
     check_perturbations,
     kind_class,
     perturbation_kinds,
     register_perturbation,
 )
 
-__all__ = ["STAGES", "Perturbation", "PerturbationSpec", "build_perturbations", "check_perturbations", "kind_class",
+__all__ = ["STAGES", "Perturbation", "PerturbationSpec", "check_perturbations", "kind_class",
            "perturbation_kinds", "register_perturbation"]

@@ -80,12 +80,13 @@ def kind_class(name) -> type[Perturbation]:
     return _KINDS[name]
 
 
-def check_perturbations(items, scenario) -> tuple[PerturbationSpec, ...]:
-    """Specs (dicts or PerturbationSpecs) checked against ``scenario``: known kinds, each kind at most once,
-    parameters valid (each kind's ``Params``). Nothing is applied before all of them pass."""
+def check_perturbations(items, scenario) -> tuple[tuple[PerturbationSpec, ...], tuple[Perturbation, ...]]:
+    """Specs (dicts or PerturbationSpecs) checked against ``scenario`` (known kinds, each kind at most once,
+    parameters valid: each kind's ``Params``, then its constructor's checks), and the kinds built from them, once
+    for the scenario, in stage order (then registration order). Nothing is applied before all of them pass."""
     if isinstance(items, (str, bytes, Mapping)) or not hasattr(items, "__iter__"):
         raise ScenarioError(f"perturbations must be a list of {{kind, params}} mappings, got {items!r}")
-    specs = []
+    specs, built = [], []
     for i, item in enumerate(items):
         where = f"perturbations[{i}]"
         if isinstance(item, PerturbationSpec):
@@ -99,14 +100,14 @@ def check_perturbations(items, scenario) -> tuple[PerturbationSpec, ...]:
         check_finite_tree(plain(spec.params), f"{where}.params")
         params = cls.Params(**spec.params)
         check_modes(cls, spec.params, params, where)
-        cls.check(params, scenario, where)
+        built.append(cls(params, scenario, stream=i + 1, where=where))
         specs.append(spec)
     kinds = [s.kind for s in specs]
     twice = sorted({k for k in kinds if kinds.count(k) > 1})
     if twice:
         raise ScenarioError(f"perturbation kind {twice[0]!r} appears more than once; give it once with all its "
                             "parameters")
-    return tuple(specs)
+    return tuple(specs), tuple(sorted(built, key=lambda p: (STAGES.index(p.stage), p.order)))
 
 
 def check_modes(cls: type[Perturbation], given: Mapping, params, where: str) -> None:
@@ -121,13 +122,6 @@ def check_modes(cls: type[Perturbation], given: Mapping, params, where: str) -> 
             raise ScenarioError(f"{where} ({cls.kind}): {name} is a parameter of {cls.mode_field} "
                                 f"{' or '.join(map(repr, modes))}, not of {cls.mode_field} {mode!r}{default}: set "
                                 f"{cls.mode_field} to {' or '.join(map(repr, modes))}, or remove {name}")
-
-
-def build_perturbations(scenario) -> list[Perturbation]:
-    """The runtime perturbations of a scenario, in stage order (then registration order)."""
-    built = [_KINDS[s.kind](_KINDS[s.kind].Params(**s.params), scenario, stream=i + 1)
-             for i, s in enumerate(scenario.perturbations)]
-    return sorted(built, key=lambda p: (STAGES.index(p.stage), p.order))
 
 
 class Perturbation:
@@ -145,6 +139,9 @@ class Perturbation:
     channel and sensing stages run block by block of envs (``ctx.envs`` a slice, ``BLOCK_BYTES`` in
     ``ftmas_env.engine.core``), so that a block stays in the processor's cache between them. ``allocate(ctx)``
     makes per-env state arrays (``ctx.batch`` envs), ``reset(ctx)`` resets them for the envs ``ctx.env_ids``.
+    A scenario builds each of its kinds once (``check_perturbations``: the constructor checks what needs the
+    scenario and derives what the hooks need from it); an engine takes a shallow copy of each and allocates its
+    own state, so attributes set in the constructor are shared and must not change.
     Random numbers come from per-env counter-based streams: ``ctx.uniform(stream, shape)`` /
     ``ctx.normal(...)`` in numpy, or ``uniform_at`` / ``normal_at`` of ``ftmas_env.engine.streams`` inside a
     compiled kernel.
@@ -161,14 +158,12 @@ class Perturbation:
     mode_field: ClassVar[str] = ""
     mode_params: ClassVar[Mapping[str, tuple[str, ...]]] = MappingProxyType({})
 
-    def __init__(self, params, scenario, stream: int):
+    def __init__(self, params, scenario, stream: int, where: str):
+        """``params`` checked (``Params``), ``scenario`` the one it perturbs, ``stream`` its random stream. A
+        subclass checks here what needs the scenario (shapes, sizes), with a ScenarioError naming ``where``."""
         self.params = params
         self.scenario = scenario
         self.stream = stream
-
-    @classmethod
-    def check(cls, params, scenario, where: str) -> None:
-        """Checks of ``params`` that need the scenario (shapes, sizes); ScenarioError naming ``where``."""
 
     @classmethod
     def agrees(cls, name: str, params) -> bool:

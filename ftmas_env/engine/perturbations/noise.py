@@ -87,10 +87,10 @@ class MeasurementNoise(Perturbation):
     stage = "sensing"
     Params = NoiseParams
 
-    @classmethod
-    def check(cls, params, scenario, where: str) -> None:
+    def __init__(self, params, scenario, stream: int, where: str):
         """The noise, at most |bias| + NORMAL_BOUND std, must stay below half the largest number of the
         observation dtype, so that every measurement of a true value below the other half is finite."""
+        super().__init__(params, scenario, stream, where)
         dtype = scenario.info.observation_dtype
         limit = float(np.finfo(dtype).max) / 2
         for name in ("own", "neighbor", "leader"):

@@ -114,18 +114,12 @@ class SwitchingTopology(Perturbation):
     mode_field = "mode"
     mode_params = MappingProxyType({"period_s": ("periodic",), "transition": ("markov",), "dwell_s": ("markov",)})
 
-    def __init__(self, params, scenario, stream: int):
-        super().__init__(params, scenario, stream)
-        self._graphs = _topologies(params, scenario.n_agents, "switching_topology")
-        self._period_steps, self._whole_steps = _period_steps(params.period_s, scenario.dt)
-        self._dwell_steps = int(np.ceil(params.dwell_s / scenario.dt - 1e-9))
-        self._cumulative = np.cumsum(np.asarray(params.transition, dtype=float), axis=1) if params.mode == "markov" \
-            else None
-
-    @classmethod
-    def check(cls, params, scenario, where: str) -> None:
+    def __init__(self, params, scenario, stream: int, where: str):
+        """The graphs must have the scenario's N followers, and every follower must be reachable from the leader
+        in their union; period_s and dwell_s must fit a step counter."""
+        super().__init__(params, scenario, stream, where)
         _check_step_counts(params, scenario.dt, where)
-        tops = _topologies(params, scenario.n_agents, where)
+        self._graphs = tops = _topologies(params, scenario.n_agents, where)
         union = sum((t.adjacency for t in tops), sp.csr_array((scenario.n_agents,) * 2))
         pinned = np.any([t.pinning > 0 for t in tops], axis=0)
         n_comp, labels = connected_components(union, directed=False)
@@ -134,6 +128,10 @@ class SwitchingTopology(Perturbation):
             members = np.flatnonzero(labels == orphans[0])
             raise ScenarioError(f"{where}: followers {members[:10].tolist()} cannot be reached from the leader in "
                                 "the union of the switching graphs: pin one of them in some graph or connect it")
+        self._period_steps, self._whole_steps = _period_steps(params.period_s, scenario.dt)
+        self._dwell_steps = int(np.ceil(params.dwell_s / scenario.dt - 1e-9))
+        self._cumulative = np.cumsum(np.asarray(params.transition, dtype=float), axis=1) if params.mode == "markov" \
+            else None
 
     def graphs(self) -> list[graph_lib.Topology]:
         return self._graphs
