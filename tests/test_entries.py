@@ -23,8 +23,8 @@ def test_each_kind_of_entry_is_recognised(tmp_path, monkeypatch):
     assert not Entry.parse("zero").learned
 
 
-@pytest.mark.parametrize("name, match", [("", "baseline name"), (None, "baseline name"), ("observer_smc", "observer-smc"),
-                                         ("no/such/folder", "does not exist")])
+@pytest.mark.parametrize("name, match", [("", "baseline name"), (None, "baseline name"),
+                                         ("observer_smc", "observer-smc"), ("no/such/folder", "does not exist")])
 def test_a_name_that_is_no_entry_is_an_error_that_says_what_an_entry_is(name, match):
     with pytest.raises(OptionError, match=match):
         Entry.parse(name)
