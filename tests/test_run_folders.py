@@ -290,3 +290,40 @@ def test_bad_sb3_sections_are_one_line_before_anything_is_written(tmp_path, caps
     line = _error(capsys, ["train", algorithm, "--config", _config(tmp_path, text), "--out", str(out)])
     assert field in line
     assert not out.exists()
+
+
+# ----- the run skeleton -----------------------------------------------------------------------------------
+
+
+def test_every_trainer_evaluates_on_one_schedule_rule():
+    from training.runs import EvaluationSchedule
+
+    schedule = EvaluationSchedule(100)
+    due = [p for p in (0, 40, 99, 100, 150, 199, 200, 260, 310, 311) if schedule.due(p)]
+    assert due == [0, 100, 200, 310]  # the first check, then the first after 100 more
+    assert schedule.due(320, last=True) and schedule.next == 420  # and the last one
+    every = EvaluationSchedule(1)
+    assert all(every.due(k) for k in range(5))  # DAgger: every iteration
+
+
+@pytest.mark.parametrize("trainer", ["ars", "ppo"])
+def test_a_run_writes_the_format_the_run_folder_owns(tmp_path, trainer):
+    """config.json with its trainer and label, eval.csv ending with the final evaluation, final_eval.json, the
+    learning curve, the times and the marker: the same skeleton for every trainer."""
+    import csv
+
+    from training.runs import CONFIG_FILE, CURVE_FILE, EVAL_FILE, FINAL_FILE, MODEL_FILE, TIMES_FILE
+
+    config = tmp_path / "c.yaml"
+    config.write_text(ARS if trainer == "ars" else PPO)
+    out = tmp_path / "run"
+    assert ftmas(["train", trainer, "--config", str(config), "--out", str(out), "--no-progress"]) == 0
+    recorded = json.loads((out / CONFIG_FILE).read_text())
+    assert recorded["trainer"] == trainer and recorded["label"] == "learned"
+    rows = list(csv.DictReader((out / EVAL_FILE).open()))
+    final = json.loads((out / FINAL_FILE).read_text())
+    assert rows[0]["timesteps"] == "0" if trainer == "ars" else int(rows[0]["timesteps"]) > 0
+    assert {k: float(v) for k, v in rows[-1].items() if k != "timesteps"} == pytest.approx(final, nan_ok=True)
+    for name in (MODEL_FILE, CURVE_FILE, TIMES_FILE):
+        assert (out / name).is_file(), name
+    assert json.loads((out / MARKER).read_text()) == {"trainer": trainer, "status": "complete"}

@@ -38,11 +38,8 @@ from ftmas_env.metrics import TAIL_FRACTION
 from ftmas_env.validation import real_number
 from training.runs import (
     COMMON,
-    append_eval,
     check_common,
-    default_label,
     evaluate_model,
-    finish,
     load_config,
     run_from_args,
     start_run,
@@ -168,14 +165,12 @@ def train(cfg: dict, out: str | Path, force: bool = False):
                           "randomize a parameter that keeps the layout")
     search = training_rng(cfg["seed"], SEARCH_STREAM)
     M = np.zeros((A, F))
-    cfg["label"] = default_label(cfg)
-    with run.writing(dict(cfg, model_format="ppo", normalize=True)) as out:
-        steps, next_eval = 0, 0
+    with run.writing(dict(cfg, model_format="ppo", normalize=True)):
+        steps = 0
         for k in range(cfg["iterations"]):
-            if steps >= next_eval:
-                next_eval = steps + cfg["eval_every"]
+            if run.evaluation_due(steps):
                 _set_actor(model, M)
-                append_eval(out, steps, evaluate_model(model, interface, normalizer, cfg["eval_seeds"]))
+                run.record(steps, evaluate_model(model, interface, normalizer, cfg["eval_seeds"]))
             deltas = search.standard_normal((D, A, F))
             policies = np.empty((2 * D, A, F))
             policies[0::2], policies[1::2] = M + cfg["noise"] * deltas, M - cfg["noise"] * deltas
@@ -198,8 +193,7 @@ def train(cfg: dict, out: str | Path, force: bool = False):
                       f"best {returns.max():.4g}", flush=True)
         _set_actor(model, M)
         model.num_timesteps = steps
-        append_eval(out, steps, evaluate_model(model, interface, normalizer, cfg["eval_seeds"]))
-        finish(out, model, interface, normalizer, cfg)
+        run.finish(evaluate_model(model, interface, normalizer, cfg["eval_seeds"]), model, normalizer, steps)
     return model
 
 

@@ -29,10 +29,8 @@ from ftmas_env.errors import OptionError
 from ftmas_env.validation import integer, real_number
 from training.runs import (
     COMMON,
-    append_eval,
     check_common,
     evaluate_model,
-    finish,
     load_config,
     policy_kwargs,
     run_from_args,
@@ -132,7 +130,7 @@ def train(cfg: dict, out: str | Path, force: bool = False):
     from ftmas_env.seeding import training_rng
     from training.learning_env import LearningVecEnv
 
-    run, scenario, settings = start_run(cfg, out, "dagger", force=force)
+    run, scenario, settings = start_run(cfg, out, "dagger", force=force, eval_every=1)  # every iteration
     venv = LearningVecEnv(scenario, cfg["num_envs"], seed=cfg["seed"], settings=settings)
     interface = venv.interface
     teacher = OracleTeacher(scenario)
@@ -143,7 +141,7 @@ def train(cfg: dict, out: str | Path, force: bool = False):
     optimizer = torch.optim.Adam(actor_parameters(model), lr=cfg["learning_rate"])
     normalizer = VecNormalize(LearningVecEnv(scenario, 1, settings=settings), norm_obs=True, norm_reward=False)
     rng = training_rng(cfg["seed"], 10**6)  # the mixing and minibatch stream, apart from every env copy's
-    with run.writing(dict(cfg, model_format="ppo", normalize=True)) as out:
+    with run.writing(dict(cfg, model_format="ppo", normalize=True)):
         B, N = venv.n_copies, venv.n_agents
         flat = venv.reset()
         start = np.ones(B, dtype=bool)
@@ -173,18 +171,20 @@ def train(cfg: dict, out: str | Path, force: bool = False):
             data_x, data_y = np.concatenate(features), np.concatenate(labels)
             normalizer.obs_rms.update(np.concatenate(features[first:]))
             loss = _fit(model, optimizer, normalizer, data_x, data_y, cfg, rng)
+            if not run.evaluation_due(k, last=k + 1 == cfg["iterations"]):
+                continue
             metrics = evaluate_model(model, interface, normalizer, cfg["eval_seeds"])
-            append_eval(out, collected, dict(metrics, imitation_loss=loss, beta=beta))
+            run.record(collected, dict(metrics, imitation_loss=loss, beta=beta))
             if best is None or selection_key(metrics) > best[0]:
                 best = (selection_key(metrics), copy.deepcopy(model.policy.state_dict()),
-                        copy.deepcopy(normalizer.obs_rms))
+                        copy.deepcopy(normalizer.obs_rms), metrics)
             if cfg["progress_bar"]:
                 print(f"iteration {k + 1}/{cfg['iterations']}: beta {beta:.3g}, loss {loss:.3g}, "
                       f"FTB {metrics['ftb_success_rate']:.2f}, tail RMS {metrics['tail_rms']:.4g}", flush=True)
         model.policy.load_state_dict(best[1])
         normalizer.obs_rms = best[2]
         model.num_timesteps = collected
-        finish(out, model, interface, normalizer, cfg)
+        run.finish(best[3], model, normalizer)  # the model kept and its evaluation
     return model
 
 

@@ -24,12 +24,12 @@ from pathlib import Path
 from ftmas_env.errors import OptionError
 from ftmas_env.validation import check_memory, integer, real_number
 from training.runs import (
+    CHECKPOINTS,
     COMMON,
-    append_eval,
+    CONFIG_FILE,
     check_common,
     default_label,
     evaluate_model,
-    finish,
     load_config,
     policy_kwargs,
     run_from_args,
@@ -164,28 +164,23 @@ def algorithm_kwargs(section: dict, action_dim: int) -> dict:
     return kwargs
 
 
-def _callbacks(cfg: dict, out: Path, venv):
+def _callbacks(cfg: dict, run, venv):
     from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
 
     class PeriodicEvaluation(BaseCallback):
-        """Every ``eval_every`` timesteps: metrics on held-out seeds -> TensorBoard and eval.csv."""
-
-        def __init__(self):
-            super().__init__()
-            self.next_at = 0
+        """On the run's schedule (every ``eval_every`` timesteps): held-out metrics -> TensorBoard, eval.csv."""
 
         def _on_step(self) -> bool:
-            if self.num_timesteps >= self.next_at:
-                self.next_at = self.num_timesteps + cfg["eval_every"]
+            if run.evaluation_due(self.num_timesteps):
                 metrics = evaluate_model(self.model, venv.get_attr("interface")[0],
                                          venv if cfg["normalize"] else None, cfg["eval_seeds"])
                 for k, v in metrics.items():
                     self.logger.record(f"eval/{k}", v)
-                append_eval(out, self.num_timesteps, metrics)
+                run.record(self.num_timesteps, metrics)
             return True
 
     every = max(cfg["checkpoint_every"] // venv.num_envs, 1)
-    checkpoints = CheckpointCallback(every, str(out / "checkpoints"), name_prefix=cfg["algorithm"],
+    checkpoints = CheckpointCallback(every, str(run.checkpoints), name_prefix=cfg["algorithm"],
                                      save_vecnormalize=cfg["normalize"], save_replay_buffer=False)
     return [PeriodicEvaluation(), checkpoints]
 
@@ -201,14 +196,14 @@ def _resume_files(resume: Path, cfg: dict, out: Path) -> Path | None:
     if not resume.is_file():
         raise OptionError(f"--resume {resume}: no such checkpoint; give a .zip from OUT/checkpoints")
     run = resume.resolve().parent.parent
-    if resume.resolve().parent.name != "checkpoints" or not (run / "config.json").is_file():
+    if resume.resolve().parent.name != CHECKPOINTS or not (run / CONFIG_FILE).is_file():
         raise OptionError(f"--resume {resume}: not a checkpoint of a run (a .zip in OUT/checkpoints, beside "
                           f"OUT/config.json); give one from {out / 'checkpoints'}")
     if run != out.resolve():
         where = (f"give one from {out / 'checkpoints'}" if out.is_dir() and any(out.iterdir()) else
                  f"continue that run with --out {run}, or start a new run from its model with init_from: {run}")
         raise OptionError(f"--resume {resume} is a checkpoint of the run in {run}, not of --out {out}: {where}")
-    _check_same_run(resume, _run_config(run / "config.json"), cfg)
+    _check_same_run(resume, _run_config(run / CONFIG_FILE), cfg)
     if not cfg["normalize"]:
         return None
     parts = resume.stem.split("_")
@@ -284,7 +279,6 @@ def train(cfg: dict, out: str | Path, resume: str | Path | None = None, force: b
     venv = VecMonitor(LearningVecEnv(scenario, cfg["num_envs"], seed=cfg["seed"], settings=settings,
                                      shaping=cfg["shaping"], gamma=cfg[cfg["algorithm"]].get("gamma", 0.99)))
     check_buffer(cfg, venv)
-    cfg["label"] = default_label(cfg)
     if stats is not None:
         venv = VecNormalize.load(str(stats), venv)
         venv.norm_reward = cfg["normalize_reward"]
@@ -303,12 +297,14 @@ def train(cfg: dict, out: str | Path, resume: str | Path | None = None, force: b
         except TypeError as exc:
             raise OptionError(f"config section {cfg['algorithm']!r} holds an argument "
                               f"{cfg['algorithm'].upper()} does not take: {exc}") from None
-    with run.writing(cfg) as out:
+    with run.writing(cfg):
         remaining = cfg["timesteps"] - (model.num_timesteps if resume is not None else 0)
-        model.learn(total_timesteps=max(remaining, 0), callback=_callbacks(cfg, out, venv),
+        model.learn(total_timesteps=max(remaining, 0), callback=_callbacks(cfg, run, venv),
                     progress_bar=cfg["progress_bar"], reset_num_timesteps=resume is None,
                     tb_log_name=cfg["algorithm"])
-        finish(out, model, venv.get_attr("interface")[0], venv if cfg["normalize"] else None, cfg)
+        normalizer = venv if cfg["normalize"] else None
+        final = evaluate_model(model, venv.get_attr("interface")[0], normalizer, cfg["eval_seeds"])
+        run.finish(final, model, normalizer, model.num_timesteps)
     return model
 
 

@@ -9,23 +9,21 @@ training, decentralized execution (MAPPO). The env reaches RLlib as PettingZoo t
 local Ray runtime or the cluster at ``--address``. The actor is exported with ``torch.export``
 (``OUT/policy.pt2``: features -> deterministic action) beside ``OUT/config.json``; ``ExportedPolicy``
 (``training.exported``) runs it through the Policy protocol without Ray, so the leaderboard evaluates it
-like any model. ``OUT/eval.csv`` holds the held-out metrics after every ``--eval-every`` iterations.
+like any model. ``OUT/eval.csv`` holds the held-out metrics after the first iteration, then after every
+``eval_every`` more iterations and after the last (``training.runs.EvaluationSchedule``).
 """
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 from ftmas_env.errors import OptionError
 from training.runs import (
     COMMON,
-    append_eval,
+    EXPORTED_FILE,
     check_common,
-    default_label,
     evaluate_policy,
     load_config,
-    plot_learning_curve,
     run_from_args,
     start_run,
     trainer_parser,
@@ -146,23 +144,21 @@ def train(cfg: dict, out: str | Path, force: bool = False):
                   .training(**cfg["ppo"])
                   .debugging(seed=cfg["seed"]))
         algo = config.build_algo()
-        cfg["label"] = default_label(cfg)
         with run.writing(dict(cfg, algorithm="rllib-mappo", normalize=False)) as out:
             steps = 0
             for k in range(cfg["iterations"]):
                 result = algo.train()
                 steps = int(result.get("num_env_steps_sampled_lifetime", steps) or steps)
-                if (k + 1) % cfg["eval_every"] == 0 or k + 1 == cfg["iterations"]:
-                    export_actor(algo.get_module("shared"), out / "policy.pt2")
+                if run.evaluation_due(k + 1, last=k + 1 == cfg["iterations"]):  # iterations done
+                    export_actor(algo.get_module("shared"), out / EXPORTED_FILE)
                     policy = ExportedPolicy(out)
                     metrics = evaluate_policy(policy, cfg["eval_seeds"])
-                    append_eval(out, steps * policy.scenario.n_agents, metrics)
+                    run.record(steps * policy.scenario.n_agents, metrics)
                     if cfg["progress_bar"]:
                         print(f"iteration {k + 1}/{cfg['iterations']}: FTB {metrics['ftb_success_rate']:.2f}, "
                               f"return {metrics['return']:.4g}", flush=True)
             module = algo.get_module("shared")
-            (out / "final_eval.json").write_text(json.dumps(metrics, indent=2))
-            plot_learning_curve(out)
+            run.finish(metrics)  # the last iteration's evaluation, of the exported policy.pt2
         algo.stop()
         return module
     finally:

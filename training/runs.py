@@ -7,6 +7,12 @@ settings, and ``normalize``: whether the model observes through ``vecnormalize.p
 statistics), ``eval.csv`` (the leaderboard's metrics on held-out seeds during training), ``final_eval.json``,
 ``learning_curve.png`` and ``train_time.json``. A trainer writes only into a new or empty folder, replaces
 (``--force``) only a run a trainer wrote, and only once the new run is complete (``RunFolder``).
+
+``RunFolder`` owns this format: every file name is one of the constants below, and every trainer writes its
+run through the same skeleton: ``start_run`` (the folder and the scenario), ``RunFolder.writing`` (the config
+with its trainer and label, the marker, the times), ``RunFolder.evaluation_due`` (one schedule rule for every
+trainer) with ``RunFolder.record``, and ``RunFolder.finish`` (the model, its statistics, the final evaluation,
+the learning curve).
 """
 
 from __future__ import annotations
@@ -24,10 +30,15 @@ from training.interface import FEATURES, MESSAGES, RESIDUAL_BASES, SETTINGS
 
 EVAL_SEEDS = tuple(HELD_OUT_SEEDS[:8])  # episode seeds; training draws from streams disjoint from them
 MARKER = ".ftmas-run"  # {"trainer": NAME, "status": "incomplete" | "complete"}, written by every trainer
-RUN_FILES = (MARKER, "model.zip", "policy.pt2", "config.json", "eval.csv", "vecnormalize.pkl", "checkpoints", "tb",
-             "final_eval.json", "learning_curve.png", "train_time.json", "open_loop.npz")
+MODEL_FILE, EXPORTED_FILE = "model.zip", "policy.pt2"  # an SB3 model, an exported actor (torch.export)
+STATS_FILE = "vecnormalize.pkl"  # the observation statistics of a model with normalize: true
+CONFIG_FILE = "config.json"
+EVAL_FILE, FINAL_FILE, CURVE_FILE = "eval.csv", "final_eval.json", "learning_curve.png"
+TIMES_FILE, CHECKPOINTS = "train_time.json", "checkpoints"
+RUN_FILES = (MARKER, MODEL_FILE, EXPORTED_FILE, CONFIG_FILE, EVAL_FILE, STATS_FILE, CHECKPOINTS, "tb", FINAL_FILE,
+             CURVE_FILE, TIMES_FILE, "open_loop.npz")
 LEGACY_KEYS = ("scenario", "overrides", "num_envs", "seed", "eval_every", "eval_seeds")  # in every trainer's config
-TRAINER_OUTPUTS = ("model.zip", "policy.pt2", "eval.csv", "final_eval.json")
+TRAINER_OUTPUTS = (MODEL_FILE, EXPORTED_FILE, EVAL_FILE, FINAL_FILE)
 RESUMABLE = ("ppo", "sac", "td3")  # the trainers with --resume
 COMMON = {"scenario": "paper-rl-v0", "overrides": {}, "num_envs": 16, "seed": 0, "eval_every": 20_000,
           "eval_seeds": list(EVAL_SEEDS), "progress_bar": True, "label": None, **SETTINGS}
@@ -133,14 +144,31 @@ def default_label(cfg: dict) -> str:
     return "learned"
 
 
-def start_run(cfg: dict, out, trainer: str, resume: bool = False, force: bool = False):
+def start_run(cfg: dict, out, trainer: str, resume: bool = False, force: bool = False, eval_every: int | None = None):
     """(the ``RunFolder`` of ``out``, the scenario, the interface settings) of a checked config; OptionError,
-    with nothing written, if ``out`` may not be written (see ``RunFolder``)."""
+    with nothing written, if ``out`` may not be written (see ``RunFolder``). ``eval_every``: the period of the
+    evaluations in the trainer's unit of progress (default ``cfg["eval_every"]``, see ``EvaluationSchedule``)."""
     from ftmas_env import get_scenario
 
-    run = RunFolder(Path(out), trainer, resume, force)
+    run = RunFolder(Path(out), trainer, resume, force, cfg["eval_every"] if eval_every is None else eval_every)
     scenario = get_scenario(cfg["scenario"], **cfg["overrides"])
     return run, scenario, {key: cfg[key] for key in SETTINGS}
+
+
+class EvaluationSchedule:
+    """When a trainer evaluates its policy on the held-out seeds, the one rule of every trainer: at the first
+    check, then at the first check after ``every`` more units of progress, and at the last one. The unit is the
+    trainer's: agent-steps of experience for ARS and the SB3 algorithms, iterations for DAgger (every one: the
+    evaluation picks the model it keeps) and RLlib."""
+
+    def __init__(self, every: int):
+        self.every, self.next = every, 0
+
+    def due(self, progress: int, last: bool = False) -> bool:
+        if last or progress >= self.next:
+            self.next = progress + self.every
+            return True
+        return False
 
 
 class RunInterrupted(KeyboardInterrupt):
@@ -157,7 +185,7 @@ class RunFolder:
     from the checks to the end (the times of one run; alone on the machine only if nothing else ran).
     """
 
-    def __init__(self, out: Path, trainer: str, resume: bool = False, force: bool = False):
+    def __init__(self, out: Path, trainer: str, resume: bool = False, force: bool = False, eval_every: int = 1):
         import time
 
         if resume and force:
@@ -173,6 +201,7 @@ class RunFolder:
             if reason:
                 raise OptionError(f"--resume: {out} holds {reason}, not a run to continue")
         self._started = time.perf_counter(), _cpu_seconds()
+        self.schedule = EvaluationSchedule(eval_every)
 
     def _check_replace(self, force: bool) -> None:
         reason = foreign_reason(self.out)
@@ -189,17 +218,23 @@ class RunFolder:
                 raise OptionError(f"{stale} is in the way of the run replacing {self.out} (the new run is written "
                                   f"in {self.path}, the old one moved to {old} at the swap): move it away")
 
+    @property
+    def checkpoints(self) -> Path:
+        """The folder of the run's checkpoints (``latest_checkpoint``)."""
+        return self.path / CHECKPOINTS
+
     @contextlib.contextmanager
     def writing(self, config: dict):
-        """The folder to write into, made and marked incomplete, with ``config`` as its config.json; on leaving:
-        train_time.json, the marker set complete, and a replaced run swapped out (moved to OUT.old, the new
-        one moved in, the old one deleted). An interrupt leaves the run marked incomplete and raises
-        RunInterrupted; any other error leaves it so too."""
+        """The folder to write into, made and marked incomplete, with ``config`` as its config.json (with the
+        ``trainer`` and the ``label``, ``default_label``); on leaving: train_time.json, the marker set complete,
+        and a replaced run swapped out (moved to OUT.old, the new one moved in, the old one deleted). An interrupt
+        leaves the run marked incomplete and raises RunInterrupted; any other error leaves it so too."""
         if self.replacing and self.path.exists():
             shutil.rmtree(self.path)  # an earlier try at replacing ``out``, stopped before it was complete
         self.path.mkdir(parents=True, exist_ok=True)
         self._mark("incomplete")
-        (self.path / "config.json").write_text(json.dumps(dict(config, trainer=self.trainer), indent=2))
+        config = dict(config, trainer=self.trainer, label=default_label(config))
+        (self.path / CONFIG_FILE).write_text(json.dumps(config, indent=2))
         try:
             yield self.path
         except KeyboardInterrupt:
@@ -208,6 +243,34 @@ class RunFolder:
         self._mark("complete")
         if self.replacing:
             self._swap()
+
+    def evaluation_due(self, progress: int, last: bool = False) -> bool:
+        """Whether to evaluate now (``EvaluationSchedule``)."""
+        return self.schedule.due(progress, last)
+
+    def record(self, progress: int, metrics: dict) -> None:
+        """One row of eval.csv: the progress (agent-steps) and the held-out metrics."""
+        path = self.path / EVAL_FILE
+        new = not path.exists()
+        with path.open("a", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=["timesteps", *metrics])
+            if new:
+                writer.writeheader()
+            writer.writerow({"timesteps": progress, **metrics})
+
+    def finish(self, final: dict, model=None, normalizer=None, progress: int | None = None) -> dict:
+        """Save an SB3 ``model`` (model.zip) and its ``normalizer`` (vecnormalize.pkl), write the ``final``
+        held-out metrics (final_eval.json; with ``progress``, also as the last row of eval.csv: the evaluation at
+        the end) and the learning curve; returns ``final``."""
+        if progress is not None:
+            self.record(progress, final)
+        if model is not None:
+            model.save(self.path / MODEL_FILE)
+        if normalizer is not None:
+            normalizer.save(str(self.path / STATS_FILE))
+        (self.path / FINAL_FILE).write_text(json.dumps(final, indent=2))
+        plot_learning_curve(self.path)
+        return final
 
     def _mark(self, status: str) -> None:
         (self.path / MARKER).write_text(json.dumps({"trainer": self.trainer, "status": status}))
@@ -221,7 +284,7 @@ class RunFolder:
         record = {"wall_s": round(time.perf_counter() - wall, 1), "cpu_s": round(_cpu_seconds() - cpu, 1),
                   "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
                              f"Python {platform.python_version()}"}
-        (self.path / "train_time.json").write_text(json.dumps(record, indent=2))
+        (self.path / TIMES_FILE).write_text(json.dumps(record, indent=2))
 
     def _swap(self) -> None:
         old = _sibling(self.out, ".old")
@@ -257,7 +320,7 @@ def foreign_reason(folder: Path) -> str | None:
         return (f"{', '.join(names)} but no run marker ({MARKER}) and none of the results of a run "
                 f"({', '.join(TRAINER_OUTPUTS)})")
     try:
-        config = json.loads((folder / "config.json").read_text())
+        config = json.loads((folder / CONFIG_FILE).read_text())
     except (OSError, ValueError):
         config = None
     if not isinstance(config, dict) or not set(LEGACY_KEYS) <= set(config):
@@ -268,7 +331,7 @@ def foreign_reason(folder: Path) -> str | None:
 
 def latest_checkpoint(folder: Path) -> Path | None:
     """The checkpoint of the most steps in FOLDER/checkpoints (``ALGORITHM_STEPS_steps.zip``), or None."""
-    found = [p for p in (folder / "checkpoints").glob("*_steps.zip") if p.stem.split("_")[-2].isdigit()]
+    found = [p for p in (folder / CHECKPOINTS).glob("*_steps.zip") if p.stem.split("_")[-2].isdigit()]
     return max(found, key=lambda p: int(p.stem.split("_")[-2]), default=None)
 
 
@@ -363,7 +426,7 @@ def run_from_args(cfg: dict, args, keys: tuple[str, ...], train, **train_kwargs)
         except KeyboardInterrupt:
             print(f"ftmas train: interrupted before the run began: nothing was written to {out}", file=sys.stderr)
             return 130
-        print(json.dumps({"out": str(out), **json.loads((out / "final_eval.json").read_text())}, indent=2))
+        print(json.dumps({"out": str(out), **json.loads((out / FINAL_FILE).read_text())}, indent=2))
     return 0
 
 
@@ -397,31 +460,9 @@ def evaluate_model(model, interface, normalizer, seeds) -> dict:
     return evaluate_policy(SB3Policy.from_model(model, fresh, norm), seeds)
 
 
-def append_eval(out: Path, timesteps: int, metrics: dict) -> None:
-    """One row of OUT/eval.csv."""
-    path = out / "eval.csv"
-    new = not path.exists()
-    with path.open("a", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=["timesteps", *metrics])
-        if new:
-            writer.writeheader()
-        writer.writerow({"timesteps": timesteps, **metrics})
-
-
-def finish(out: Path, model, interface, normalizer, cfg: dict) -> dict:
-    """Save the model and its statistics, evaluate it on the held-out seeds, plot the learning curve."""
-    model.save(out / "model.zip")
-    if normalizer is not None:
-        normalizer.save(str(out / "vecnormalize.pkl"))
-    final = evaluate_model(model, interface, normalizer, cfg["eval_seeds"])
-    (out / "final_eval.json").write_text(json.dumps(final, indent=2))
-    plot_learning_curve(out)
-    return final
-
-
 def plot_learning_curve(out: Path) -> Path | None:
     """OUT/learning_curve.png from OUT/eval.csv (return and FTB success rate on the held-out seeds)."""
-    path = out / "eval.csv"
+    path = out / EVAL_FILE
     if not path.exists():
         return None
     import matplotlib
@@ -442,6 +483,6 @@ def plot_learning_curve(out: Path) -> Path | None:
     fig.legend(loc="lower right")
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    fig.savefig(out / "learning_curve.png", dpi=90)
+    fig.savefig(out / CURVE_FILE, dpi=90)
     plt.close(fig)
-    return out / "learning_curve.png"
+    return out / CURVE_FILE

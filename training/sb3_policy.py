@@ -13,8 +13,9 @@ import numpy as np
 
 from ftmas_env import get_scenario
 from ftmas_env.errors import OptionError
+from training.runs import CONFIG_FILE, EXPORTED_FILE, MODEL_FILE, STATS_FILE
 
-MODEL_FILES = ("model.zip", "policy.pt2")  # an SB3 model, an exported actor (torch.export)
+MODEL_FILES = (MODEL_FILE, EXPORTED_FILE)  # an SB3 model, an exported actor (torch.export): the run format's
 
 
 class LayoutMismatch(OptionError):
@@ -42,7 +43,7 @@ def model_files(path: str | Path) -> tuple[Path, Path | None, Path | None]:
     if not model.is_file():
         raise OptionError(f"no model at {model}: give a .zip saved by SB3, a policy.pt2, or a training run folder")
     folder = model.parent
-    stats, config = folder / "vecnormalize.pkl", folder / "config.json"
+    stats, config = folder / STATS_FILE, folder / CONFIG_FILE
     return model, stats if stats.is_file() else None, config if config.is_file() else None
 
 
