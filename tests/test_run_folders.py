@@ -193,7 +193,7 @@ def test_force_writes_beside_the_run_and_swaps_only_when_complete(tmp_path, caps
     def interrupt(*args, **kwargs):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(training.ars, "finish", interrupt)
+    monkeypatch.setattr(training.runs.RunFolder, "finish", interrupt)
     assert _train(tmp_path, out, "--force") == 130
     line = capsys.readouterr().err.strip()
     new = tmp_path / "out.new"
@@ -243,7 +243,7 @@ def test_sb3_runs_resume_only_their_own_checkpoints(tmp_path, capsys, monkeypatc
     def interrupt(*args, **kwargs):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(training.rl, "finish", interrupt)
+    monkeypatch.setattr(training.runs.RunFolder, "finish", interrupt)
     assert _train(tmp_path, out, trainer="ppo", text=PPO) == 130
     monkeypatch.undo()
     line = capsys.readouterr().err.strip()
