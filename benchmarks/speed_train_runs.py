@@ -26,7 +26,7 @@ from pathlib import Path
 
 from benchmarks.speed_results import options, write_results
 from benchmarks.suite import SHIPPED_MODELS
-from training.runs import config_path
+from training.runs import FINAL_FILE, config_path
 from training.sb3_policy import shipped_model
 
 
@@ -50,8 +50,8 @@ def time_run(name: str, folder: Path) -> dict:
     wall = time.perf_counter() - start
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
-    final = json.loads((out / "final_eval.json").read_text())
-    shipped = json.loads((shipped_model(f"models/{name}") / "final_eval.json").read_text())
+    final = json.loads((out / FINAL_FILE).read_text())
+    shipped = json.loads((shipped_model(f"models/{name}") / FINAL_FILE).read_text())
     return {"trainer": trainer, "wall_s": round(wall, 1), "cpu_s": round(cpu, 1),
             "final_eval_equals_shipped": final == shipped}
 

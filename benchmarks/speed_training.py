@@ -17,6 +17,7 @@ import warnings
 from pathlib import Path
 
 from benchmarks.speed_results import options, write_results
+from training.runs import EVAL_FILE
 
 SCENARIO = "chain3-v0"
 COMMON = {"scenario": SCENARIO, "seed": 0, "eval_seeds": [10_000], "progress_bar": False, "features": "relative",
@@ -46,7 +47,7 @@ def ars_rate(iterations: int, directions: int) -> dict:
     cfg = json.loads(json.dumps(DEFAULTS))
     cfg.update(COMMON, iterations=iterations, directions=directions, top=directions // 2, eval_every=10**12)
     seconds, out = _timed(train, cfg)
-    steps = int((out / "eval.csv").read_text().splitlines()[-1].split(",")[0])  # experience: episodes end early
+    steps = int((out / EVAL_FILE).read_text().splitlines()[-1].split(",")[0])  # experience: episodes end early
     return {"agent_steps": steps, "seconds": seconds, "agent_steps_per_s": steps / seconds}
 
 
@@ -73,7 +74,7 @@ def rllib_rate(iterations: int, runners: int) -> dict:
         cfg = json.loads(json.dumps(DEFAULTS))
         cfg.update(COMMON, iterations=iterations, num_env_runners=runners, eval_every=iterations)
         seconds, out = _timed(train, cfg)
-        rows = (out / "eval.csv").read_text().splitlines()
+        rows = (out / EVAL_FILE).read_text().splitlines()
         steps = int(rows[-1].split(",")[0])
     finally:
         ray.shutdown()
