@@ -12,8 +12,7 @@ from pettingzoo.utils.conversions import parallel_to_aec_wrapper
 from pettingzoo.utils.wrappers import OrderEnforcingWrapper
 
 from ftmas_env.engine.core import INITIAL_CONDITION_KEYS, BatchedFTMAS
-from ftmas_env.engine.layout import state_slices
-from ftmas_env.engine.observations import time_bound
+from ftmas_env.engine.layout import state_slices, time_bound
 from ftmas_env.errors import ActionError, OptionError, suggest
 from ftmas_env.registry import get_scenario
 from ftmas_env.render import Renderer
@@ -75,8 +74,8 @@ class FTMASParallelEnv(ParallelEnv):
     output, measured disturbance (if the scenario measures it), g_i, the leader's state or output
     (zeros unless pinned), Gamma0(t), t, and per neighbour slot (padded to the max degree) a mask,
     w_ij, y_j and the message m_j of the previous step. Its bounds are those each block's values keep
-    (``ftmas_env.engine.observations.bounds``: masks in [0, 1], g_i, w_ij and t >= 0, ...); ``state_space`` bounds the
-    messages and t of the global state likewise.
+    (``ftmas_env.engine.layout.observation_blocks``: masks in [0, 1], g_i, w_ij and t >= 0, ...);
+    ``state_space`` bounds the messages and t of the global state likewise.
 
     ## Rewards
     With e_i = x_i - x_0 and V = sum_i e_i^T R e_i (the FTB quadratic of ``scenario.ftb``):

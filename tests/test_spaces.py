@@ -1,5 +1,5 @@
 """Every observation and state of an episode lies in the space its face declares, and the spaces declare what
-the fields' values are known to keep (``ftmas_env.engine.observations.bounds``)."""
+the fields' values are known to keep (``ftmas_env.engine.layout.observation_blocks``)."""
 
 import gymnasium
 import numpy as np

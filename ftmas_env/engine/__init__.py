@@ -7,8 +7,8 @@ API (stable names the faces, the baselines, the trainers and user code may use):
   core.INITIAL_CONDITION_KEYS  the explicit initial conditions ``reset`` accepts
   layout.state_slices          slices of the global state vector ``BatchedFTMAS.state()``
   layout.engine_bytes          the memory an engine of B envs will allocate, before allocating it
-  observations.ObservationLayout, observations.bounds
-                               the named blocks of one follower's observation and their bounds
+  observations.ObservationLayout, layout.observation_blocks
+                               the named blocks of one follower's observation, their shapes and bounds
   pipeline.STAGES, pipeline.StepContext, pipeline.Link
                                the declared stages of a step, the one argument of every hook, the channel's
                                decisions

@@ -34,6 +34,8 @@ state_index`` reads it from a buffer row, for ``state()``, the oracle and DAgger
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 
@@ -104,34 +106,53 @@ def _receiver_sizes(scenario, D: int) -> list[tuple[str, int]]:
             ("leader", N * leader_info(scenario)[1])]
 
 
-#: the observation blocks that, with channel state, are read from the receivers row (``receiver_index``)
-RECEIVER_BLOCKS = ("neighbor_output", "neighbor_message", "neighbor_age", "neighbor_delivered", "leader")
+class ObservationBlock(NamedTuple):
+    """One block of a follower's observation: its shape, the bounds of its entries (-inf / inf: unbounded) and
+    whether, with channel state (a delay or packet loss), it is read from the receivers row."""
+
+    shape: tuple[int, ...]
+    low: float = -np.inf
+    high: float = np.inf
+    received: bool = False
 
 
-def observation_shapes(scenario) -> dict[str, tuple[int, ...]]:
-    """The blocks of one follower's observation in their order, by name, with their shapes; blocks of size 0
-    are absent (what each block holds: ``ftmas_env.engine.observations``)."""
-    a, info = scenario.agent, scenario.info
+def time_bound(scenario) -> float:
+    """The largest time t (s) an episode shows: the horizon, or the last step's t = n_steps dt where its
+    float64 rounding (t = k dt + dt, up to two roundings) lands above it."""
+    return max(scenario.horizon, scenario.n_steps * scenario.dt * (1 + 4 * np.finfo(np.float64).eps))
+
+
+def observation_blocks(scenario) -> dict[str, ObservationBlock]:
+    """The blocks of one follower's observation in their order, by name; blocks of size 0 are absent. What each
+    holds: ``ftmas_env.engine.observations``; the source entries each is gathered from: ``ObservationBuilder``.
+    A new block is declared here and given its source entries there; the layout, the observation space, the
+    gather and the memory estimate follow.
+
+    Bounds: g_i and w_ij lie in [0, their largest value in any communication graph] (padding slots: 0), the mask
+    and delivered flags in [0, 1], t in [0, ``time_bound``] (s), a message in [-action_bound, action_bound] (what
+    an action may send; padding: 0), the age of a slot in [0, n_steps] (steps: it grows by one a step at most);
+    the own and leader values, the disturbance, Gamma0 and the neighbours' outputs (which noise may shift
+    anywhere) are unbounded.
+    """
+    a, info, graphs = scenario.agent, scenario.info, scenario.communication_graphs
     D = max_degree(scenario)
     channel = D > 0 and scenario.uses_channel_state
-    shapes = {}
-    for name, shape in (
-        ("own", (a.n if info.own == "state" else a.p,)),
-        ("disturbance", (a.r if info.measure_disturbance else 0,)),
-        ("pinning_weight", (1,)),
-        ("leader", (leader_info(scenario)[1],)),
-        ("gamma", (a.m, scenario.leader.q)),
-        ("time", (1,)),
-        ("neighbor_mask", (D,)),
-        ("neighbor_weight", (D,)),
-        ("neighbor_output", (D, a.p)),
-        ("neighbor_message", (D, info.message_size)),
-        ("neighbor_age", (D if channel else 0,)),
-        ("neighbor_delivered", (D if channel else 0,)),
-    ):
-        if int(np.prod(shape)) > 0:
-            shapes[name] = shape
-    return shapes
+    bound = info.action_bound
+    blocks = {
+        "own": ObservationBlock((a.n if info.own == "state" else a.p,)),
+        "disturbance": ObservationBlock((a.r if info.measure_disturbance else 0,)),
+        "pinning_weight": ObservationBlock((1,), 0.0, max(float(g.pinning.max()) for g in graphs)),
+        "leader": ObservationBlock((leader_info(scenario)[1],), received=True),
+        "gamma": ObservationBlock((a.m, scenario.leader.q)),
+        "time": ObservationBlock((1,), 0.0, time_bound(scenario)),
+        "neighbor_mask": ObservationBlock((D,), 0.0, 1.0),
+        "neighbor_weight": ObservationBlock((D,), 0.0, max(float(g.adjacency.data.max(initial=0.0)) for g in graphs)),
+        "neighbor_output": ObservationBlock((D, a.p), received=True),
+        "neighbor_message": ObservationBlock((D, info.message_size), -bound, bound, received=True),
+        "neighbor_age": ObservationBlock((D if channel else 0,), 0.0, float(scenario.n_steps), received=True),
+        "neighbor_delivered": ObservationBlock((D if channel else 0,), 0.0, 1.0, received=True),
+    }
+    return {name: block for name, block in blocks.items() if int(np.prod(block.shape)) > 0}
 
 
 def engine_bytes(scenario, batch_size: int) -> int:
@@ -140,9 +161,11 @@ def engine_bytes(scenario, batch_size: int) -> int:
     of the channel stage, and the observations of one step (float64 and a float32 copy). The channel state
     itself is ``BufferLayout.channel_bytes``."""
     N, D, G, B = scenario.n_agents, max_degree(scenario), len(scenario.communication_graphs), batch_size
-    sizes = {name: int(np.prod(shape)) for name, shape in observation_shapes(scenario).items()}
+    blocks = observation_blocks(scenario)
+    sizes = {name: int(np.prod(block.shape)) for name, block in blocks.items()}
     obs_dim = sum(sizes.values())
-    received = sum(sizes.get(name, 0) for name in RECEIVER_BLOCKS) if scenario.uses_channel_state else 0
+    received = sum(sizes[name] for name, block in blocks.items() if block.received) if scenario.uses_channel_state \
+        else 0
     source = sum(size for _, size in _source_sizes(scenario, D, G)) + 1
     index = 8 * G * N * (obs_dim + received)
     link = B * (N * D * (8 + 1) + N * 8 + 2 * 8 + 2 * 8)  # delay, delivered, leader_delay, graph, step; key, hash

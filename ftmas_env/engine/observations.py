@@ -1,7 +1,7 @@
 """Local information model: the observation of every follower as a flat vector with named slices.
 
 Layout of one follower's observation (D = max degree, n/p/m/q/r/k from the scenario; blocks whose
-size is 0 are absent; their order and shapes: ``ftmas_env.engine.layout.observation_shapes``):
+size is 0 are absent; their order, shapes and bounds: ``ftmas_env.engine.layout.observation_blocks``):
 
     own                 x_i (n) if info.own == "state", else y_i = C x_i (p)
     disturbance         w_i (r), only if info.measure_disturbance
@@ -20,7 +20,7 @@ Under a switching topology D is the largest degree of any of the graphs, and the
 g_i are those of the current graph. With a delay or packet loss, a slot shows the last value delivered to
 it (see ``ftmas_env.engine.layout``).
 
-The observation space declares the bounds that ``bounds`` gives (masks and flags in [0, 1], g_i, w_ij, t and
+The observation space declares the bounds of ``observation_blocks`` (masks and flags in [0, 1], g_i, w_ij, t and
 the age >= 0 and below their largest values, messages within the action bound), so that
 ``observation_space.contains(obs)`` holds for every observation of an episode.
 
@@ -33,7 +33,7 @@ import numpy as np
 from gymnasium import spaces
 
 from ftmas_env.engine.compiled import kernel
-from ftmas_env.engine.layout import RECEIVER_BLOCKS, BufferLayout, consecutive_slices, observation_shapes
+from ftmas_env.engine.layout import BufferLayout, consecutive_slices, observation_blocks
 from ftmas_env.scenario import Scenario
 
 
@@ -42,15 +42,17 @@ class ObservationLayout:
     (..., *shape) views per name."""
 
     def __init__(self, scenario: Scenario):
-        self.shapes: dict[str, tuple[int, ...]] = observation_shapes(scenario)
+        blocks = observation_blocks(scenario)
+        self.shapes: dict[str, tuple[int, ...]] = {name: block.shape for name, block in blocks.items()}
+        #: the blocks read from the receivers row when the scenario has channel state
+        self.received = tuple(name for name, block in blocks.items() if block.received)
         self.slices = consecutive_slices([(name, int(np.prod(shape))) for name, shape in self.shapes.items()])
         self.dim = max(sl.stop for sl in self.slices.values())
         self.dtype = np.dtype(scenario.info.observation_dtype)
         #: the bounds of each entry of one observation (dim,), float64: -inf / inf where unbounded
         self.low, self.high = np.full(self.dim, -np.inf), np.full(self.dim, np.inf)
-        for name, (low, high) in bounds(scenario).items():
-            if name in self.slices:
-                self.low[self.slices[name]], self.high[self.slices[name]] = low, high
+        for name, block in blocks.items():
+            self.low[self.slices[name]], self.high[self.slices[name]] = block.low, block.high
 
     def unpack(self, obs: np.ndarray) -> dict[str, np.ndarray]:
         """Views of obs (..., dim) per block, each reshaped to (..., *shape)."""
@@ -58,37 +60,10 @@ class ObservationLayout:
         return {name: obs[..., sl].reshape(*lead, *self.shapes[name]) for name, sl in self.slices.items()}
 
     def space(self, copies: int = 1) -> spaces.Box:
-        """Box of one observation (tiled ``copies`` times) with the bounds of ``bounds``, in the scenario's
+        """Box of one observation (tiled ``copies`` times) with the bounds of ``observation_blocks``, in the scenario's
         ``info.observation_dtype``."""
         return spaces.Box(np.tile(self.low, copies).astype(self.dtype), np.tile(self.high, copies).astype(self.dtype),
                           dtype=self.dtype)
-
-
-def time_bound(scenario: Scenario) -> float:
-    """The largest time t (s) an episode shows: the horizon, or the last step's t = n_steps dt where its
-    float64 rounding (t = k dt + dt, up to two roundings) lands above it."""
-    return max(scenario.horizon, scenario.n_steps * scenario.dt * (1 + 4 * np.finfo(np.float64).eps))
-
-
-def bounds(scenario: Scenario) -> dict[str, tuple[float, float]]:
-    """(low, high) of the observation blocks whose values are bounded, by block name; the others (own,
-    disturbance, leader, gamma, neighbor_output, which noise may shift anywhere) are unbounded.
-
-    g_i and w_ij lie in [0, their largest value in any communication graph] (padding slots: 0), the mask and
-    delivered flags in [0, 1], t in [0, ``time_bound``] (s), a message in [-action_bound, action_bound] (what
-    an action may send; padding: 0), the age of a slot in [0, n_steps] (steps: it grows by one a step at most).
-    """
-    graphs = scenario.communication_graphs
-    bound = scenario.info.action_bound
-    return {
-        "pinning_weight": (0.0, max(float(g.pinning.max()) for g in graphs)),
-        "time": (0.0, time_bound(scenario)),
-        "neighbor_mask": (0.0, 1.0),
-        "neighbor_weight": (0.0, max(float(g.adjacency.data.max(initial=0.0)) for g in graphs)),
-        "neighbor_message": (-bound, bound),
-        "neighbor_age": (0.0, float(scenario.n_steps)),
-        "neighbor_delivered": (0.0, 1.0),
-    }
 
 
 class ObservationBuilder:
@@ -111,7 +86,7 @@ class ObservationBuilder:
         sl = layout.slices
         recv = buffer.receiver_index() if buffer.has_receivers else {}  # with channel state
         recv_zero = buffer.receiver_dim - 1
-        names = [name for name in sl if name in RECEIVER_BLOCKS] if recv else []
+        names = [name for name in sl if name in layout.received] if recv else []
         #: the observation columns read from the receivers row (empty without channel state)
         self.receiver_columns = np.concatenate([np.arange(sl[nm].start, sl[nm].stop) for nm in names]
                                                ) if names else np.zeros(0, dtype=np.intp)
