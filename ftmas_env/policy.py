@@ -162,9 +162,9 @@ def rollout(scenario, policy: Policy, seeds, record_every: int = 1, initial: dic
     K = sc.n_steps if n_steps is None else integer(n_steps, "n_steps", minimum=1, error=OptionError)
     B = len(seeds)
     core = BatchedFTMAS(sc, batch_size=B)
-    core.validate_initial(initial, 1)
+    given = core.validate_initial(initial, 1)  # once, for every env
     for b, seed in enumerate(seeds):
-        core.reset(episode_rng(seed), env_ids=[b], initial=initial)
+        core.reset(episode_rng(seed), env_ids=[b], initial=given)
     policy.reset(seeds)
     has_est = hasattr(policy, "estimate")  # a policy that estimates x_0 declares the attribute
     check_rollout_memory(sc, B, record_every, has_est, K)

@@ -83,3 +83,23 @@ def test_training_into_an_existing_run_needs_resume_or_force(tmp_path):
     with pytest.raises(OptionError, match="run marker"):
         train(cfg, tmp_path, force=True)
     assert (tmp_path / "eval.csv").read_text() == "timesteps\n1\n" and (tmp_path / "config.json").read_text() == "{}"
+
+
+def test_initial_conditions_are_validated_once_per_call(monkeypatch):
+    """A rollout of several envs and a face's reset check them once, not again in each engine reset."""
+    from baselines import ZeroPolicy
+    from ftmas_env.engine.core import BatchedFTMAS
+    from ftmas_env.policy import rollout
+
+    sc = ftmas_env.get_scenario("paper-rl-v0")
+    calls, validate = [], BatchedFTMAS.validate_initial
+
+    def counted(self, initial, b):
+        calls.append(b)
+        return validate(self, initial, b)
+
+    monkeypatch.setattr(BatchedFTMAS, "validate_initial", counted)
+    rollout(sc, ZeroPolicy(sc), seeds=[1, 2, 3], initial={"leader_state": np.zeros(sc.agent.n)}, n_steps=3)
+    assert calls == [1]
+    ftmas_env.parallel_env(sc).reset(seed=0, options={"leader_state": np.zeros(sc.agent.n)})
+    assert calls == [1, 1]

@@ -32,6 +32,16 @@ from ftmas_env.seeding import perturbation_keys
 from ftmas_env.validation import check_keys, check_memory, integer
 
 INITIAL_CONDITION_KEYS = ("leader_state", "follower_states", "disturbance_states")
+
+
+class InitialConditions(dict):
+    """Initial conditions as ``BatchedFTMAS.validate_initial`` checked them, for ``batch`` envs: float arrays of
+    shape (batch, ...) by key. ``reset`` takes them as they are, so a face that validates first (to refuse a
+    bad call before it draws from a generator) validates once."""
+
+    def __init__(self, arrays: dict, batch: int):
+        super().__init__(arrays)
+        self.batch = batch
 #: Observation bytes of one block of envs: the channel and sensing stages run block by block, so that a
 #: block's source rows, receiver slots and observations stay in the processor's cache between the stages.
 BLOCK_BYTES = 1024 * 1024
@@ -219,7 +229,8 @@ class BatchedFTMAS:
         """
         ids = self._env_ids(env_ids)
         b = len(ids)
-        given = self.validate_initial(initial, b)
+        given = initial if isinstance(initial, InitialConditions) and initial.batch == b else \
+            self.validate_initial(initial, b)
         init = self.scenario.init
         x0 = rng.uniform(-init.leader_halfwidth, init.leader_halfwidth, (b, self.n))
         x = rng.uniform(-init.follower_halfwidth, init.follower_halfwidth, (b, self.N, self.n))
@@ -261,10 +272,10 @@ class BatchedFTMAS:
             raise OptionError(f"env_ids must be distinct integers in [0, {self.B}), got {env_ids!r}")
         return ids
 
-    def validate_initial(self, initial: dict | None, b: int) -> dict[str, np.ndarray]:
+    def validate_initial(self, initial: dict | None, b: int) -> InitialConditions:
         """Explicit initial conditions as float arrays of shape (b, ...), checked: keys, numbers, shapes."""
         if initial is None:
-            return {}
+            return InitialConditions({}, b)
         if not isinstance(initial, dict):
             raise OptionError(f"initial conditions must be a dict with keys {list(INITIAL_CONDITION_KEYS)}, "
                               f"got {type(initial).__name__}")
@@ -287,7 +298,7 @@ class BatchedFTMAS:
             if not np.all(np.isfinite(value)):
                 raise OptionError(f"reset option {key!r} contains NaN or inf")
             out[key] = np.broadcast_to(value, (b, *shape))
-        return out
+        return InitialConditions(out, b)
 
     def validate_actions(self, actions) -> np.ndarray:
         """actions (B, N, act_dim) as an array; raises ActionError on shape, dtype or NaN/inf."""
