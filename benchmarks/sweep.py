@@ -95,9 +95,10 @@ def run_sweep(scenario: str, kind: str, param: str, values, policies=BASELINES, 
         row["value"] = values[i // (len(seeds) * len(entries))]
         row["scenario"] = scenario
     table = summarize(rows, values, [e.name for e in entries])
-    command = shlex.join(["ftmas", "sweep", "--scenario", scenario, "--perturbation", kind, "--param", param,
-                          "--values", *map(json.dumps, values), *[a for e in entries for a in ("--policy", e.name)],
-                          "--seeds", *map(str, seeds), "--out", str(out)])
+    command = "ftmas sweep --shipped" if shipped else shlex.join([  # --shipped also writes the units
+        "ftmas", "sweep", "--scenario", scenario, "--perturbation", kind, "--param", param, "--values",
+        *map(json.dumps, values), *[a for e in entries for a in ("--policy", e.name)], "--seeds", *map(str, seeds),
+        "--out", str(out)])
     write_sweep(out, rows, table, dict(scenario=scenario, kind=kind, param=param, unit=unit, seeds=seeds,
                                        command=command, problems=cache.problems))
     return rows, table
