@@ -243,11 +243,15 @@ class ObserverSMCPolicy:
         """Actions (B, N, m + k) = [u_i / u_max, x^_i(t + dt), 0 ...] from observations (B, N, obs_dim); one
         compiled kernel for all agents (``baselines.observer_smc_kernel``)."""
         obs = np.ascontiguousarray(obs, dtype=np.float64)  # float32 observations widen exactly
+        if obs.ndim != 3 or obs.shape[2] != self.layout.dim:
+            raise OptionError(f"observations must have shape (batch, agents, {self.layout.dim}), got {obs.shape}")
         B, N = obs.shape[:2]
         if self._batch != (B, N):
             self._allocate(B, N)
         self._refresh_maps(obs)
-        started = np.asarray(episode_start, dtype=bool).reshape(B)
+        started = np.asarray(episode_start, dtype=bool)
+        if started.shape != (B,):
+            raise OptionError(f"episode_start must have one entry per env, shape ({B},), got {started.shape}")
         if np.count_nonzero(started):
             self._start(np.flatnonzero(started))
         actions = np.empty((B, N, self.m + self._k))

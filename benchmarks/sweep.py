@@ -255,7 +255,7 @@ def _value(text: str):
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="ftmas sweep", description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(prog="ftmas sweep", description=" ".join(__doc__.split("\n\n")[0].split()))
     p.add_argument("--shipped", action="store_true", help="regenerate every shipped sweep into leaderboard/sweeps/")
     p.add_argument("--scenario")
     p.add_argument("--perturbation", help="the perturbation kind whose parameter is swept")

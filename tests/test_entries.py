@@ -57,3 +57,40 @@ def test_the_cache_fingerprints_what_the_entry_runs():
     model = Entry.parse("models/chain3-ars-v0")
     assert cache_mod.entry_fingerprint(model) not in ("", "missing")
     assert cache_mod.entry_fingerprint(Entry("gone", "model", "no/such/model")) == "missing"
+
+
+@pytest.mark.parametrize("make, match", [
+    (lambda d: d.mkdir(), "no model at"),
+    (lambda d: (d.mkdir(), (d / "config.json").write_text("{}")), "no model at"),
+])
+def test_a_folder_without_a_model_is_refused_when_parsed(tmp_path, make, match):
+    make(tmp_path / "run")
+    with pytest.raises(OptionError, match=match):
+        Entry.parse(str(tmp_path / "run"))
+
+
+def test_a_zip_that_is_no_archive_is_refused_when_parsed(tmp_path):
+    (tmp_path / "model.zip").write_text("not a zip")
+    with pytest.raises(OptionError, match="not a zip archive"):
+        Entry.parse(str(tmp_path / "model.zip"))
+
+
+@pytest.mark.parametrize("name", [":make", "mypackage.module:"])
+def test_a_factory_with_an_empty_part_is_refused_when_parsed(name):
+    with pytest.raises(OptionError, match="both parts"):
+        Entry.parse(name)
+
+
+def test_a_factory_module_that_fails_to_import_says_why(tmp_path, monkeypatch):
+    (tmp_path / "needs_dep.py").write_text("import no_such_dependency_here\n\ndef make(s):\n    pass\n")
+    (tmp_path / "bad_syntax.py").write_text("def make(:\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    with pytest.raises(OptionError, match="it imports is not installed"):
+        Entry.parse("needs_dep:make").load(get_scenario("paper-rl-v0"))
+    with pytest.raises(OptionError, match="bad_syntax.py, line 1"):
+        Entry.parse("bad_syntax:make").load(get_scenario("paper-rl-v0"))
+
+
+def test_one_model_named_by_two_paths_runs_once():
+    entries = parse_entries(["zero", "models/chain3-ars-v0", str(ROOT / "models" / "chain3-ars-v0") + "/", "zero"])
+    assert [e.name for e in entries] == ["zero", "models/chain3-ars-v0"]

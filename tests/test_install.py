@@ -2,6 +2,7 @@
 any folder, and both in the package data (the CI stage .ci/wheel installs the wheel and runs the commands)."""
 
 import json
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -32,7 +33,8 @@ def test_a_shipped_model_is_found_from_any_folder(tmp_path, monkeypatch):
     with pytest.raises(OptionError, match="does not exist"):
         Entry.parse("models/../models/chain3-ars-v0")  # only the project's own folder names
     (tmp_path / "models" / "chain3-ars-v0").mkdir(parents=True)
-    assert Entry.parse("models/chain3-ars-v0").path == "models/chain3-ars-v0"  # a folder here comes first
+    shutil.copy(ROOT / "models" / "chain3-ars-v0" / "model.zip", tmp_path / "models" / "chain3-ars-v0")
+    assert Entry.parse("models/chain3-ars-v0").path == "models/chain3-ars-v0"  # a model folder here comes first
 
 
 def test_the_package_data_holds_every_shipped_model_file_and_config():

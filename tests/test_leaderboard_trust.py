@@ -7,6 +7,7 @@ import signal
 import subprocess
 import sys
 import time
+import zipfile
 from pathlib import Path
 
 import pytest
@@ -209,7 +210,8 @@ def test_a_malformed_model_folder_gives_that_entrys_failure_rows(tmp_path, tiny_
 def test_default_entries_resolve_only_to_the_project_and_loading_a_model_warns(monkeypatch, tmp_path):
     planted = tmp_path / "models" / "paper-rl-v0"
     planted.mkdir(parents=True)
-    (planted / "model.zip").write_text("planted")
+    with zipfile.ZipFile(planted / "model.zip", "w") as archive:  # an archive, not a model: parsing passes
+        archive.writestr("planted", "planted")
     monkeypatch.chdir(tmp_path)
     assert Entry.parse("models/paper-rl-v0", shipped=True).path == str(ROOT / "models" / "paper-rl-v0")
     assert Entry.parse("models/paper-rl-v0").path == "models/paper-rl-v0"  # a path the user names

@@ -111,3 +111,16 @@ def test_dot_products_are_vecdots_bit_for_bit(m, q):
     flat = np.empty(64)
     _dots(X, Y, flat)
     assert np.array_equal(flat, np.vecdot(X, Y))
+
+
+@pytest.mark.parametrize("obs_shape, start, match", [((4, 30), np.ones(4, bool), "observations must have shape"),
+                                                     ((4, 4, 29), np.ones(4, bool), "observations must have shape"),
+                                                     ((4, 4, 30), True, "one entry per env"),
+                                                     ((4, 4, 30), [1, 1], "one entry per env")])
+def test_act_refuses_observations_and_starts_of_the_wrong_shape(obs_shape, start, match):
+    from ftmas_env.errors import OptionError
+
+    policy = ObserverSMCPolicy(ftmas_env.get_scenario("paper-rl-v0"))
+    policy.reset([0, 1, 2, 3])
+    with pytest.raises(OptionError, match=match):
+        policy.act(np.zeros(obs_shape), start)

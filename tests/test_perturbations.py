@@ -586,3 +586,13 @@ def test_every_registered_scenario_and_shipped_sweep_still_builds():
         for value in spec.values:
             ftmas_env.get_scenario(spec.scenario,
                                    **perturbed_overrides(spec.scenario, spec.kind, spec.param, value))
+
+
+@pytest.mark.parametrize("edges", [5, "01", [[0, 1], 7]])
+def test_switching_edges_that_are_no_edge_list_are_a_scenario_error(edges):
+    from ftmas_env.errors import ScenarioError
+
+    graphs = [{"edges": edges, "pinning": [1.0, 1.0, 1.0, 1.0]}]
+    with pytest.raises(ScenarioError, match=r"perturbations\[0\]\.params\.graphs\[0\]"):
+        ftmas_env.get_scenario("paper-rl-v0", perturbations=[{"kind": "switching_topology", "params": {
+            "graphs": graphs, "mode": "periodic", "period_s": 1.0}}])

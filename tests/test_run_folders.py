@@ -327,3 +327,26 @@ def test_a_run_writes_the_format_the_run_folder_owns(tmp_path, trainer):
     for name in (MODEL_FILE, CURVE_FILE, TIMES_FILE):
         assert (out / name).is_file(), name
     assert json.loads((out / MARKER).read_text()) == {"trainer": trainer, "status": "complete"}
+
+
+def test_a_run_resumed_from_an_earlier_checkpoint_drops_the_rows_after_it(tmp_path):
+    """A complete PPO run, resumed from its first checkpoint: eval.csv goes on from that checkpoint's step, so its
+    rows keep increasing; and the run's own config.json serves as --config."""
+    import csv
+
+    out = tmp_path / "a"
+    assert _train(tmp_path, out, trainer="ppo", text=PPO.replace("eval_every: 1000000000", "eval_every: 500")) == 0
+    first = min((out / "checkpoints").glob("ppo_*_steps.zip"), key=lambda p: int(p.stem.split("_")[1]))
+    assert ftmas(["train", "ppo", "--config", str(out / "config.json"), "--no-progress", "--resume", str(first),
+                  "--out", str(out)]) == 0
+    steps = [int(r["timesteps"]) for r in csv.DictReader((out / "eval.csv").open())]
+    assert steps == sorted(steps) and len(steps) == len(set(steps))
+
+
+def test_a_runs_config_json_is_a_config_of_its_trainer(tmp_path):
+    out = tmp_path / "a"
+    assert _train(tmp_path, out) == 0  # ARS: its config.json holds trainer, model_format and normalize too
+    assert ftmas(["train", "ars", "--config", str(out / "config.json"), "--no-progress", "--out",
+                  str(tmp_path / "b")]) == 0
+    assert json.loads((tmp_path / "b" / "config.json").read_text())["seed"] == json.loads(
+        (out / "config.json").read_text())["seed"]

@@ -45,6 +45,7 @@ class Entry:
             if not path.exists():
                 raise OptionError(f"the shipped model {name} is missing from this installation ({path}): reinstall "
                                   "ftmas-env, or name the entries to run with --policy")
+            _check_model(name, path)
             return cls(name, "model", str(path))
         path = Path(name)
         if not path.exists():
@@ -53,8 +54,12 @@ class Entry:
             raise OptionError(f"entry {name!r} is a file but not a model: give a .zip saved by SB3, a policy.pt2, or "
                               "a training run folder")
         if path.exists():
+            _check_model(name, path)
             return cls(name, "model", str(path))
         if ":" in name:
+            module, _, attr = name.partition(":")
+            if not module or not attr:
+                raise OptionError(f"entry {name!r}: a factory entry is package.module:factory, with both parts")
             return cls(name, "factory")
         raise OptionError(f"entry {name!r} is not a baseline{suggest(name, POLICIES)}, not module:factory, and "
                           f"{path} does not exist: give a baseline name ({', '.join(sorted(POLICIES))}), "
@@ -90,8 +95,13 @@ class Entry:
         try:
             factory = getattr(importlib.import_module(module), attr)
         except ModuleNotFoundError as exc:
-            raise OptionError(f"entry {self.name!r}: module {exc.name!r} is not importable (is its folder on the "
-                              "Python path, and is it spelled right?)") from None
+            if exc.name == module or module.startswith(f"{exc.name}."):
+                raise OptionError(f"entry {self.name!r}: module {exc.name!r} is not importable (is its folder on the "
+                                  "Python path, and is it spelled right?)") from None
+            raise OptionError(f"entry {self.name!r}: importing {module!r} failed: the module {exc.name!r} it imports "
+                              "is not installed") from None
+        except SyntaxError as exc:
+            raise OptionError(f"entry {self.name!r}: {exc.filename}, line {exc.lineno}: {exc.msg}") from None
         except AttributeError:
             raise OptionError(f"entry {self.name!r}: module {module!r} has no attribute {attr!r}") from None
         if not callable(factory):
@@ -99,11 +109,28 @@ class Entry:
         return factory(get_scenario(scenario))
 
 
+def _check_model(name: str, path: Path) -> None:
+    """OptionError, when the entry is parsed, if ``path`` holds no model file or its .zip is no zip archive."""
+    import zipfile
+
+    from training.sb3_policy import model_files
+
+    model = model_files(path)[0]  # OptionError naming the missing model file
+    if model.suffix == ".zip" and not zipfile.is_zipfile(model):
+        raise OptionError(f"entry {name!r}: {model} is not a zip archive, so not a model saved by SB3")
+
+
 def parse_entries(names, shipped: bool = False) -> list[Entry]:
-    """The entries named, each once, in order; OptionError for an empty list or a name that is no entry."""
+    """The entries named, each once, in order (a model named twice, by two paths to the same folder, once);
+    OptionError for an empty list or a name that is no entry."""
     if isinstance(names, str) or not names or not all(isinstance(p, str) and p for p in names):
         raise OptionError(f"give the entries as a non-empty list of names, paths or module:factory, got {names!r}")
-    return [Entry.parse(name, shipped) for name in dict.fromkeys(names)]
+    entries: dict[tuple, Entry] = {}
+    for name in names:
+        entry = Entry.parse(name, shipped)
+        key = (entry.kind, str(Path(entry.path).resolve()) if entry.learned else entry.name)
+        entries.setdefault(key, entry)
+    return list(entries.values())
 
 
 def check_model_support(entries: list[Entry]) -> None:

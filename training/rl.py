@@ -298,6 +298,8 @@ def train(cfg: dict, out: str | Path, resume: str | Path | None = None, force: b
             raise OptionError(f"config section {cfg['algorithm']!r} holds an argument "
                               f"{cfg['algorithm'].upper()} does not take: {exc}") from None
     with run.writing(cfg):
+        if resume is not None:
+            run.forget_evaluations_after(model.num_timesteps)
         remaining = cfg["timesteps"] - (model.num_timesteps if resume is not None else 0)
         model.learn(total_timesteps=max(remaining, 0), callback=_callbacks(cfg, run, venv),
                     progress_bar=cfg["progress_bar"], reset_num_timesteps=resume is None,

@@ -60,8 +60,14 @@ def config_path(name: str | Path) -> Path:
     return path
 
 
+#: keys a run's config.json holds beside the trainer's settings (RunFolder and the trainers write them): a run's
+#: own config.json may be given as --config, and these keys are then left out
+RECORDED_KEYS = ("trainer", "model_format", "normalize", "algorithm")
+
+
 def load_config(path: str | Path | None, defaults: dict, sections: tuple[str, ...] = ()) -> dict:
-    """``defaults`` updated by a YAML or JSON file; the mapping-valued ``sections`` merge key by key."""
+    """``defaults`` updated by a YAML or JSON file; the mapping-valued ``sections`` merge key by key. The keys of
+    RECORDED_KEYS that ``defaults`` lacks are left out, so that a run's config.json is a config too."""
     cfg = json.loads(json.dumps(defaults))
     if path is None:
         return cfg
@@ -80,6 +86,7 @@ def load_config(path: str | Path | None, defaults: dict, sections: tuple[str, ..
         raise OptionError(f"config file {path} does not parse: {' '.join(str(exc).split())}") from None
     if not isinstance(data, dict):
         raise OptionError(f"config file {path} must hold a mapping of settings, got {type(data).__name__}")
+    data = {k: v for k, v in data.items() if k in defaults or k not in RECORDED_KEYS}
     check_keys(data, defaults, f"config file {path}", error=OptionError)
     for name in sections:
         if name in data:
@@ -247,6 +254,20 @@ class RunFolder:
     def evaluation_due(self, progress: int, last: bool = False) -> bool:
         """Whether to evaluate now (``EvaluationSchedule``)."""
         return self.schedule.due(progress, last)
+
+    def forget_evaluations_after(self, progress: int) -> None:
+        """Drop the eval.csv rows after ``progress`` (a run resumed from an earlier checkpoint goes on from there:
+        the rows of the abandoned continuation would mix with the new ones)."""
+        path = self.path / EVAL_FILE
+        if not path.exists():
+            return
+        with path.open(newline="") as f:
+            reader = csv.DictReader(f)
+            fields, rows = reader.fieldnames, [r for r in reader if int(r["timesteps"]) <= progress]
+        with path.open("w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=fields)
+            writer.writeheader()
+            writer.writerows(rows)
 
     def record(self, progress: int, metrics: dict) -> None:
         """One row of eval.csv: the progress (agent-steps) and the held-out metrics."""

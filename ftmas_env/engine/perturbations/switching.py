@@ -2,7 +2,8 @@
 
 Params:
   graphs       a list of graphs on the scenario's N followers, each ``{"edges": [[i, j, w_ij], ...],
-               "pinning": [g_1, ..., g_N]}`` (the pinning set may switch too). A graph may be disconnected
+               "pinning": [g_1, ..., g_N]}`` (an edge [i, j] has weight 1; without "pinning" no follower of
+               that graph sees the leader; the pinning set may switch too). A graph may be disconnected
                or unpinned alone; the union of all graphs (with the union of the pinnings) must let every
                follower be reached from the leader.
   mode         "periodic": graph floor(t / period_s) mod G, t = k dt the time of the observation after k
@@ -101,6 +102,9 @@ def _topologies(params: SwitchingParams, n_agents: int, where: str) -> list[grap
         except FTMASError as exc:
             raise ScenarioError(f"{where}.params.graphs[{g}] (graphs must have the scenario's N = {n_agents} "
                                 f"followers): {exc}") from None
+        except (TypeError, ValueError):
+            raise ScenarioError(f"{where}.params.graphs[{g}].edges must be a list of [i, j, w_ij] (or [i, j]: "
+                                f"weight 1), got {plain(item['edges'])!r}") from None
     return out
 
 
