@@ -34,7 +34,7 @@ from pathlib import Path
 from benchmarks.cache import CellCache
 from benchmarks.executors import Stopped
 from benchmarks.report import write_outputs
-from benchmarks.runner import check_options, make_cell, run_cells, scenario_facts, variant_key
+from benchmarks.runner import check_options, failure_notes, make_cell, run_cells, scenario_facts, variant_key
 from benchmarks.suite import get_suite
 from training.entries import check_model_support, parse_entries
 
@@ -98,9 +98,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"ftmas leaderboard: {exc}; the finished episodes are cached in {Path(args.out) / '.cache'}: run the "
               "same command again to resume", file=sys.stderr)
         return 130
-    failed = [r for r in rows if r["status"] == "failed"]
-    print(f"{len(rows)} episodes, {len(failed)} failed; wrote {Path(args.out) / 'LEADERBOARD.md'}")
-    for r in failed[:10]:
-        print(f"  failed: {r['policy']} on {r['scenario']} seed {r['seed']}: {r['error']}")
+    failed = sum(r["status"] == "failed" for r in rows)
+    print(f"{len(rows)} episodes, {failed} failed; wrote {Path(args.out) / 'LEADERBOARD.md'}")
+    for note in failure_notes(rows)[:10]:
+        print(f"  failed: {note}")
     return 0
 

@@ -41,6 +41,16 @@ TRACE_POINTS = 400
 CHUNK_BYTES = 2 << 30  # the rollout traces of one chunk, per worker (2 GiB: 100 envs of paper-v0)
 
 
+def failure_notes(rows: list[dict], where=lambda row: f"on {row['scenario']}") -> list[str]:
+    """One line per (policy, ``where`` the cell is, error) of the failed episodes: what failed, how often, why."""
+    counts: dict[tuple[str, str, str], int] = {}
+    for r in rows:
+        if r["status"] == "failed":
+            key = (r["policy"], where(r), r.get("error", ""))
+            counts[key] = counts.get(key, 0) + 1
+    return [f"{policy} {place}: {n} episode(s) failed: {error}" for (policy, place, error), n in counts.items()]
+
+
 def check_options(workers, time_limit_s, executor: str) -> tuple[int, float | None]:
     """--workers a positive integer, --time-limit a positive finite number of seconds, a known executor."""
     workers = integer(workers, "--workers", minimum=1, error=OptionError)

@@ -29,7 +29,7 @@ import numpy as np
 from benchmarks.cache import CellCache, write_atomic
 from benchmarks.executors import Stopped
 from benchmarks.report import aggregate, format_seeds, machine_info
-from benchmarks.runner import check_options, make_cell, run_cells, scenario_facts, variant_key
+from benchmarks.runner import check_options, failure_notes, make_cell, run_cells, scenario_facts, variant_key
 from benchmarks.suite import get_suite
 from ftmas_env.errors import OptionError
 from ftmas_env.metrics import format_metric
@@ -100,8 +100,13 @@ def run_sweep(scenario: str, kind: str, param: str, values, policies=BASELINES, 
         *map(json.dumps, values), *[a for e in entries for a in ("--policy", e.name)], "--seeds", *map(str, seeds),
         "--out", str(out)])
     write_sweep(out, rows, table, dict(scenario=scenario, kind=kind, param=param, unit=unit, seeds=seeds,
-                                       command=command, problems=cache.problems))
+                                       command=command, problems=cache.problems + failure_notes(rows, at_value(param))))
     return rows, table
+
+
+def at_value(param: str):
+    """Where a sweep's row is, for its failure notes: "at PARAM = VALUE"."""
+    return lambda row: f"at {param} = {json.dumps(row['value'])}"
 
 
 def distinct_values(values) -> list:
@@ -281,13 +286,16 @@ def main(argv: list[str] | None = None) -> int:
         missing = [f"--{n}" for n in ("scenario", "perturbation", "param", "values") if not getattr(args, n)]
         if missing:
             raise OptionError(f"ftmas sweep needs {', '.join(missing)} (or --shipped)")
-        _, table = run_sweep(args.scenario, args.perturbation, args.param, [_value(v) for v in args.values],
-                             policies=args.policy or BASELINES, seeds=args.seeds, out=args.out or "sweep", **options)
+        rows, table = run_sweep(args.scenario, args.perturbation, args.param, [_value(v) for v in args.values],
+                                policies=args.policy or BASELINES, seeds=args.seeds, out=args.out or "sweep",
+                                **options)
     except Stopped as exc:
         print(f"ftmas sweep: {exc}; the finished episodes are cached: run the same command again to resume",
               file=sys.stderr)
         return 130
     print(f"first FTB loss per policy: {breaking_points(table)}; wrote {Path(args.out or 'sweep') / 'SWEEP.md'}")
+    for note in failure_notes(rows, at_value(args.param))[:10]:
+        print(f"  failed: {note}")
     return 0
 
 

@@ -338,3 +338,14 @@ def test_a_sweep_whose_policy_never_finishes_an_episode_still_plots(tmp_path):
                  "--values", "0", "0.1", "--policy", "tests.lb_entries:broken", "--policy", "zero", "--seeds",
                  "20000", "--workers", "1", "--out", str(tmp_path / "b")])
     assert code == 0 and (tmp_path / "b" / "sweep.png").stat().st_size > 0
+
+
+def test_a_sweep_says_why_its_episodes_failed(tmp_path, capsys):
+    from benchmarks.sweep import main as sweep_main
+
+    assert sweep_main(["--scenario", "paper-rl-v0", "--perturbation", "measurement_noise", "--param", "std_own",
+                       "--values", "0.0", "--policy", "tests.lb_entries:broken", "--seeds", "20100",
+                       "--out", str(tmp_path / "s"), "--workers", "1"]) == 0
+    said = capsys.readouterr().out
+    assert "failed: tests.lb_entries:broken at std_own = 0.0: 1 episode(s) failed:" in said
+    assert "tests.lb_entries:broken at std_own = 0.0: 1 episode(s) failed:" in (tmp_path / "s" / "SWEEP.md").read_text()
