@@ -13,6 +13,7 @@ Run: ``python -m benchmarks.speed_runner [--suites]`` alone on the machine.
 from __future__ import annotations
 
 import argparse
+import csv
 import os
 import resource
 import subprocess
@@ -65,11 +66,10 @@ def time_suite(suite_id: str) -> dict:
                        check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         wall = time.perf_counter() - start
         after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        with open(Path(out) / "episodes.csv", newline="") as f:
+            episodes = sum(1 for _ in csv.DictReader(f))  # the rows of the table (variants an entry skips: none)
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
-    suite = get_suite(suite_id)
-    cells = len(suite.variants) * len(suite.entries())
-    return {"wall_s": round(wall, 1), "cpu_s": round(cpu, 1), "cells": cells,
-            "episodes": cells * len(suite.seeds), "workers": 2}
+    return {"wall_s": round(wall, 1), "cpu_s": round(cpu, 1), "episodes": episodes, "workers": 2}
 
 
 def main(argv=None) -> None:
