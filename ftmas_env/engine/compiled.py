@@ -7,6 +7,11 @@ source, else the user's cache folder), so later processes load it. Fast-math is 
 is the IEEE result of the loop as written, the same alone, in a batch and in another process. ``inline``
 marks the small scalar helpers that kernels call (the stream hashes).
 
+numba keys a cached kernel on its own source file only: after an edit of a helper that kernels inline from
+another module (``blas``, ``streams``, ``rewards.agent_score``), a checkout's cached kernels are stale; delete
+the ``__pycache__/*.nbi`` files (or point ``NUMBA_CACHE_DIR`` at a fresh folder). An installed package is not
+affected: an upgrade rewrites every source file.
+
 Where none of those folders is writable (a read-only install and home), the kernels compile without a disk
 cache, in memory in each process, and one ``UncachedWarning`` says how to get the cache back. That is more
 robust than a temporary folder: a fresh ``mkdtemp`` folder per process is never read again (the same
