@@ -30,8 +30,9 @@ def test_a_shipped_config_is_found_by_its_name_from_any_folder(tmp_path, monkeyp
 def test_a_shipped_model_is_found_from_any_folder(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     assert Entry.parse("models/chain3-ars-v0").path == str(ROOT / "models" / "chain3-ars-v0")
-    with pytest.raises(OptionError, match="does not exist"):
+    with pytest.raises(OptionError, match="no shipped model of that name"):
         Entry.parse("models/../models/chain3-ars-v0")  # only the project's own folder names
+    assert Entry.parse("models/chain3-ars-v0/model.zip").path == str(ROOT / "models" / "chain3-ars-v0" / "model.zip")
     (tmp_path / "models" / "chain3-ars-v0").mkdir(parents=True)
     shutil.copy(ROOT / "models" / "chain3-ars-v0" / "model.zip", tmp_path / "models" / "chain3-ars-v0")
     assert Entry.parse("models/chain3-ars-v0").path == "models/chain3-ars-v0"  # a model folder here comes first

@@ -215,7 +215,7 @@ def test_default_entries_resolve_only_to_the_project_and_loading_a_model_warns(m
     monkeypatch.chdir(tmp_path)
     assert Entry.parse("models/paper-rl-v0", shipped=True).path == str(ROOT / "models" / "paper-rl-v0")
     assert Entry.parse("models/paper-rl-v0").path == "models/paper-rl-v0"  # a path the user names
-    with pytest.raises(OptionError, match="does not exist"):
+    with pytest.raises(OptionError, match="no shipped model of that name"):
         Entry.parse("models/nothing-here")
     from training import SB3Policy
 

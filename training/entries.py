@@ -56,6 +56,11 @@ class Entry:
         if path.exists():
             _check_model(name, path)
             return cls(name, "model", str(path))
+        if Path(name).parts[:1] == ("models",):
+            shipped_names = sorted(str(p.relative_to(SHIPPED_ROOT)) for p in (SHIPPED_ROOT / "models").glob("*")
+                                   if p.is_dir() and p.name != "seeds")
+            raise OptionError(f"entry {name!r}: no such model here, and no shipped model of that name (the shipped "
+                              f"ones: {', '.join(shipped_names)}, and their seeds under models/seeds)")
         if ":" in name:
             module, _, attr = name.partition(":")
             if not module or not attr:

@@ -26,11 +26,11 @@ SHIPPED_ROOT = Path(__file__).resolve().parents[1]  # the checkout, or site-pack
 
 
 def shipped_model(spec: str) -> Path | None:
-    """The project's own model folder named ``spec`` (``models/<name>`` as the checkout names it), wherever
-    the project is installed; None when there is none."""
+    """The project's own model folder (or a file in it) named ``spec`` (``models/<name>`` as the checkout names
+    it), wherever the project is installed; None when there is none."""
     parts = Path(spec).parts
     path = SHIPPED_ROOT.joinpath(*parts)
-    return path if parts[:1] == ("models",) and ".." not in parts and path.is_dir() else None
+    return path if parts[:1] == ("models",) and ".." not in parts and path.exists() else None
 
 
 def model_files(path: str | Path) -> tuple[Path, Path | None, Path | None]:
