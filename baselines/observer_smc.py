@@ -108,9 +108,8 @@ class ObserverSMCPolicy:
         # One product of eps gives [P1 eps, G C eps, sqrt(xi dt / 2) C eps, tau dt B^T P1 eps].
         self._eps_map = np.hstack([P1.T, (G @ C).T, np.sqrt(xi * h / 2) * C.T, tau * h * (B.T @ P1).T])
         # e = x - x^ enters through [K e, L e, dt L (A + B K) e].
-        self._e_map = np.hstack([K.T, L.T, sc.dt * (L @ (A + B @ K)).T])
-        LB = L @ B
-        self._dist_map = (np.linalg.solve(LB, L @ F)).T  # w -> (L B)^-1 L F w, (r, m)
+        e_map = np.hstack([K.T, L.T, sc.dt * (L @ (A + B @ K)).T])
+        dist_map = (np.linalg.solve(L @ B, L @ F)).T  # w -> (L B)^-1 L F w, (r, m)
         self._k = info.message_size
         self.layout = ObservationLayout(sc)
         self.T1_bound = dsg.T1_bound
@@ -123,8 +122,8 @@ class ObserverSMCPolicy:
         X[lay.dim + np.arange(n), np.arange(n)] = -1.0
         Wd = np.zeros((rows, m))  # [obs, x^] -> (L B)^-1 L F w
         if "disturbance" in lay.slices:
-            Wd[lay.slices["disturbance"]] = self._dist_map
-        self._fixed_map = np.concatenate([X @ self._e_map, Wd], axis=-1)
+            Wd[lay.slices["disturbance"]] = dist_map
+        self._fixed_map = np.concatenate([X @ e_map, Wd], axis=-1)
         self._map_cols = 3 * n + C.shape[0] + m + self._fixed_map.shape[1]  # the columns: observer_smc_kernel
         graph_blocks = [name for name in ("pinning_weight", "neighbor_mask", "neighbor_weight") if name in lay.slices]
         self._graph_index = np.concatenate([np.arange(lay.dim)[lay.slices[name]] for name in graph_blocks])

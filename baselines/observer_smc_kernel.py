@@ -104,14 +104,12 @@ def act_kernel(obs, started, estimate, maps, state, options, update_switch, upda
                 lin[:n] = tmp
                 row_times(tmp, eps_map, prod)
                 lin[n:c4] = prod
-            for c in range(m):  # Gamma0^T theta_i
-                u_hat[c] = strided_dot(q, o, gamma0 + c * q, 1, th, 0, 1)
             prod[:] = lin[n:c4]
             est[:] = xhat
             for sub in range(substeps):  # (11), (16), (17); neighbours' messages held over the control period
+                for c in range(m):  # Gamma0^T theta_i
+                    u_hat[c] = strided_dot(q, o, gamma0 + c * q, 1, th, 0, 1)
                 if sub:
-                    for c in range(m):
-                        u_hat[c] = strided_dot(q, o, gamma0 + c * q, 1, th, 0, 1)
                     for c in range(n):
                         tmp[c] = lin[c] + degree[b, i, 0] * (est[c] - xhat[c])
                     row_times(tmp, eps_map, prod)

@@ -67,7 +67,7 @@ def time_suite(suite_id: str) -> dict:
         wall = time.perf_counter() - start
         after = resource.getrusage(resource.RUSAGE_CHILDREN)
         with open(Path(out) / "episodes.csv", newline="") as f:
-            episodes = sum(1 for _ in csv.DictReader(f))  # the rows of the table (variants an entry skips: none)
+            episodes = sum(1 for _ in csv.DictReader(f))  # the table's rows (not cells x seeds: some runs skip OOD)
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     return {"wall_s": round(wall, 1), "cpu_s": round(cpu, 1), "episodes": episodes, "workers": 2}
 

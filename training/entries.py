@@ -50,9 +50,6 @@ class Entry:
         path = Path(name)
         if not path.exists():
             path = shipped_model(name) or path
-        if path.is_file() and path.suffix not in (".zip", ".pt2"):
-            raise OptionError(f"entry {name!r} is a file but not a model: give a .zip saved by SB3, a policy.pt2, or "
-                              "a training run folder")
         if path.exists():
             _check_model(name, path)
             return cls(name, "model", str(path))
@@ -115,11 +112,15 @@ class Entry:
 
 
 def _check_model(name: str, path: Path) -> None:
-    """OptionError, when the entry is parsed, if ``path`` holds no model file or its .zip is no zip archive."""
+    """OptionError, when the entry is parsed, if ``path`` is a file that is no model, holds no model file, or its
+    .zip is no zip archive."""
     import zipfile
 
     from training.sb3_policy import model_files
 
+    if path.is_file() and path.suffix not in (".zip", ".pt2"):
+        raise OptionError(f"entry {name!r} is a file but not a model: give a .zip saved by SB3, a policy.pt2, or "
+                          "a training run folder")
     model = model_files(path)[0]  # OptionError naming the missing model file
     if model.suffix == ".zip" and not zipfile.is_zipfile(model):
         raise OptionError(f"entry {name!r}: {model} is not a zip archive, so not a model saved by SB3")

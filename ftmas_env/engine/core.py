@@ -42,6 +42,8 @@ class InitialConditions(dict):
     def __init__(self, arrays: dict, batch: int):
         super().__init__(arrays)
         self.batch = batch
+
+
 #: Observation bytes of one block of envs: the channel and sensing stages run block by block, so that a
 #: block's source rows, receiver slots and observations stay in the processor's cache between the stages.
 BLOCK_BYTES = 1024 * 1024
