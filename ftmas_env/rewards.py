@@ -83,10 +83,31 @@ class RewardWeights:
                 self.violation_penalty, "reward.violation_penalty", minimum=0.0))
 
     def penalty(self, horizon: float, t):
-        """Penalty per agent for a violation at time(s) t (s)."""
-        if self.violation_penalty is not None:
-            return np.full_like(np.asarray(t, dtype=float), float(self.violation_penalty))
-        return 1.0 + (horizon - np.asarray(t, dtype=float)) * (1.0 + self.effort_weight)
+        """Penalty per agent for a violation at time(s) t (s): ``violation_penalty`` of each t."""
+        t = np.asarray(t, dtype=float)
+        out = np.empty(t.shape)
+        _penalties(t.ravel(), horizon, *self.penalty_terms, out.reshape(-1))
+        return out
+
+    @property
+    def penalty_terms(self) -> tuple[float, float]:
+        """(1 + effort_weight, the constant penalty or NaN): the arguments of ``violation_penalty`` after t and
+        the horizon."""
+        constant = np.nan if self.violation_penalty is None else float(self.violation_penalty)
+        return 1.0 + self.effort_weight, constant
+
+
+@inline
+def violation_penalty(t, horizon, rate, constant):
+    """The penalty each agent pays for a violation at time t (s): ``constant``, or where it is NaN
+    1 + (horizon - t) rate with rate = 1 + effort_weight (``RewardWeights``)."""
+    return constant if constant == constant else 1.0 + (horizon - t) * rate
+
+
+@kernel
+def _penalties(t, horizon, rate, constant, out):
+    for j in range(t.shape[0]):
+        out[j] = violation_penalty(t[j], horizon, rate, constant)
 
 
 @inline
@@ -97,46 +118,112 @@ def agent_score(e, u, R, weighted, cost_scale, effort_scale):
     return cost, cost * cost_scale + np.dot(u, u) * effort_scale
 
 
+@inline
+def _block_sum(a, lo, n):
+    """a[lo] + ... + a[lo + n - 1] for n <= 128, as numpy adds such a block: one by one below 8 entries, else in 8
+    partial sums combined as a tree, the rest one by one."""
+    if n < 8:
+        total = 0.0
+        for j in range(n):
+            total += a[lo + j]
+        return total
+    partial = np.empty(8)
+    for j in range(8):
+        partial[j] = a[lo + j]
+    j = 8
+    while j < n - n % 8:
+        for c in range(8):
+            partial[c] += a[lo + j + c]
+        j += 8
+    total = ((partial[0] + partial[1]) + (partial[2] + partial[3])) + ((partial[4] + partial[5]) +
+                                                                       (partial[6] + partial[7]))
+    while j < n:
+        total += a[lo + j]
+        j += 1
+    return total
+
+
+@inline
+def pairwise_sum(a, lo, n):
+    """a[lo] + ... + a[lo + n - 1] (a contiguous 1-D) as numpy's ``sum`` adds a contiguous row, so that V gets
+    numpy's bits: blocks of up to 128 entries (``_block_sum``), and beyond, the sum of the two halves (the first
+    a multiple of 8 long), here walked with an explicit stack (numba's disk cache cannot hold a recursive
+    kernel)."""
+    if n <= 128:
+        return _block_sum(a, lo, n)
+    starts, sizes = np.empty(64, dtype=np.int64), np.empty(64, dtype=np.int64)
+    states, lefts = np.zeros(64, dtype=np.int64), np.empty(64)  # state 0: new, 1: left half pending, 2: right
+    starts[0], sizes[0], top, value = lo, n, 0, 0.0
+    while top >= 0:
+        half = sizes[top] // 2
+        half -= half % 8
+        if states[top] == 0 and sizes[top] <= 128:
+            value = _block_sum(a, starts[top], sizes[top])
+            top -= 1
+        elif states[top] == 0:
+            states[top] = 1
+            starts[top + 1], sizes[top + 1], states[top + 1] = starts[top], half, 0
+            top += 1
+        elif states[top] == 1:
+            lefts[top], states[top] = value, 2
+            starts[top + 1], sizes[top + 1], states[top + 1] = starts[top] + half, sizes[top] - half, 0
+            top += 1
+        else:
+            value = lefts[top] + value
+            top -= 1
+    return value
+
+
+@inline
+def env_score(cost, reward, k, t, ending):
+    """(V, terminated, truncated) of one env from its followers' costs (N,) after the step k (a float count) at
+    time t; on a termination every agent's reward (N,) pays the penalty, in place. ``ending``: the fields of
+    ``Score.ending``."""
+    c2, check_T, T_steps, n_steps, horizon, rate, constant = ending
+    V = pairwise_sum(cost, 0, cost.shape[0])
+    terminated = V >= c2 and (not check_T or k <= T_steps)
+    truncated = k >= n_steps and not terminated
+    if terminated:
+        penalty = violation_penalty(t, horizon, rate, constant)
+        for i in range(reward.shape[0]):
+            reward[i] -= penalty
+    return V, terminated, truncated
+
+
 @kernel
-def _score_agents(e, u, R, weighted, cost_scale, effort_scale, cost, reward):
-    """cost[b, i], reward[b, i] = ``agent_score`` of e[b, i] (B, N, n) and u[b, i] (B, N, m)."""
+def _score(e, u, k, t, weights, ending, cost, reward, V, terminated, truncated):
+    """``Score`` for every env: cost, reward (B, N), V, terminated, truncated (B,) written."""
+    R, weighted, cost_scale, effort_scale = weights
     for b in range(e.shape[0]):
         for i in range(e.shape[1]):
             cost[b, i], reward[b, i] = agent_score(e[b, i], u[b, i], R, weighted, cost_scale, effort_scale)
+        V[b], terminated[b], truncated[b] = env_score(cost[b], reward[b], k[b], t[b], ending)
 
 
 class Score:
     """The score stage of a step for a scenario: from e (B, N, n) = x_i - x_0, u (B, N, m) = u_i / u_max, the
     steps k (B,) and times t (B,) after the step, the reward r_i (B, N), V (B,), terminated (B,) (V >= c2 at a
     step k <= T / dt) and truncated (B,) (k >= n_steps, unless terminated), as the module docstring says.
-    Each follower's part is ``agent_score`` (which the engine's fused step calls too), the rest ``finish``."""
+    Each follower's part is ``agent_score``, each env's ``env_score`` (which the engine's fused step calls too).
+    """
 
     def __init__(self, scenario):
         sc, n = scenario, scenario.agent.n
-        self.T_steps = int(np.floor(sc.ftb.T / sc.dt + 1e-9))
+        T_steps = int(np.floor(sc.ftb.T / sc.dt + 1e-9))
         #: (R, weighted, -dt N / c2, -dt effort_weight): the arguments of ``agent_score`` after e and u
         weighted = not np.array_equal(sc.ftb.R, np.eye(n))  # skip the product for R = I
         self.weights = (np.ascontiguousarray(sc.ftb.R, dtype=np.float64), weighted,
                         -sc.dt * sc.n_agents / sc.ftb.c2, -sc.dt * sc.reward.effort_weight)
-        self._check_T = self.T_steps < sc.n_steps  # FTB only constrains steps k <= T / dt
-        self._c2, self._n_steps = sc.ftb.c2, sc.n_steps
-        self._penalty, self._horizon = sc.reward.penalty, sc.horizon
+        #: (c2, whether FTB ends before the horizon, T / dt, n_steps, horizon, *penalty_terms): the last argument
+        #: of ``env_score`` (FTB only constrains steps k <= T / dt)
+        self.ending = (float(sc.ftb.c2), T_steps < sc.n_steps, T_steps, sc.n_steps, float(sc.horizon),
+                       *sc.reward.penalty_terms)
 
     def __call__(self, e: np.ndarray, u: np.ndarray, k: np.ndarray, t: np.ndarray):
         """(reward (B, N), V (B,), terminated (B,), truncated (B,))."""
-        cost, reward = np.empty(e.shape[:2]), np.empty(e.shape[:2])
-        _score_agents(np.ascontiguousarray(e), np.ascontiguousarray(u), *self.weights, cost, reward)
-        return self.finish(cost, reward, k, t)
-
-    def finish(self, cost: np.ndarray, reward: np.ndarray, k: np.ndarray, t: np.ndarray):
-        """From each follower's cost and reward (B, N): (reward with the penalty of a termination, V,
-        terminated, truncated)."""
-        V = cost.sum(axis=1)
-        terminated = V >= self._c2
-        if self._check_T:
-            terminated &= k <= self.T_steps
-        truncated = k >= self._n_steps
-        if np.count_nonzero(terminated):
-            truncated &= ~terminated
-            reward[terminated] -= self._penalty(self._horizon, t[terminated])[:, None]
+        B, N = e.shape[:2]
+        cost, reward, V = np.empty((B, N)), np.empty((B, N)), np.empty(B)
+        terminated, truncated = np.empty(B, dtype=bool), np.empty(B, dtype=bool)
+        _score(np.ascontiguousarray(e), np.ascontiguousarray(u), k, t, self.weights, self.ending, cost, reward, V,
+               terminated, truncated)
         return reward, V, terminated, truncated

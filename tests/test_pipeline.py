@@ -11,6 +11,7 @@ import ftmas_env.engine.perturbations.base as perturbation_base
 from ftmas_env.engine.core import BatchedFTMAS
 from ftmas_env.engine.perturbations import Perturbation
 from ftmas_env.engine.pipeline import STAGES, StepContext
+from ftmas_env.errors import ActionError
 
 
 @dataclass(frozen=True)
@@ -125,13 +126,11 @@ def test_every_hook_gets_the_one_step_context_and_nothing_else(kinds):
     assert np.shares_memory(ctx.x, engine.buffer) and np.shares_memory(ctx.u, engine.buffer)
 
 
-UNPERTURBED = [s for s in ftmas_env.list_scenarios() if not ftmas_env.get_scenario(s).perturbations]
-
-
-@pytest.mark.parametrize("name", UNPERTURBED)
+@pytest.mark.parametrize("name", ftmas_env.list_scenarios())
 def test_the_fused_step_gives_the_numbers_of_the_stage_walk_bit_for_bit(name):
     """Every output of every step, over an episode's first steps with actions beyond the saturation, float32
-    actions, and one env started beyond c2 (an FTB termination and its penalty)."""
+    actions, and one env started beyond c2 (an FTB termination and its penalty); with perturbation kinds the
+    kernel leaves the channel and sensing stages to the walk."""
     sc = ftmas_env.get_scenario(name)
     batch = max(1, 128 // sc.n_agents)
     fused, walked = BatchedFTMAS(sc, batch), BatchedFTMAS(sc, batch)
@@ -161,4 +160,33 @@ def test_the_fused_step_is_used_only_where_it_is_faster():
     sc = ftmas_env.get_scenario("paper-v0")
     assert BatchedFTMAS(sc, FUSED_MAX_ROWS // sc.n_agents)._fused is not None
     assert BatchedFTMAS(sc, FUSED_MAX_ROWS // sc.n_agents + 1)._fused is None
-    assert BatchedFTMAS(ftmas_env.get_scenario("paper-noise-v0"), 1)._fused is None
+    assert BatchedFTMAS(ftmas_env.get_scenario("paper-noise-v0"), 1)._fused is not None  # a sensing kind
+
+
+def test_the_fused_step_checks_actions_as_the_stage_walk_does():
+    """The same actions refused with the same error and nothing changed, in float32 (compared with the bound in
+    float32, as numpy compares: float32(1.1) > 1.1 is accepted) and float64."""
+    base = ftmas_env.get_scenario("chain3-v0")
+    sc = ftmas_env.get_scenario("chain3-v0", info=dict(base.to_dict()["info"], action_bound=1.1))
+    fused, walked = BatchedFTMAS(sc, 2), BatchedFTMAS(sc, 2)
+    walked._fused = None
+    for engine in (fused, walked):
+        engine.reset(np.random.default_rng(0))
+    edge = np.zeros((2, sc.n_agents, sc.action_dim), dtype=np.float32)
+    edge[1, 2, -1] = np.float32(1.1)  # above 1.1 in float64, equal to the float32 bound
+    for bad in (edge.astype(np.float64), np.where(edge > 0, np.float32(np.nan), edge), np.full_like(edge, 2.0),
+                np.full(edge.shape, 3, dtype=np.int64)):
+        errors = []
+        for engine in (fused, walked):
+            before = engine.buffer.copy()
+            with pytest.raises(ActionError) as exc:
+                engine.step(bad)
+            assert np.array_equal(engine.buffer, before, equal_nan=True)
+            errors.append((str(exc.value), exc.value.env, exc.value.agent))
+        assert errors[0] == errors[1]
+    got, want = fused.step(edge), walked.step(edge)
+    assert all(np.array_equal(g, w) for g, w in zip(got[:4], want[:4]))
+
+
+def test_a_kind_of_the_dynamics_stage_walks_the_stages(kinds):
+    assert _engine([{"kind": "test_kick", "params": {"kick": 0.0}}])[1]._fused is None

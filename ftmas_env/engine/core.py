@@ -19,7 +19,7 @@ import copy
 import numpy as np
 
 from ftmas_env.engine.channel import ChannelState
-from ftmas_env.engine.fused import gather_of, row_maps, unperturbed_step
+from ftmas_env.engine.fused import Outputs, fused_step, gather_of, row_maps
 from ftmas_env.engine.layout import BufferLayout, engine_bytes
 from ftmas_env.engine.observations import ObservationBuilder
 from ftmas_env.engine.pipeline import STAGES, Link, StepContext
@@ -78,6 +78,11 @@ class BatchedFTMAS:
         self._score = Score(sc)
         self._u_max = sc.u_max
         self._action_bound = sc.info.action_bound
+        with np.errstate(over="ignore"):  # a bound beyond float32 is inf for float32 actions, as numpy compares
+            #: the bound in each float dtype of actions the fused step takes: numpy compares an array with a Python
+            #: number in the array's dtype
+            self._typed_bounds = {np.dtype(np.float64): np.float64(self._action_bound),
+                                  np.dtype(np.float32): np.float32(self._action_bound)}
         self.buffer = np.zeros((B, self.layout.dim))
         src = self.layout.slices
         self.rows = self.buffer[:, src["rows"]].reshape(B, N, sim.follower_width)
@@ -127,11 +132,13 @@ class BatchedFTMAS:
                                    batch=B, agents=N, envs=slice(0, B))
         for pert in self.perturbations:
             pert.allocate(self.context)
-        #: without kinds and at most FUSED_MAX_ROWS follower rows, the whole step is one kernel
-        #: (``ftmas_env.engine.fused``), bit-identical to the stage walk
-        fused = not self.perturbations and B * N <= FUSED_MAX_ROWS
+        #: with nothing in the action and dynamics stages and at most FUSED_MAX_ROWS follower rows, the step is one
+        #: kernel (``ftmas_env.engine.fused``; it gathers the observations too when there are no kinds at all),
+        #: bit-identical to the stage walk
+        fused = not (self._stages["action"] or self._stages["dynamics"]) and B * N <= FUSED_MAX_ROWS
         self._fused = (row_maps(self.sim, self.layout), gather_of(self.observer, self._no_receivers, self.link.graph)
                        ) if fused else None
+        self._cost = np.empty((B, N))  # the fused step's scratch: each follower's e_i^T R e_i
 
     # ----- copies and pickles: the views are rebuilt over the copied buffer ----------------------------
     def _dynamic_arrays(self) -> dict[str, np.ndarray]:
@@ -304,21 +311,29 @@ class BatchedFTMAS:
 
     def validate_actions(self, actions) -> np.ndarray:
         """actions (B, N, act_dim) as an array; raises ActionError on shape, dtype or NaN/inf."""
+        a = self._checked_array(actions)
+        # One test for NaN, inf and the action bound (NaN fails every comparison).
+        if not np.maximum.reduce(np.abs(a), axis=None) <= self._action_bound:
+            raise self._action_error(a, np.argwhere(~(np.abs(a) <= self._action_bound))[0])
+        return a
+
+    def _checked_array(self, actions) -> np.ndarray:
+        """actions as an array of real numbers of shape (B, N, act_dim); ActionError otherwise."""
         a = np.asarray(actions)
         if a.dtype.kind not in "fiu":
             raise ActionError(f"actions must be real numbers, got dtype {a.dtype}")
         if a.shape != (self.B, self.N, self.act_dim):
             raise ActionError(f"actions have shape {a.shape}, expected (batch, agents, m + k) = "
                               f"{(self.B, self.N, self.act_dim)}")
-        # One test for NaN, inf and the action bound (NaN fails every comparison).
-        if not np.maximum.reduce(np.abs(a), axis=None) <= self._action_bound:
-            bad = np.argwhere(~(np.abs(a) <= self._action_bound))[0]
-            value = a[tuple(bad)]
-            what = "a NaN or inf entry" if not np.isfinite(value) else f"the entry {value:g} beyond action_bound"
-            reason = f"has {what}; every entry must be finite with |a| <= {self._action_bound:g}"
-            raise ActionError(f"action of env {bad[0]}, agent {bad[1]} {reason}", env=int(bad[0]), agent=int(bad[1]),
-                              reason=reason)
         return a
+
+    def _action_error(self, a: np.ndarray, bad) -> ActionError:
+        """The ActionError of the entry ``bad`` (env, agent, column) of the actions ``a``."""
+        value = a[tuple(bad)]
+        what = "a NaN or inf entry" if not np.isfinite(value) else f"the entry {value:g} beyond action_bound"
+        reason = f"has {what}; every entry must be finite with |a| <= {self._action_bound:g}"
+        return ActionError(f"action of env {bad[0]}, agent {bad[1]} {reason}", env=int(bad[0]), agent=int(bad[1]),
+                           reason=reason)
 
     def step(self, actions) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
         """Advance every env one step. Returns obs (B,N,obs_dim), reward (B,N), terminated (B,),
@@ -328,9 +343,9 @@ class BatchedFTMAS:
         block of envs), score. The actions are validated before any state changes, so a rejected step leaves
         the engine as it was.
         """
-        a = self.validate_actions(actions)
         if self._fused is not None:
-            return self._fused_step(a)
+            return self._fused_step(actions)
+        a = self.validate_actions(actions)
         ctx, stages = self.context, self._stages
         # action: saturation, then the action kinds
         u = self.u_normalized
@@ -347,26 +362,38 @@ class BatchedFTMAS:
                 pert.dynamics(ctx)
             # y = C x of the followers whose state a kind changed (the others keep the product's bits)
             self.sim.refresh_follower_outputs(self.rows, np.any(self.x != before, axis=-1))
-        # channel and sensing, block by block
-        if self.perturbations:
-            np.copyto(self.link.step, self._k, casting="unsafe")
-            step_hash(self._keys, self.link.step, out=self.step_hashes)
-        obs = self._run_blocks(advance=bool(self.perturbations))
+        obs = self._channel_and_sensing()
         # score, from the true state
         e = self.x - self._x0_bcast
         reward, V, terminated, truncated = self._score(e, u, self._k, self._t)
-        return obs, reward, terminated, truncated, self._info(e, V)
+        info = {"error": e, "ftb_value": V, "u": self.u_normalized * self._u_max, "time": self._t.copy()}
+        return obs, reward, terminated, truncated, info
 
-    def _fused_step(self, a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
-        """``step`` without perturbation kinds: the stages in one compiled kernel, then ``Score.finish``."""
+    def _channel_and_sensing(self) -> np.ndarray:
+        """The channel and sensing stages of a step whose dynamics are done: the observations (B, N, obs_dim)."""
+        if self.perturbations:
+            np.copyto(self.link.step, self._k, casting="unsafe")
+            step_hash(self._keys, self.link.step, out=self.step_hashes)
+        return self._run_blocks(advance=bool(self.perturbations))
+
+    def _fused_step(self, actions) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
+        """``step`` with nothing in the action and dynamics stages at small batch: one compiled kernel for the
+        action, dynamics and score stages (and the sensing stage's gather where there are no kinds), then the
+        channel and sensing stages of the kinds."""
+        a = self._checked_array(actions)
+        bound = self._typed_bounds.get(a.dtype)
+        if bound is None:  # integers, float16: checked and widened here
+            a, bound = self.validate_actions(a).astype(np.float64), self._typed_bounds[np.dtype(np.float64)]
         B, N = self.B, self.N
-        cost, reward, obs = np.empty((B, N)), np.empty((B, N)), np.empty((B, N, self.obs_dim))
+        out = Outputs(np.empty((B, N, self.obs_dim)), np.empty((B, N)), np.empty(B), np.empty(B, dtype=bool),
+                      np.empty(B, dtype=bool), np.empty((B, N, self.n)), np.empty((B, N, self.m)), np.empty(B),
+                      self._cost)
         maps, gather = self._fused
-        unperturbed_step(np.asarray(a, dtype=np.float64), self.buffer, maps, self._score.weights, gather, cost, reward,
-                         obs)
-        reward, V, terminated, truncated = self._score.finish(cost, reward, self._k, self._t)
-        return obs, reward, terminated, truncated, self._info(self.x - self._x0_bcast, V)
-
-    def _info(self, e: np.ndarray, V: np.ndarray) -> dict:
-        """The info of a step (``step``'s docstring) from the error e (B, N, n) and V (B,) after it."""
-        return {"error": e, "ftb_value": V, "u": self.u_normalized * self._u_max, "time": self._t.copy()}
+        observe = not self.perturbations
+        bad = fused_step(a, bound, self.buffer, maps, self._score.weights, self._score.ending, gather, observe,
+                         tuple(out))
+        if bad >= 0:
+            raise self._action_error(a, np.unravel_index(bad, a.shape))
+        obs = out.obs if observe else self._channel_and_sensing()
+        info = {"error": out.error, "ftb_value": out.V, "u": out.u, "time": out.time}
+        return obs, out.reward, out.terminated, out.truncated, info

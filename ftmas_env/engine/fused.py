@@ -1,11 +1,13 @@
-"""The unperturbed step as one compiled kernel: saturation, messages, the exact ZOH rows, each follower's score
-and the observation gather, env by env, for a scenario without perturbation kinds.
+"""The step as one compiled kernel at small batch: the action check, saturation, messages, the exact ZOH rows, the
+score (each follower's, then each env's V, termination, penalty and truncation), the info arrays and, without
+perturbation kinds, the observation gather, env by env.
 
-It is the stage walk of ``ftmas_env.engine.pipeline`` with nothing to perturb, and gives the same numbers bit
-for bit: the row products are the same BLAS calls as ``linalg.rowwise_matmul`` (``blas.row_times``), the
-score is ``rewards.agent_score``, the gather is the observation builder's kernel. What is left to
-numpy is what spans agents (V = sum_i e_i^T R e_i, termination, truncation: ``rewards.Score.finish``). At
-N = 4 this saves most of the step's numpy calls (about 1 us each).
+It is the stage walk of ``ftmas_env.engine.pipeline`` with nothing in the action and dynamics stages, and gives
+the same numbers bit for bit: the row products are the same BLAS calls as ``linalg.rowwise_matmul``
+(``blas.row_times``), the score is ``rewards.agent_score`` and ``rewards.env_score`` (V as numpy's sum adds a
+row), the gather is the observation builder's kernel. With channel or sensing kinds the engine walks those two
+stages after the kernel (``BatchedFTMAS.step``). At N = 4 this saves most of the step's numpy calls (about 1 us
+each).
 """
 
 from __future__ import annotations
@@ -17,21 +19,24 @@ import numpy as np
 from ftmas_env.engine.blas import row_times
 from ftmas_env.engine.compiled import kernel
 from ftmas_env.engine.observations import _gather
-from ftmas_env.rewards import agent_score
+from ftmas_env.rewards import agent_score, env_score
 
 
 class RowMaps(NamedTuple):
-    """The simulator's row maps and where their rows sit in a source row (``ftmas_env.engine.layout``); the
-    widths of the rows and of their inputs are the maps' shapes."""
+    """The simulator's row maps and where their rows and fields sit in a source row (``ftmas_env.engine.layout``);
+    the widths of the rows and of their inputs are the maps' shapes."""
 
     follower: np.ndarray  # (inputs, follower_width): [x, w, u] -> [x', w', u, y']
     leader: np.ndarray  # (leader_inputs, leader_width): [x0, v, k, 1] -> the new leader row
     rows0: int  # offset of follower 0's row
     u: int  # offset of u in a follower row
     leader0: int  # offset of the leader row
+    k: int  # offset of the step count k in the leader row
+    t: int  # offset of the time t in the leader row
     msg0: int  # offset of follower 0's message
     m: int
     n: int
+    u_max: float
 
 
 class Gather(NamedTuple):
@@ -44,11 +49,28 @@ class Gather(NamedTuple):
     graph: np.ndarray
 
 
+class Outputs(NamedTuple):
+    """What a step writes (``BatchedFTMAS.step``): obs (B, N, obs_dim) (not written when the kernel does not
+    gather), reward (B, N), V, terminated, truncated (B,), the info's error (B, N, n), u (B, N, m) and time (B,),
+    and the followers' costs e_i^T R e_i (B, N)."""
+
+    obs: np.ndarray
+    reward: np.ndarray
+    V: np.ndarray
+    terminated: np.ndarray
+    truncated: np.ndarray
+    error: np.ndarray
+    u: np.ndarray
+    time: np.ndarray
+    cost: np.ndarray
+
+
 def row_maps(sim, layout) -> tuple:
     """The fields of the ``RowMaps`` of a ``LinearSimulator`` laid out by a ``BufferLayout``, as a plain tuple
     (numba unboxes a tuple faster than a NamedTuple)."""
-    return tuple(RowMaps(sim.follower_map_T, sim.leader_map_T, layout.slices["rows"].start,
-                         sim.follower_fields["u"], layout.slices["leader"].start, layout.msg0, sim.m, sim.n))
+    ld = sim.leader_fields
+    return tuple(RowMaps(sim.follower_map_T, sim.leader_map_T, layout.slices["rows"].start, sim.follower_fields["u"],
+                         layout.slices["leader"].start, ld["k"], ld["t"], layout.msg0, sim.m, sim.n, sim.u_scale))
 
 
 def gather_of(observer, receivers: np.ndarray, graph: np.ndarray) -> tuple:
@@ -58,15 +80,34 @@ def gather_of(observer, receivers: np.ndarray, graph: np.ndarray) -> tuple:
 
 
 @kernel
-def unperturbed_step(actions, source, maps, weights, gather, cost, reward, obs):
-    """One step of every env: actions (B, N, m + k) float64 (validated), the source rows (B, source_dim) advanced
-    in place; cost, reward (B, N) and obs (B, N, obs_dim) written. ``maps`` and ``gather`` are the fields of a
-    RowMaps and a Gather in their order, ``weights`` those of ``Score.weights``."""
+def first_bad_action(actions, bound):
+    """The flat index (C order) of the first entry of actions (B, N, A) that is NaN, inf or beyond ``bound`` in
+    absolute value, or -1. ``bound`` has the actions' dtype: numpy compares an array with a Python number in the
+    array's dtype."""
     B, N, A = actions.shape
-    follower, leader, rows0, u0, l0, msg0, m, n = maps  # RowMaps
+    for b in range(B):
+        for i in range(N):
+            for c in range(A):
+                if not abs(actions[b, i, c]) <= bound:
+                    return (b * N + i) * A + c
+    return -1
+
+
+@kernel
+def fused_step(actions, bound, source, maps, weights, ending, gather, observe, outputs):
+    """One step of every env: actions (B, N, m + k), checked against ``bound`` first (``first_bad_action``; when
+    one fails, its index is returned and nothing is changed), the source rows (B, source_dim) advanced in place,
+    ``outputs`` (the fields of an ``Outputs``) written, the observations only if ``observe``. ``maps``, ``gather``,
+    ``weights``, ``ending``: the fields of a RowMaps, a Gather, ``Score.weights`` and ``Score.ending``.
+    Returns -1."""
+    bad = first_bad_action(actions, bound)
+    if bad >= 0:
+        return bad
+    B, N, A = actions.shape
+    follower, leader, rows0, u0, l0, k_at, t_at, msg0, m, n, u_max = maps  # RowMaps
     (inputs, fw), (leader_inputs, leader_width), k = follower.shape, leader.shape, A - m
     R, weighted, cost_scale, effort_scale = weights
-    index, receivers, receiver_index, receiver_columns, graph = gather  # Gather
+    obs, reward, V, terminated, truncated, error, u, time, cost = outputs  # Outputs
     row, leader_row = np.empty(fw), np.empty(leader_width)
     for b in range(B):
         for i in range(N):
@@ -83,7 +124,14 @@ def unperturbed_step(actions, source, maps, weights, gather, cost, reward, obs):
         source[b, l0:l0 + leader_width] = leader_row
         for i in range(N):
             r0 = rows0 + i * fw
-            e = source[b, r0:r0 + n] - source[b, l0:l0 + n]
-            cost[b, i], reward[b, i] = agent_score(e, source[b, r0 + u0:r0 + u0 + m], R, weighted, cost_scale,
-                                                   effort_scale)
-    _gather(source, index, receivers, receiver_index, receiver_columns, graph, obs, 0, B)
+            error[b, i] = source[b, r0:r0 + n] - source[b, l0:l0 + n]
+            for c in range(m):
+                u[b, i, c] = source[b, r0 + u0 + c] * u_max
+            cost[b, i], reward[b, i] = agent_score(error[b, i], source[b, r0 + u0:r0 + u0 + m], R, weighted,
+                                                   cost_scale, effort_scale)
+        time[b] = source[b, l0 + t_at]
+        V[b], terminated[b], truncated[b] = env_score(cost[b], reward[b], source[b, l0 + k_at], time[b], ending)
+    if observe:
+        index, receivers, receiver_index, receiver_columns, graph = gather  # Gather
+        _gather(source, index, receivers, receiver_index, receiver_columns, graph, obs, 0, B)
+    return -1

@@ -39,6 +39,7 @@ class LinearSimulator:
         n, r, s, m, p = agent.n, agent.r, leader.s, agent.m, agent.p
         mq = leader.m * leader.q
         self.dt = float(dt)
+        self.u_scale = float(u_scale)
         self.n, self.r, self.s, self.m, self.p = n, r, s, m, p
         Az = np.block([[agent.A, agent.F], [np.zeros((r, n)), agent.Phi]])
         Bz = np.vstack([agent.B, np.zeros((r, m))])
