@@ -126,12 +126,26 @@ def test_every_hook_gets_the_one_step_context_and_nothing_else(kinds):
     assert np.shares_memory(ctx.x, engine.buffer) and np.shares_memory(ctx.u, engine.buffer)
 
 
-@pytest.mark.parametrize("name", ftmas_env.list_scenarios())
-def test_the_fused_step_gives_the_numbers_of_the_stage_walk_bit_for_bit(name):
+#: every kind in a mode whose hook acts at every step (a time-varying delay, Markov switching, ...)
+EVERY_STEP = [
+    {"kind": "measurement_noise", "params": {"std_own": 0.01, "std_neighbor": 0.02, "bias_leader": 0.01}},
+    {"kind": "delay", "params": {"mode": "time_varying", "min_steps": 0, "max_steps": 4, "leader": True}},
+    {"kind": "packet_loss", "params": {"model": "gilbert_elliott", "p_good_to_bad": 0.1, "p_bad_to_good": 0.3}},
+    {"kind": "switching_topology", "params": {"mode": "markov", "dwell_s": 0.005,
+                                              "transition": [[0.5, 0.5], [0.5, 0.5]],
+                                              "graphs": [{"edges": [[0, 1], [2, 3]], "pinning": [1, 0, 0, 0]},
+                                                         {"edges": [[0, 2], [1, 3]], "pinning": [0, 1, 0, 0]}]}},
+]
+VARIANTS = [(name, None) for name in ftmas_env.list_scenarios()] + [("paper-rl-v0", EVERY_STEP),
+                                                                     ("paper-rl-v0", EVERY_STEP[1:2])]
+
+
+@pytest.mark.parametrize("name, perturbations", VARIANTS)
+def test_the_fused_step_gives_the_numbers_of_the_stage_walk_bit_for_bit(name, perturbations):
     """Every output of every step, over an episode's first steps with actions beyond the saturation, float32
-    actions, and one env started beyond c2 (an FTB termination and its penalty); with perturbation kinds the
-    kernel leaves the channel and sensing stages to the walk."""
-    sc = ftmas_env.get_scenario(name)
+    actions, and one env started beyond c2 (an FTB termination and its penalty); with channel kinds, whose hooks
+    the fused step calls before its kernel (they read no state)."""
+    sc = ftmas_env.get_scenario(name, **({} if perturbations is None else {"perturbations": perturbations}))
     batch = max(1, 128 // sc.n_agents)
     fused, walked = BatchedFTMAS(sc, batch), BatchedFTMAS(sc, batch)
     assert fused._fused is not None
@@ -186,6 +200,24 @@ def test_the_fused_step_checks_actions_as_the_stage_walk_does():
         assert errors[0] == errors[1]
     got, want = fused.step(edge), walked.step(edge)
     assert all(np.array_equal(g, w) for g, w in zip(got[:4], want[:4]))
+
+
+def test_a_rejected_step_calls_no_channel_hook():
+    """The fused step calls the channel hooks before its kernel, after the action check: a refused action leaves
+    every per-env state of the kinds (the loss chains, the switching dwell) and the link as they were."""
+    sc = ftmas_env.get_scenario("paper-rl-v0", perturbations=EVERY_STEP)
+    engine = BatchedFTMAS(sc, 3)
+    assert engine._fused is not None and engine._channel_first
+    engine.reset(np.random.default_rng(1))
+    rng = np.random.default_rng(2)
+    for _ in range(5):
+        engine.step(rng.uniform(-1, 1, (3, sc.n_agents, sc.action_dim)))
+    before = {name: value.copy() for name, value in engine._dynamic_arrays().items()}
+    bad = rng.uniform(-1, 1, (3, sc.n_agents, sc.action_dim))
+    bad[2, 1, 0] = np.nan
+    with pytest.raises(ActionError):
+        engine.step(bad)
+    assert all(np.array_equal(engine._dynamic_arrays()[name], value) for name, value in before.items())
 
 
 def test_a_kind_of_the_dynamics_stage_walks_the_stages(kinds):

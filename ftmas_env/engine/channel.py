@@ -16,28 +16,29 @@ from ftmas_env.engine.layout import BufferLayout
 
 class ChannelTables(NamedTuple):
     """What the channel kernel reads of the layout: the source columns of each follower's [y_j, m_j] (N, p + k)
-    and of the leader information (n_leader,), each graph's senders (G, N, D) and pinned followers (G, N), and
-    whether there are several graphs."""
+    and of the leader information (n_leader,), each graph's senders (G, N, D) and pinned followers (G, N), whether
+    there are several graphs, and where a receivers row holds the slots' values, ages and delivered flags and the
+    leader information (``BufferLayout.receiver_slices``)."""
 
     value_columns: np.ndarray
     leader_columns: np.ndarray
     senders: np.ndarray
     pinned: np.ndarray
     switching: bool
+    values0: int
+    age0: int
+    delivered0: int
+    leader0: int
 
 
 class ChannelSlots(NamedTuple):
-    """The channel state the kernel writes: the rings (H, B, N, p + k) and (H, B, n_leader), and each receiver
-    slot's value (B, N, D, p + k), sender (B, N, D), age and delivered flag (B, N, D), and each follower's leader
-    information (B, N, n_leader)."""
+    """The channel state the kernel writes: the rings (H, B, N, p + k) and (H, B, n_leader), the receivers
+    (B, receiver_dim) and each receiver slot's sender (B, N, D)."""
 
     ring: np.ndarray
     leader_ring: np.ndarray
-    hold: np.ndarray
+    receivers: np.ndarray
     sender: np.ndarray
-    age: np.ndarray
-    delivered: np.ndarray
-    leader_hold: np.ndarray
 
 
 class ChannelState:
@@ -61,11 +62,12 @@ class ChannelState:
         self.senders = layout.senders  # (G, N, D)
         self.pinned = layout.pinned
         self.switching = layout.G > 1
-        # built by name, handed to the kernel as plain tuples (numba unboxes a tuple faster than a NamedTuple)
-        self._tables = tuple(ChannelTables(self.value_columns, self.leader_columns, self.senders, self.pinned,
-                                           self.switching))
-        self._slots = tuple(ChannelSlots(self.ring, self.leader_ring, self.hold, self.sender, self.age,
-                                         self.delivered, self.leader_hold))
+        #: the arguments of ``_advance``, built by name, as plain tuples (numba unboxes a tuple faster than a
+        #: NamedTuple)
+        self.tables = tuple(ChannelTables(self.value_columns, self.leader_columns, self.senders, self.pinned,
+                                          self.switching, sl["values"].start, sl["age"].start, sl["delivered"].start,
+                                          sl["leader"].start))
+        self.slots = tuple(ChannelSlots(self.ring, self.leader_ring, self.receivers, self.sender))
 
     def reset(self, env_ids, source: np.ndarray) -> None:
         """From the envs' source rows (b, source_dim): every ring slot holds the first values (what a delayed
@@ -91,19 +93,23 @@ class ChannelState:
         nothing holds 0 and no sender (age step + 1), and a slot that is padding in the current graph holds 0
         (age 0). Each pinned follower's leader information is that of link.leader_delay steps ago (at most
         the env's step); an unpinned follower's is not shown and not updated."""
-        _advance(source, self._tables, self._slots, tuple(link), envs.start, envs.stop)
+        _advance(source, self.tables, self.slots, tuple(link), envs.start, envs.stop)
 
 
 @kernel
 def _advance(source, tables, slots, link, start, stop):
     """``ChannelState.advance`` of the envs start <= b < stop: ``tables`` the fields of a ChannelTables,
     ``slots`` those of the ChannelSlots written, ``link`` those of the step's Link, in their order."""
-    value_columns, leader_columns, senders, pinned, switching = tables
-    ring, leader_ring, hold, sender, age, delivered, leader_hold = slots
+    value_columns, leader_columns, senders, pinned, switching, values0, age0, delivered0, leader0 = tables
+    ring, leader_ring, receivers, sender = slots
     graph, delay, delivered_in, leader_delay, step = link  # the fields of Link, in their order
     H, _, N, W = ring.shape
-    D, L = hold.shape[2], leader_ring.shape[2]
+    D, L = sender.shape[2], leader_ring.shape[2]
     for b in range(start, stop):
+        row = receivers[b]  # the views of ChannelState, of env b
+        hold = row[values0:values0 + N * D * W].reshape((N, D, W))
+        age, delivered = row[age0:age0 + N * D].reshape((N, D)), row[delivered0:delivered0 + N * D].reshape((N, D))
+        leader_hold = row[leader0:leader0 + N * L].reshape((N, L))
         k = step[b]
         slot = k % H  # the only division of the env: the slot of a lag is slot - lag, wrapped once
         if H > 1:
@@ -121,30 +127,30 @@ def _advance(source, tables, slots, link, start, stop):
                 if switching:
                     if not real:  # padding in this graph: shows nothing, whatever it held before
                         sender[b, i, d] = -1
-                        hold[b, i, d, :] = 0.0
-                        age[b, i, d] = 0.0
+                        hold[i, d, :] = 0.0
+                        age[i, d] = 0.0
                     elif take or sender[b, i, d] == s:
                         sender[b, i, d] = s
                     else:  # a new sender that sent nothing yet
                         sender[b, i, d] = -1
-                        hold[b, i, d, :] = 0.0
-                        age[b, i, d] = k
+                        hold[i, d, :] = 0.0
+                        age[i, d] = k
                 if take:
                     if H > 1:
                         lag = min(delay[b, i, d], k)
                         read = slot - lag if slot >= lag else slot - lag + H
                         for c in range(W):
-                            hold[b, i, d, c] = ring[read, b, s, c]
+                            hold[i, d, c] = ring[read, b, s, c]
                     else:
                         lag = 0
                         for c in range(W):
-                            hold[b, i, d, c] = source[b, value_columns[s, c]]
-                    age[b, i, d] = lag
+                            hold[i, d, c] = source[b, value_columns[s, c]]
+                    age[i, d] = lag
                 elif real:
-                    age[b, i, d] += 1.0
-                delivered[b, i, d] = 1.0 if take else 0.0
+                    age[i, d] += 1.0
+                delivered[i, d] = 1.0 if take else 0.0
             if pinned[g, i]:  # only a pinned follower sees the leader
                 lag = min(leader_delay[b, i], k) if H > 1 else 0
                 read = slot - lag if slot >= lag else slot - lag + H
                 for c in range(L):
-                    leader_hold[b, i, c] = leader_ring[read, b, c] if H > 1 else source[b, leader_columns[c]]
+                    leader_hold[i, c] = leader_ring[read, b, c] if H > 1 else source[b, leader_columns[c]]

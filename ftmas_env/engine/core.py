@@ -19,7 +19,16 @@ import copy
 import numpy as np
 
 from ftmas_env.engine.channel import ChannelState
-from ftmas_env.engine.fused import Outputs, fused_step, gather_of, row_maps
+from ftmas_env.engine.fused import (
+    Outputs,
+    Streams,
+    advance_and_gather,
+    checked_next_step,
+    fused_step,
+    fused_step_with_channel,
+    gather_of,
+    row_maps,
+)
 from ftmas_env.engine.layout import BufferLayout, engine_bytes
 from ftmas_env.engine.observations import ObservationBuilder
 from ftmas_env.engine.pipeline import STAGES, Link, StepContext
@@ -109,7 +118,8 @@ class BatchedFTMAS:
         """The perturbation pipeline: the kinds by stage, their per-env state, the channel state."""
         sc, B, N, D = self.scenario, self.B, self.N, self.layout.D
         self.perturbations = [copy.copy(kind) for kind in sc.perturbation_kinds]  # each allocates its own state
-        self._stages = {stage: [p for p in self.perturbations if p.stage == stage] for stage in STAGES}
+        #: the kinds whose hooks a step calls, by stage (every kind is allocated and reset)
+        self._stages = {stage: [p for p in self.perturbations if p.stage == stage and p.per_step] for stage in STAGES}
         self._keys = np.zeros(B, dtype=np.uint64)  # per-env key of the counter-based streams
         #: (B,) uint64: the hash of each env's key and current step, from which the step's numbers come
         self.step_hashes = np.zeros(B, dtype=np.uint64)
@@ -132,12 +142,19 @@ class BatchedFTMAS:
                                    batch=B, agents=N, envs=slice(0, B))
         for pert in self.perturbations:
             pert.allocate(self.context)
+        #: the arguments of the observation gather, over the channel's receivers where there is a channel state
+        self._gather = gather_of(self.observer, self._no_receivers if self.channel is None else self.channel.receivers,
+                                 self.link.graph)
         #: with nothing in the action and dynamics stages and at most FUSED_MAX_ROWS follower rows, the step is one
-        #: kernel (``ftmas_env.engine.fused``; it gathers the observations too when there are no kinds at all),
-        #: bit-identical to the stage walk
+        #: kernel (``ftmas_env.engine.fused``) and the channel and sensing kinds, bit-identical to the stage walk
         fused = not (self._stages["action"] or self._stages["dynamics"]) and B * N <= FUSED_MAX_ROWS
-        self._fused = (row_maps(self.sim, self.layout), gather_of(self.observer, self._no_receivers, self.link.graph)
-                       ) if fused else None
+        self._fused = row_maps(self.sim, self.layout) if fused else None
+        #: whether the fused step calls the channel hooks (if any) before its kernel, none of them reading the state:
+        #: the kernel then also runs the channel state's step and the gather
+        self._channel_first = all(not p.reads_state for p in self._stages["channel"])
+        self._hooks_first = self._stages["channel"] if self._channel_first else []
+        self._streams = tuple(Streams(self._keys, self.link.step, self.step_hashes))
+        self._link = tuple(self.link)  # the kernels' argument: its arrays change in place
         self._cost = np.empty((B, N))  # the fused step's scratch: each follower's e_i^T R e_i
 
     # ----- copies and pickles: the views are rebuilt over the copied buffer ----------------------------
@@ -199,21 +216,24 @@ class BatchedFTMAS:
         """
         return self._run_blocks(advance=False)
 
-    def _run_blocks(self, advance: bool) -> np.ndarray:
-        """Block by block of envs: the channel stage of this step if ``advance``, then the sensing stage (the
-        gather of the observations, then the sensing kinds)."""
-        obs = np.empty((self.B, self.N, self.obs_dim))
+    def _run_blocks(self, advance: bool, obs: np.ndarray | None = None) -> np.ndarray:
+        """Block by block of envs: the channel stage of this step if ``advance`` (the channel kinds, then the
+        channel state), then the sensing stage: the gather of the observations, unless ``obs`` (B, N, obs_dim)
+        holds them already, then the sensing kinds."""
+        gathered = obs is not None
+        obs = np.empty((self.B, self.N, self.obs_dim)) if obs is None else obs
         link, channel, ctx = self.link, self.channel, self.context
-        receivers = self._no_receivers if channel is None else channel.receivers
         ctx.obs = obs
         for envs in self._blocks:
             ctx.envs = envs
             if advance:
                 for pert in self._stages["channel"]:
                     pert.channel(ctx)
-                if channel is not None:
-                    channel.advance(envs, self.buffer, link)
-            self.observer.build(self.buffer, receivers, link.graph, obs, envs)
+            if advance and channel is not None:  # then obs is None: a kernel that gathers also ran the channel
+                advance_and_gather(self.buffer, channel.tables, channel.slots, self._link, self._gather, obs,
+                                   envs.start, envs.stop)
+            elif not gathered:
+                self.observer.build(self.buffer, self._gather[1], link.graph, obs, envs)
             for pert in self._stages["sensing"]:
                 pert.sensing(ctx)
         ctx.envs, ctx.obs = slice(0, self.B), None
@@ -362,24 +382,21 @@ class BatchedFTMAS:
                 pert.dynamics(ctx)
             # y = C x of the followers whose state a kind changed (the others keep the product's bits)
             self.sim.refresh_follower_outputs(self.rows, np.any(self.x != before, axis=-1))
-        obs = self._channel_and_sensing()
+        if self.perturbations:
+            np.copyto(self.link.step, self._k, casting="unsafe")
+            step_hash(self._keys, self.link.step, out=self.step_hashes)
+        obs = self._run_blocks(advance=bool(self.perturbations))
         # score, from the true state
         e = self.x - self._x0_bcast
         reward, V, terminated, truncated = self._score(e, u, self._k, self._t)
         info = {"error": e, "ftb_value": V, "u": self.u_normalized * self._u_max, "time": self._t.copy()}
         return obs, reward, terminated, truncated, info
 
-    def _channel_and_sensing(self) -> np.ndarray:
-        """The channel and sensing stages of a step whose dynamics are done: the observations (B, N, obs_dim)."""
-        if self.perturbations:
-            np.copyto(self.link.step, self._k, casting="unsafe")
-            step_hash(self._keys, self.link.step, out=self.step_hashes)
-        return self._run_blocks(advance=bool(self.perturbations))
-
     def _fused_step(self, actions) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
         """``step`` with nothing in the action and dynamics stages at small batch: one compiled kernel for the
-        action, dynamics and score stages (and the sensing stage's gather where there are no kinds), then the
-        channel and sensing stages of the kinds."""
+        action, dynamics and score stages, the channel state's step and the gather, then the sensing hooks. The
+        channel hooks run before the kernel, on the step's number and streams, when none of them reads the state
+        (``Perturbation.reads_state``), else after it with the channel state and the gather (the stage walk)."""
         a = self._checked_array(actions)
         bound = self._typed_bounds.get(a.dtype)
         if bound is None:  # integers, float16: checked and widened here
@@ -388,12 +405,27 @@ class BatchedFTMAS:
         out = Outputs(np.empty((B, N, self.obs_dim)), np.empty((B, N)), np.empty(B), np.empty(B, dtype=bool),
                       np.empty(B, dtype=bool), np.empty((B, N, self.n)), np.empty((B, N, self.m)), np.empty(B),
                       self._cost)
-        maps, gather = self._fused
-        observe = not self.perturbations
-        bad = fused_step(a, bound, self.buffer, maps, self._score.weights, self._score.ending, gather, observe,
-                         tuple(out))
+        perturbed, channel, args = bool(self.perturbations), self.channel, (self._score.weights, self._score.ending,
+                                                                             self._streams)
+        if self._hooks_first:  # they read the step and the streams only
+            bad = checked_next_step(a, bound, self._k, self._streams)
+            if bad >= 0:
+                raise self._action_error(a, np.unravel_index(bad, a.shape))
+            for pert in self._hooks_first:
+                pert.channel(self.context)
+        if self._channel_first and channel is not None:
+            bad = fused_step_with_channel(a, bound, self.buffer, self._fused, *args, self._gather, tuple(out),
+                                          channel.tables, channel.slots, self._link)
+        else:
+            bad = fused_step(a, bound, self.buffer, self._fused, *args, perturbed, self._gather,
+                             self._channel_first, tuple(out))
         if bad >= 0:
             raise self._action_error(a, np.unravel_index(bad, a.shape))
-        obs = out.obs if observe else self._channel_and_sensing()
+        if not self._channel_first:  # the channel hooks, the channel state's step, the gather, the sensing hooks
+            obs = self._run_blocks(advance=True)
+        elif self._stages["sensing"]:
+            obs = self._run_blocks(advance=False, obs=out.obs)
+        else:
+            obs = out.obs
         info = {"error": out.error, "ftb_value": out.V, "u": out.u, "time": out.time}
         return obs, out.reward, out.terminated, out.truncated, info

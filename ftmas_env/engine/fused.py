@@ -17,8 +17,10 @@ from typing import NamedTuple
 import numpy as np
 
 from ftmas_env.engine.blas import row_times
+from ftmas_env.engine.channel import _advance
 from ftmas_env.engine.compiled import kernel
 from ftmas_env.engine.observations import _gather
+from ftmas_env.engine.streams import hash_of_step
 from ftmas_env.rewards import agent_score, env_score
 
 
@@ -47,6 +49,15 @@ class Gather(NamedTuple):
     receiver_index: np.ndarray
     receiver_columns: np.ndarray
     graph: np.ndarray
+
+
+class Streams(NamedTuple):
+    """Each env's key of the counter-based streams (B,) uint64, and what the step writes from it: the step taken
+    (B,) int64 (``Link.step``) and its hash (B,) uint64 (``ftmas_env.engine.streams``)."""
+
+    keys: np.ndarray
+    step: np.ndarray
+    hashes: np.ndarray
 
 
 class Outputs(NamedTuple):
@@ -94,12 +105,26 @@ def first_bad_action(actions, bound):
 
 
 @kernel
-def fused_step(actions, bound, source, maps, weights, ending, gather, observe, outputs):
+def checked_next_step(actions, bound, k, streams):
+    """``first_bad_action`` of the actions; when none, the step after k (B,) (the leader rows' float step counts)
+    and its stream hashes into the fields of a ``Streams``, what ``fused_step`` writes after the step, known
+    before it. Returns what ``first_bad_action`` returns."""
+    bad = first_bad_action(actions, bound)
+    if bad < 0:
+        keys, steps, hashes = streams  # Streams
+        for b in range(k.shape[0]):
+            steps[b] = np.int64(k[b]) + 1
+            hashes[b] = hash_of_step(keys[b], steps[b])
+    return bad
+
+
+@kernel
+def fused_step(actions, bound, source, maps, weights, ending, streams, hashing, gather, observe, outputs):
     """One step of every env: actions (B, N, m + k), checked against ``bound`` first (``first_bad_action``; when
     one fails, its index is returned and nothing is changed), the source rows (B, source_dim) advanced in place,
-    ``outputs`` (the fields of an ``Outputs``) written, the observations only if ``observe``. ``maps``, ``gather``,
-    ``weights``, ``ending``: the fields of a RowMaps, a Gather, ``Score.weights`` and ``Score.ending``.
-    Returns -1."""
+    ``outputs`` (the fields of an ``Outputs``) written, the step and its stream hash only if ``hashing``, the
+    observations only if ``observe``. ``maps``, ``streams``, ``gather``, ``weights``, ``ending``: the fields of a
+    RowMaps, a Streams, a Gather, ``Score.weights`` and ``Score.ending``. Returns -1."""
     bad = first_bad_action(actions, bound)
     if bad >= 0:
         return bad
@@ -131,7 +156,33 @@ def fused_step(actions, bound, source, maps, weights, ending, gather, observe, o
                                                    cost_scale, effort_scale)
         time[b] = source[b, l0 + t_at]
         V[b], terminated[b], truncated[b] = env_score(cost[b], reward[b], source[b, l0 + k_at], time[b], ending)
+        if hashing:
+            keys, steps, hashes = streams  # Streams
+            steps[b] = np.int64(source[b, l0 + k_at])
+            hashes[b] = hash_of_step(keys[b], steps[b])
     if observe:
         index, receivers, receiver_index, receiver_columns, graph = gather  # Gather
         _gather(source, index, receivers, receiver_index, receiver_columns, graph, obs, 0, B)
     return -1
+
+
+@kernel
+def advance_and_gather(source, tables, slots, link, gather, obs, start, stop):
+    """The channel state's step (``ChannelState.advance``: ``tables``, ``slots`` and ``link`` its kernel's
+    arguments) and then the observation gather (``gather`` the fields of a Gather), for the envs start <= b <
+    stop: the two kernels of a block of the stage walk in one call."""
+    _advance(source, tables, slots, link, start, stop)
+    index, receivers, receiver_index, receiver_columns, graph = gather  # Gather
+    _gather(source, index, receivers, receiver_index, receiver_columns, graph, obs, start, stop)
+
+
+@kernel
+def fused_step_with_channel(actions, bound, source, maps, weights, ending, streams, gather, outputs, tables, slots,
+                            link):
+    """``fused_step`` with the stream hashes, then the channel state's step and the gather
+    (``advance_and_gather``, its arguments after ``gather``): the whole step of an engine whose kinds act in the
+    channel state only (no kind has a hook to call at a step). Returns what ``fused_step`` returns."""
+    bad = fused_step(actions, bound, source, maps, weights, ending, streams, True, gather, False, outputs)
+    if bad < 0:
+        advance_and_gather(source, tables, slots, link, gather, outputs[0], 0, actions.shape[0])
+    return bad

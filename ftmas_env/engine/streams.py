@@ -136,10 +136,16 @@ def _normal_beyond(z0):
         z = mix(z0 + j * _GOLDEN)
 
 
+@inline
+def hash_of_step(key, step):
+    """The hash of an env's key (uint64) and step (int64), from which that step's numbers come."""
+    return mix(key ^ mix(np.uint64(step) * _GOLDEN))
+
+
 @kernel
 def _step_hashes(keys, steps, out):
     for b in range(keys.shape[0]):
-        out[b] = mix(keys[b] ^ mix(np.uint64(steps[b]) * _GOLDEN))
+        out[b] = hash_of_step(keys[b], steps[b])
 
 
 @kernel

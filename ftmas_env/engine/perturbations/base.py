@@ -153,6 +153,10 @@ class Perturbation:
     Params: ClassVar[type]
     #: Whether the kind needs the history ring and per-link channel state (delay, loss).
     uses_channel_state: ClassVar[bool] = False
+    #: For a channel kind: whether its hook reads the step's state (x, w, y, u). One that does not (its link
+    #: depends on the step, the streams and its own state only, as with every built-in kind) may be called before
+    #: the dynamics, so that the engine's fused step runs the channel state and the gather in its kernel.
+    reads_state: ClassVar[bool] = True
     #: For a kind with modes: the ``Params`` field that selects the mode, and each parameter that only some
     #: modes read, with those modes (``check_modes`` refuses it in another mode).
     mode_field: ClassVar[str] = ""
@@ -170,6 +174,12 @@ class Perturbation:
         """Whether ``name``, a parameter of a mode other than that of ``params``, says what the mode in use does
         (then it is redundant, not ignored, and ``check_modes`` accepts it)."""
         return False
+
+    @property
+    def per_step(self) -> bool:
+        """Whether the hook of its stage does anything at a step (a kind that decides everything at reset, such as
+        a fixed delay, says False: the engine then does not call the hook)."""
+        return True
 
     @property
     def max_delay(self) -> int:

@@ -63,6 +63,7 @@ class Delay(Perturbation):
     order = 1
     Params = DelayParams
     uses_channel_state = True
+    reads_state = False
     mode_field = "mode"
     mode_params = MappingProxyType({"steps": ("fixed",), "min_steps": RANDOM_MODES, "max_steps": RANDOM_MODES})
 
@@ -70,6 +71,11 @@ class Delay(Perturbation):
     def agrees(cls, name: str, params) -> bool:
         """A fixed delay of ``steps`` and a random one in [min_steps, max_steps] agree when all three are equal."""
         return params.steps == params.min_steps == params.max_steps
+
+    @property
+    def per_step(self) -> bool:
+        """Fixed and per-episode delays are set at reset; only time-varying ones are drawn every step."""
+        return self.params.mode == "time_varying"
 
     @property
     def max_delay(self) -> int:

@@ -57,6 +57,7 @@ class PacketLoss(Perturbation):
     order = 2
     Params = LossParams
     uses_channel_state = True
+    reads_state = False
     mode_field = "model"
     mode_params = MappingProxyType({"p": ("bernoulli",), **{name: ("gilbert_elliott",) for name in GE_PARAMS}})
 

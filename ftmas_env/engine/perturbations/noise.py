@@ -136,8 +136,9 @@ class MeasurementNoise(Perturbation):
             if listed.size:
                 entries[g] = np.r_[listed, np.full(width - listed.size, listed[-1])]
         self._table = tuple(NoiseTable(entries, counts, target, std, bias))  # a plain tuple: faster to unbox
+        self._noisy = bool(counts.any())  # whether any entry is measured with noise in some graph
 
     def sensing(self, ctx) -> None:
-        if self._table[1].any():  # counts
+        if self._noisy:
             _add_noise(ctx.obs, ctx.step_hashes, ctx.link.graph, self.stream, self._table, ctx.envs.start,
                        ctx.envs.stop)

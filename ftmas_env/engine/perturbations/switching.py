@@ -114,6 +114,7 @@ class SwitchingTopology(Perturbation):
     kind = "switching_topology"
     stage = "channel"
     order = 0
+    reads_state = False
     Params = SwitchingParams
     mode_field = "mode"
     mode_params = MappingProxyType({"period_s": ("periodic",), "transition": ("markov",), "dwell_s": ("markov",)})
