@@ -38,7 +38,7 @@ from ftmas_env.validation import integer, real_number
 from training.entries import Entry
 
 TRACE_POINTS = 400
-CHUNK_BYTES = 2 << 30  # the rollout traces of one chunk, per worker (2 GiB: 100 envs of paper-v0)
+CHUNK_BYTES = 2 << 30  # the rollout traces of one chunk, per worker (2 GiB: 130 envs of paper-v0)
 
 
 def failure_notes(rows: list[dict], where=lambda row: f"on {row['scenario']}") -> list[str]:
@@ -71,8 +71,17 @@ def record_every(scenario) -> int:
 
 
 def chunk_envs(scenario) -> int:
-    """The most envs of ``scenario`` whose rollout traces fit in ``CHUNK_BYTES`` (at least 1)."""
-    return max(1, CHUNK_BYTES // rollout_bytes(scenario, 1, record_every(scenario)))
+    """The most envs of ``scenario`` whose rollout traces (``rollout_bytes``, which grows with the envs) fit in
+    ``CHUNK_BYTES`` (at least 1)."""
+    every = record_every(scenario)
+    low, high = 1, max(1, CHUNK_BYTES // rollout_bytes(scenario, 1, every))  # one env's bytes hold per env and more
+    while rollout_bytes(scenario, 2 * high, every) <= CHUNK_BYTES:
+        high *= 2
+    high *= 2  # does not fit
+    while high - low > 1:  # low fits (or is 1), high does not
+        middle = (low + high) // 2
+        low, high = (middle, high) if rollout_bytes(scenario, middle, every) <= CHUNK_BYTES else (low, middle)
+    return low
 
 
 def make_cell(suite_id: str, entry: Entry, name: str, scenario: str, overrides: dict, seeds,

@@ -65,9 +65,12 @@ def test_the_runner_chunks_by_rollout_bytes():
     from benchmarks import runner
 
     assert not hasattr(runner, "rollout_bytes_per_env")
-    for scenario_id in ("paper-v0", "chain3-v0"):
+    for scenario_id in ("paper-v0", "chain3-v0", "chain3-large-v0"):
         sc = get_scenario(scenario_id)
-        assert runner.chunk_envs(sc) == runner.CHUNK_BYTES // rollout_bytes(sc, 1, runner.record_every(sc))
+        every, size = runner.record_every(sc), runner.chunk_envs(sc)
+        # the largest chunk that fits: its traces are within CHUNK_BYTES, one env more is not
+        assert rollout_bytes(sc, size, every) <= runner.CHUNK_BYTES < rollout_bytes(sc, size + 1, every)
+    assert runner.chunk_envs(get_scenario("paper-v0")) >= 100  # a paper-v0 cell of the suite is one chunk
 
 
 def paper_with(topology: dict) -> dict:
