@@ -76,7 +76,7 @@ def parallel_env_vs_mpe() -> dict:
     rates = best_rates({"ours": lambda: env.step(act), "theirs": lambda: mpe.step(mpe_act)}, 5_000, repeats=7)
     ours, theirs = rates["ours"], rates["theirs"]
     return {"ftmas_paper_v0_steps_per_s": ours, f"mpe2_{name}_steps_per_s": theirs, "mpe2_env": name,
-            "mpe2_version": importlib.metadata.version("mpe2"), "ratio": ours / theirs, "target_ratio": 10.0}
+            "mpe2_version": importlib.metadata.version("mpe2"), "ratio": ours / theirs, "target_ratio": 20.0}
 
 
 def raw_batched_stepping(slots: int = 100_000) -> dict:

@@ -54,7 +54,7 @@ def parallel_env_step() -> dict:
         steps[name] = lambda env=env, act=act: env.step(act)
         steps[name]()  # compiles the kernels before any timing
     rates = best_rates(steps, 5_000, repeats=7)
-    return {"steps_per_s": rates, "cost_ratio": _ratios(rates), "target_at_most": 1.5}
+    return {"steps_per_s": rates, "cost_ratio": _ratios(rates), "target_at_most": 1.3}
 
 
 def batched_step(slots: int = 100_000, configs=CONFIGS) -> dict:

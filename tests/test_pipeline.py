@@ -220,5 +220,14 @@ def test_a_rejected_step_calls_no_channel_hook():
     assert all(np.array_equal(engine._dynamic_arrays()[name], value) for name, value in before.items())
 
 
+def test_a_kind_with_nothing_to_do_at_a_step_is_not_called():
+    """A fixed delay is set at reset (``per_step`` False): no step calls its hook; a time-varying one is drawn at
+    every step."""
+    fixed = BatchedFTMAS(ftmas_env.get_scenario("paper-delay-v0"), 2)
+    varying = BatchedFTMAS(ftmas_env.get_scenario("paper-rl-v0", perturbations=EVERY_STEP[1:2]), 2)
+    assert [p.kind for p in fixed.perturbations] == ["delay"] and fixed._stages["channel"] == []
+    assert [p.kind for p in varying._stages["channel"]] == ["delay"]
+
+
 def test_a_kind_of_the_dynamics_stage_walks_the_stages(kinds):
     assert _engine([{"kind": "test_kick", "params": {"kick": 0.0}}])[1]._fused is None

@@ -20,14 +20,14 @@ API (stable names the faces, the baselines, the trainers and user code may use):
 Engine-private (may change without notice): the buffer layout's offsets and index arrays
 (``layout.BufferLayout``), the channel state (``channel``), the observation gather (``observations.
 ObservationBuilder``), the compiled kernels and their options (``compiled``), numpy's BLAS calls of the kernels
-(``blas``), the counter-based streams (``streams``), the simulator's row maps, the fused unperturbed step
+(``blas``), the counter-based streams (``streams``), the simulator's row maps, the fused step
 (``fused``).
 
 Modules, each with one job: ``layout`` (every offset and byte count), ``simulator`` (exact ZOH of the rows),
 ``channel`` (history ring and receiver slots), ``observations`` (the observation blocks and their gather),
 ``streams`` (counter-based random numbers of the perturbations), ``compiled`` (numba options and cache),
 ``blas`` (numpy's own row and dot products, for the kernels),
-``pipeline`` (the stages and the hooks' context), ``perturbations`` (the kinds), ``fused`` (the unperturbed
-step as one kernel), ``core`` (the step that walks the stages). This package imports nothing at import
+``pipeline`` (the stages and the hooks' context), ``perturbations`` (the kinds), ``fused`` (the step as
+one kernel), ``core`` (the step that walks the stages). This package imports nothing at import
 time, so that ``ftmas_env.scenario`` can import ``perturbations`` without importing the engine.
 """

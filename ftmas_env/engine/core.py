@@ -8,8 +8,9 @@ One step, from time t_k = k dt to t_{k+1}, walks the stages of ``ftmas_env.engin
                              messages = a[..., m:] (delivered in the observation at t_{k+1});
     exact ZOH step of followers and leader; channel; observations; e_i = x_i - x_0 at t_{k+1};
     reward (B, N) and termination (B,) per ``ftmas_env.rewards``; truncation at the horizon.
-Without perturbation kinds and at small batch x agents, the same step runs as one compiled kernel
-(``ftmas_env.engine.fused``), with the same numbers bit for bit.
+With no kind in the action and dynamics stages and at small batch x agents, the same step runs as one compiled
+kernel (``ftmas_env.engine.fused``) with the channel and sensing hooks around it, with the same numbers bit for
+bit.
 """
 
 from __future__ import annotations
@@ -56,7 +57,7 @@ class InitialConditions(dict):
 #: Observation bytes of one block of envs: the channel and sensing stages run block by block, so that a
 #: block's source rows, receiver slots and observations stay in the processor's cache between the stages.
 BLOCK_BYTES = 1024 * 1024
-#: Follower rows (batch x agents) up to which an unperturbed step runs as one kernel: ``benchmarks/speed_env.py``
+#: Follower rows (batch x agents) up to which a step runs as one kernel (``fused``): ``benchmarks/speed_env.py``
 #: measured it at 1.9x the stage walk's steps/s at 4 rows, 1.08x at 384 and 0.96x at 1,024 (beyond, the stage
 #: walk's passes over whole arrays win).
 FUSED_MAX_ROWS = 512
