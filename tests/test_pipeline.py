@@ -42,6 +42,23 @@ class _Counted(Perturbation):
         self.since = np.zeros(ctx.batch)
 
 
+class _Gate(Perturbation):
+    """A channel kind that reads the state (``reads_state`` stays True): a follower's messages are delivered only
+    while its output y_j is below ``kick`` (event-triggered communication)."""
+
+    kind, stage, order, Params, uses_channel_state = "test_gate", "channel", 5, _KickParams, True
+    seen: list = []  # the outputs each call saw
+    closed = [0]  # real links the gate closed
+
+    def channel(self, ctx):
+        self.seen.append(ctx.y.copy())
+        senders = ctx.layout.senders[ctx.link.graph[ctx.envs]]  # (b, N, D)
+        quiet = np.abs(ctx.y[ctx.envs, :, 0]) < self.params.kick  # (b, N)
+        sent = np.take_along_axis(quiet[:, None, :].repeat(senders.shape[1], axis=1), np.maximum(senders, 0), axis=2)
+        ctx.link.delivered[ctx.envs] = sent & (senders >= 0)
+        self.closed[0] += int(np.count_nonzero(~sent & (senders >= 0)))
+
+
 class _Recorder(Perturbation):
     """Records what each of its hooks is called with."""
 
@@ -59,7 +76,7 @@ class _Recorder(Perturbation):
 
 @pytest.fixture
 def kinds(monkeypatch):
-    for cls in (_Kick, _Recorder, _Counted):
+    for cls in (_Kick, _Recorder, _Counted, _Gate):
         monkeypatch.setitem(perturbation_base._KINDS, cls.kind, cls)
 
 
@@ -218,6 +235,26 @@ def test_a_rejected_step_calls_no_channel_hook():
     with pytest.raises(ActionError):
         engine.step(bad)
     assert all(np.array_equal(engine._dynamic_arrays()[name], value) for name, value in before.items())
+
+
+def test_a_channel_kind_that_reads_the_state_sees_it_after_the_dynamics(kinds):
+    """Its hook runs after the dynamics kernel (the outputs y of the step just taken), in the fused step as in the
+    stage walk, with the same numbers; the built-in channel kinds say they read no state."""
+    _Gate.seen.clear()
+    _Gate.closed[0] = 0
+    sc, fused = _engine([{"kind": "test_gate", "params": {"kick": 0.4}}], batch=3)
+    _, walked = _engine([{"kind": "test_gate", "params": {"kick": 0.4}}], batch=3)
+    walked._fused = None
+    assert fused._fused is not None and not fused._channel_first
+    rng = np.random.default_rng(3)
+    for _ in range(30):
+        a = rng.uniform(-1, 1, (3, sc.n_agents, sc.action_dim))
+        got, want = fused.step(a), walked.step(a)
+        assert all(np.array_equal(g, w) for g, w in zip(got[:4], want[:4]))
+        assert np.array_equal(_Gate.seen[-2], fused.y) and np.array_equal(_Gate.seen[-1], walked.y)
+    assert _Gate.closed[0] > 0  # the gate decided something
+    built_in = ftmas_env.get_scenario("paper-rl-v0", perturbations=EVERY_STEP).perturbation_kinds
+    assert all(not kind.reads_state for kind in built_in if kind.stage == "channel")
 
 
 def test_a_kind_with_nothing_to_do_at_a_step_is_not_called():
