@@ -95,7 +95,8 @@ def test_specs_round_trip_through_json_yaml_show_and_overrides(tmp_path):
                                                "transition": [[0.5, "a"], [0.5, 0.5]]}}, "2 x 2 matrix"),
     ({"kind": "switching_topology", "params": {"graphs": SPLIT, "mode": "markov", "transition": [0.5] * 4}},
      "2 x 2 matrix"),
-    ({"kind": "gust", "params": {}}, "unknown perturbation kind 'gust'.*known kinds: delay, measurement_noise"),
+    ({"kind": "gust", "params": {}},
+     "unknown perturbation kind 'gust'.*known kinds: actuator_fault, delay, measurement_noise"),
     ({"kind": "delays", "params": {}}, "did you mean 'delay'"),
     ({"kind": "delay", "params": {"stepz": 2}}, "did you mean 'steps'"),
 ])
@@ -366,7 +367,8 @@ def test_noise_follows_the_current_graph_under_switching():
     {"kind": "measurement_noise", "params": {}}, {"kind": "delay", "params": {"steps": 0}},
     {"kind": "packet_loss", "params": {"p": 0.0}},
     {"kind": "switching_topology", "params": {"graphs": [{"edges": [[0, 1], [0, 2], [1, 3], [2, 3]],
-                                                          "pinning": [1.0, 0.0, 0.0, 0.0]}]}}])
+                                                          "pinning": [1.0, 0.0, 0.0, 0.0]}]}},
+    {"kind": "actuator_fault", "params": {"rho": 1.0}}, {"kind": "actuator_fault", "params": {"mode": "bias"}}])
 def test_zero_intensity_is_bit_identical_to_the_unperturbed_scenario(zero):
     _, clean = _engine("paper-distributed-v0", batch=3)
     sc, pert = _engine("paper-distributed-v0", batch=3, perturbations=[zero])
@@ -515,7 +517,8 @@ MARKOV = {"graphs": SPLIT, "mode": "markov", "transition": [[0.5, 0.5], [0.5, 0.
 
 
 @pytest.mark.parametrize("spec, match", [
-    ({"kind": ["delay"], "params": {}}, r"kind must be a string, one of delay, .*got \['delay'\] \(list\)"),
+    ({"kind": ["delay"], "params": {}},
+     r"kind must be a string, one of actuator_fault, delay, .*got \['delay'\] \(list\)"),
     ({"kind": 5, "params": {}}, r"kind must be a string.*got 5 \(int\)"),
     ({"kind": None}, r"kind must be a string.*got None \(NoneType\)"),
     ({"kind": "switching_topology", "params": {"graphs": SPLIT, "period_s": 1e300}},

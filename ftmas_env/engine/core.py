@@ -398,7 +398,7 @@ class BatchedFTMAS:
         action, dynamics and score stages, the channel state's step and the gather, then the sensing hooks. The
         channel hooks run before the kernel, on the step's number and streams, when none of them reads the state
         (``Perturbation.reads_state``), else after it with the channel state and the gather (the stage walk)."""
-        a = self._checked_array(actions)
+        a = np.ascontiguousarray(self._checked_array(actions))  # one compiled kernel per dtype, not per layout
         bound = self._typed_bounds.get(a.dtype)
         if bound is None:  # integers, float16: checked and widened here
             a, bound = self.validate_actions(a).astype(np.float64), self._typed_bounds[np.dtype(np.float64)]

@@ -38,7 +38,8 @@ class Link(NamedTuple):
     delay: np.ndarray
     delivered: np.ndarray
     leader_delay: np.ndarray
-    #: steps taken by each env (B,) int64, the step whose channel is decided
+    #: steps taken by each env (B,) int64: in the channel and sensing stages the step just taken (whose channel is
+    #: decided), in the action and dynamics stages the ones before the step being taken
     step: np.ndarray
 
 

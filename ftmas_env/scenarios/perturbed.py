@@ -8,7 +8,10 @@ dt = 0.01 s over 10 s; each adds one perturbation family (``ftmas_env.engine.per
   paper-loss-v0       Bernoulli packet loss, p = 0.3 per link and step
   paper-switching-v0  the cycle split into two graphs {1-2, 3-4} (follower 1 pinned) and {1-3, 2-4}
                       (follower 2 pinned), switching every 0.5 s: neither graph alone reaches everyone
+  paper-fault-v0      followers 2 and 4 lose actuator effectiveness from t = 2 s: rho ~ U(0.3, 0.7) per episode
   chain3-delay-v0     chain3-v0 with every neighbour link and the leader's information 2 steps (0.02 s) late
+  chain3-fault-v0     chain3-v0 with every follower's actuator at effectiveness rho ~ U(0.5, 0.9) per episode
+                      from t = 1 s
 
 Any intensity can be changed by override, e.g. ``get_scenario("paper-delay-v0",
 perturbations=[{"kind": "delay", "params": {"steps": 10, "leader": True}}])``, or swept with ``ftmas sweep``.
@@ -29,6 +32,8 @@ PAPER_SWITCHING = {
                {"edges": [[0, 2], [1, 3]], "pinning": [0.0, 1.0, 0.0, 0.0]}],
     "mode": "periodic", "period_s": 0.5}
 CHAIN3_DELAY_STEPS = 2
+PAPER_FAULT = {"mode": "loss_of_effectiveness", "agents": [1, 3], "onset_s": 2.0, "rho": {"uniform": [0.3, 0.7]}}
+CHAIN3_FAULT = {"mode": "loss_of_effectiveness", "onset_s": 1.0, "rho": {"uniform": [0.5, 0.9]}}
 
 
 def _paper(scenario_id: str, kind: str, params: dict, description: str) -> Scenario:
@@ -62,8 +67,21 @@ def paper_switching_v0() -> Scenario:
     return _paper("paper-switching-v0", "switching_topology", PAPER_SWITCHING, paper_switching_v0.__doc__)
 
 
+@register_scenario("paper-fault-v0")
+def paper_fault_v0() -> Scenario:
+    """Section 4, follower 1 pinned, dt = 0.01 s, 10 s, followers 2 and 4 losing actuator effectiveness from 2 s."""
+    return _paper("paper-fault-v0", "actuator_fault", PAPER_FAULT, paper_fault_v0.__doc__)
+
+
 @register_scenario("chain3-delay-v0")
 def chain3_delay_v0() -> Scenario:
     """chain3-v0 with every neighbour link and the leader's information 2 steps (0.02 s) late."""
     return chain3_v0().replace(id="chain3-delay-v0", description=chain3_delay_v0.__doc__, perturbations=[
         {"kind": "delay", "params": {"mode": "fixed", "steps": CHAIN3_DELAY_STEPS, "leader": True}}])
+
+
+@register_scenario("chain3-fault-v0")
+def chain3_fault_v0() -> Scenario:
+    """chain3-v0 with every follower's actuator at effectiveness rho ~ U(0.5, 0.9) per episode from t = 1 s."""
+    return chain3_v0().replace(id="chain3-fault-v0", description=chain3_fault_v0.__doc__,
+                               perturbations=[{"kind": "actuator_fault", "params": CHAIN3_FAULT}])
