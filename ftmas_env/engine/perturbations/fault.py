@@ -6,9 +6,9 @@ Params:
   agents    the faulty followers (indices 0 .. N - 1; default every follower)
   onset_s   the time from which the fault acts (s, >= 0, at most the horizon): every step k with
             k dt >= onset_s (to 1e-9 of a step)
-  rho       loss_of_effectiveness: each faulty actuator's effectiveness, in (0, 1]
-  bias      bias: each faulty actuator's bias, in units of u_max (finite)
-  stuck_at  stuck: each faulty actuator's stuck input, in units of u_max, in [-1, 1]
+  rho       loss_of_effectiveness: each faulty actuator's effectiveness, in (0, 1] (default 1: none)
+  bias      bias: each faulty actuator's bias, in units of u_max (finite; default 0)
+  stuck_at  stuck: each faulty actuator's stuck input, in units of u_max, in [-1, 1] (default 0)
 Each of rho, bias and stuck_at is a number (every faulty follower alike), a list with one number per faulty
 follower (in the order of ``agents``), or ``{"uniform": [low, high]}``: drawn per episode and faulty follower
 from the episode's stream. The fault acts on the saturated input u_i / u_max, on every one of its m entries;
