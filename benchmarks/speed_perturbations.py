@@ -8,7 +8,8 @@ topology) against the same scenario without perturbations, side by side in one r
 1. the ParallelEnv step on paper-rl-v0 (N = 4);
 2. the batched engine step at batch x agents = 1e5 (paper-rl-v0, 25,000 envs), and with all four at 1e3 and
    1e4 agents (where the state fits the processor's cache);
-each also with one family at a time (cost ratio = unperturbed steps/s over perturbed steps/s). The configurations
+each also with one family at a time, and an actuator fault (every follower at effectiveness U(0.3, 0.7)) alone
+(cost ratio = unperturbed steps/s over perturbed steps/s). The configurations
 are timed in turn, round after round (best round of each), so that the machine's slow spells hit all alike.
 
 Also the memory of the delay buffer (O(batch * links * max delay)) at the batched size.
@@ -38,7 +39,11 @@ MODERATE = [
 ]
 
 
-CONFIGS = (("unperturbed", []), ("all_four", MODERATE)) + tuple((spec["kind"], [spec]) for spec in MODERATE)
+#: an actuator fault of the second robustness map, timed alone (not in "all_four")
+FAULT = {"kind": "actuator_fault", "params": {"mode": "loss_of_effectiveness", "rho": {"uniform": [0.3, 0.7]}}}
+
+
+CONFIGS = (("unperturbed", []), ("all_four", MODERATE)) + tuple((spec["kind"], [spec]) for spec in MODERATE + [FAULT])
 
 
 def _ratios(rates: dict) -> dict:

@@ -153,10 +153,11 @@ EVERY_STEP = [
                                               "graphs": [{"edges": [[0, 1], [2, 3]], "pinning": [1, 0, 0, 0]},
                                                          {"edges": [[0, 2], [1, 3]], "pinning": [0, 1, 0, 0]}]}},
 ]
-#: the registered scenarios whose steps fuse (no kind in the action or dynamics stage), and the kinds above
-VARIANTS = [(name, None) for name in ftmas_env.list_scenarios()
-            if all(k.stage in ("channel", "sensing") for k in ftmas_env.get_scenario(name).perturbation_kinds)
-            ] + [("paper-rl-v0", EVERY_STEP), ("paper-rl-v0", EVERY_STEP[1:2])]
+#: every registered scenario (none has a kind in the dynamics stage), and the kinds above with an actuator fault
+VARIANTS = [(name, None) for name in ftmas_env.list_scenarios()] + [
+    ("paper-rl-v0", EVERY_STEP), ("paper-rl-v0", EVERY_STEP[1:2]),
+    ("paper-rl-v0", EVERY_STEP + [{"kind": "actuator_fault", "params": {"mode": "bias", "agents": [1, 2],
+                                                                        "bias": {"uniform": [-0.5, 0.5]}}}])]
 
 
 @pytest.mark.parametrize("name, perturbations", VARIANTS)
@@ -268,7 +269,5 @@ def test_a_kind_with_nothing_to_do_at_a_step_is_not_called():
     assert [p.kind for p in varying._stages["channel"]] == ["delay"]
 
 
-def test_a_kind_of_the_action_or_dynamics_stage_walks_the_stages(kinds):
+def test_a_kind_of_the_dynamics_stage_walks_the_stages(kinds):
     assert _engine([{"kind": "test_kick", "params": {"kick": 0.0}}])[1]._fused is None
-    assert BatchedFTMAS(ftmas_env.get_scenario("chain3-fault-v0"), 1)._fused is None
-    assert len(VARIANTS) >= 14  # every other registered scenario fuses

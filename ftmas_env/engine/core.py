@@ -8,9 +8,8 @@ One step, from time t_k = k dt to t_{k+1}, walks the stages of ``ftmas_env.engin
                              messages = a[..., m:] (delivered in the observation at t_{k+1});
     exact ZOH step of followers and leader; channel; observations; e_i = x_i - x_0 at t_{k+1};
     reward (B, N) and termination (B,) per ``ftmas_env.rewards``; truncation at the horizon.
-With no kind in the action and dynamics stages and at small batch x agents, the same step runs as one compiled
-kernel (``ftmas_env.engine.fused``) with the channel and sensing hooks around it, with the same numbers bit for
-bit.
+With no kind in the dynamics stage and at small batch x agents, the same step runs as one compiled kernel
+(``ftmas_env.engine.fused``) with the hooks of the kinds around it, with the same numbers bit for bit.
 """
 
 from __future__ import annotations
@@ -25,6 +24,7 @@ from ftmas_env.engine.fused import (
     Streams,
     advance_and_gather,
     checked_next_step,
+    fused_actions,
     fused_step,
     fused_step_with_channel,
     gather_of,
@@ -146,9 +146,9 @@ class BatchedFTMAS:
         #: the arguments of the observation gather, over the channel's receivers where there is a channel state
         self._gather = gather_of(self.observer, self._no_receivers if self.channel is None else self.channel.receivers,
                                  self.link.graph)
-        #: with nothing in the action and dynamics stages and at most FUSED_MAX_ROWS follower rows, the step is one
-        #: kernel (``ftmas_env.engine.fused``) and the channel and sensing kinds, bit-identical to the stage walk
-        fused = not (self._stages["action"] or self._stages["dynamics"]) and B * N <= FUSED_MAX_ROWS
+        #: with nothing in the dynamics stage and at most FUSED_MAX_ROWS follower rows, the step is one kernel
+        #: (``ftmas_env.engine.fused``) with the hooks of the kinds around it, bit-identical to the stage walk
+        fused = not self._stages["dynamics"] and B * N <= FUSED_MAX_ROWS
         self._fused = row_maps(self.sim, self.layout) if fused else None
         #: whether the fused step calls the channel hooks (if any) before its kernel, none of them reading the state:
         #: the kernel then also runs the channel state's step and the gather
@@ -394,10 +394,11 @@ class BatchedFTMAS:
         return obs, reward, terminated, truncated, info
 
     def _fused_step(self, actions) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
-        """``step`` with nothing in the action and dynamics stages at small batch: one compiled kernel for the
-        action, dynamics and score stages, the channel state's step and the gather, then the sensing hooks. The
-        channel hooks run before the kernel, on the step's number and streams, when none of them reads the state
-        (``Perturbation.reads_state``), else after it with the channel state and the gather (the stage walk)."""
+        """``step`` with nothing in the dynamics stage at small batch: one compiled kernel for the action,
+        dynamics and score stages, the channel state's step and the gather, then the sensing hooks. Action hooks
+        run on the inputs that ``fused_actions`` wrote before the kernel; channel hooks run before the kernel too,
+        on the step's number and streams, when none of them reads the state (``Perturbation.reads_state``), else
+        after it with the channel state and the gather (the stage walk)."""
         a = np.ascontiguousarray(self._checked_array(actions))  # one compiled kernel per dtype, not per layout
         bound = self._typed_bounds.get(a.dtype)
         if bound is None:  # integers, float16: checked and widened here
@@ -408,6 +409,13 @@ class BatchedFTMAS:
                       self._cost)
         perturbed, channel, args = bool(self.perturbations), self.channel, (self._score.weights, self._score.ending,
                                                                              self._streams)
+        act = not self._stages["action"]  # whether the kernel runs the action stage itself
+        if not act:  # the check, the saturation and the messages, then the action hooks on the inputs
+            bad = fused_actions(a, bound, self.buffer, self._fused)
+            if bad >= 0:
+                raise self._action_error(a, np.unravel_index(bad, a.shape))
+            for pert in self._stages["action"]:
+                pert.action(self.context)
         if self._hooks_first:  # they read the step and the streams only
             bad = checked_next_step(a, bound, self._k, self._streams)
             if bad >= 0:
@@ -415,10 +423,10 @@ class BatchedFTMAS:
             for pert in self._hooks_first:
                 pert.channel(self.context)
         if self._channel_first and channel is not None:
-            bad = fused_step_with_channel(a, bound, self.buffer, self._fused, *args, self._gather, tuple(out),
+            bad = fused_step_with_channel(a, bound, act, self.buffer, self._fused, *args, self._gather, tuple(out),
                                           channel.tables, channel.slots, self._link)
         else:
-            bad = fused_step(a, bound, self.buffer, self._fused, *args, perturbed, self._gather,
+            bad = fused_step(a, bound, act, self.buffer, self._fused, *args, perturbed, self._gather,
                              self._channel_first, tuple(out))
         if bad >= 0:
             raise self._action_error(a, np.unravel_index(bad, a.shape))

@@ -1,13 +1,14 @@
 """The step as one compiled kernel at small batch: the action check, saturation, messages, the exact ZOH rows, the
-score (each follower's, then each env's V, termination, penalty and truncation), the info arrays and, without
-perturbation kinds, the observation gather, env by env.
+score (each follower's, then each env's V, termination, penalty and truncation), the info arrays, the channel
+state and the observation gather, env by env.
 
-It is the stage walk of ``ftmas_env.engine.pipeline`` with nothing in the action and dynamics stages, and gives
-the same numbers bit for bit: the row products are the same BLAS calls as ``linalg.rowwise_matmul``
+It is the stage walk of ``ftmas_env.engine.pipeline`` with nothing in the dynamics stage (the action kinds' hooks
+run between ``fused_actions`` and the kernel, the channel kinds' before the kernel, the sensing kinds' after
+it), and gives the same numbers bit for bit: the row products are the same BLAS calls as ``linalg.rowwise_matmul``
 (``blas.row_times``), the score is ``rewards.agent_score`` and ``rewards.env_score`` (V as numpy's sum adds a
-row), the gather is the observation builder's kernel. With channel or sensing kinds the engine walks those two
-stages after the kernel (``BatchedFTMAS.step``). At N = 4 this saves most of the step's numpy calls (about 1 us
-each).
+row), the gather is the observation builder's kernel. A channel kind that reads the state
+(``Perturbation.reads_state``) makes the engine walk the channel and sensing stages after the kernel
+(``BatchedFTMAS.step``). At N = 4 this saves most of the step's numpy calls (about 1 us each).
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ import numpy as np
 
 from ftmas_env.engine.blas import row_times
 from ftmas_env.engine.channel import _advance
-from ftmas_env.engine.compiled import kernel
+from ftmas_env.engine.compiled import inline, kernel
 from ftmas_env.engine.observations import _gather
 from ftmas_env.engine.streams import hash_of_step
 from ftmas_env.rewards import agent_score, env_score
@@ -118,31 +119,58 @@ def checked_next_step(actions, bound, k, streams):
     return bad
 
 
+@inline
+def _write_actions(actions, source, maps, b):
+    """The action stage of env b: u_i / u_max = clip(a, -1, 1) and the messages, into its source row."""
+    _, N, A = actions.shape
+    follower, _, rows0, u0, _, _, _, msg0, m, _, _ = maps  # RowMaps
+    fw, k = follower.shape[1], A - m
+    for i in range(N):
+        r0 = rows0 + i * fw
+        for c in range(m):
+            v = actions[b, i, c]
+            v = v if v > -1.0 else -1.0
+            source[b, r0 + u0 + c] = v if v < 1.0 else 1.0
+        for c in range(k):
+            source[b, msg0 + i * k + c] = actions[b, i, m + c]
+
+
 @kernel
-def fused_step(actions, bound, source, maps, weights, ending, streams, hashing, gather, observe, outputs):
-    """One step of every env: actions (B, N, m + k), checked against ``bound`` first (``first_bad_action``; when
-    one fails, its index is returned and nothing is changed), the source rows (B, source_dim) advanced in place,
-    ``outputs`` (the fields of an ``Outputs``) written, the step and its stream hash only if ``hashing``, the
-    observations only if ``observe``. ``maps``, ``streams``, ``gather``, ``weights``, ``ending``: the fields of a
-    RowMaps, a Streams, a Gather, ``Score.weights`` and ``Score.ending``. Returns -1."""
+def fused_actions(actions, bound, source, maps):
+    """The action stage of every env before the action kinds' hooks: the check (``first_bad_action``; when an
+    entry fails, its index is returned and nothing is changed), then the saturated inputs and the messages
+    (``maps`` the fields of a RowMaps). Returns -1."""
     bad = first_bad_action(actions, bound)
     if bad >= 0:
         return bad
-    B, N, A = actions.shape
+    for b in range(actions.shape[0]):
+        _write_actions(actions, source, maps, b)
+    return -1
+
+
+@kernel
+def fused_step(actions, bound, act, source, maps, weights, ending, streams, hashing, gather, observe, outputs):
+    """One step of every env: if ``act``, the action stage (actions (B, N, m + k) checked against ``bound`` first,
+    ``first_bad_action``: when one fails, its index is returned and nothing is changed; then ``_write_actions``),
+    else the inputs and messages ``fused_actions`` and the action hooks wrote; the source rows (B, source_dim)
+    advanced in place, ``outputs`` (the fields of an ``Outputs``) written, the step and its stream hash only if
+    ``hashing``, the observations only if ``observe``. ``maps``, ``streams``, ``gather``, ``weights``, ``ending``:
+    the fields of a RowMaps, a Streams, a Gather, ``Score.weights`` and ``Score.ending``. Returns -1."""
+    if act:
+        bad = first_bad_action(actions, bound)
+        if bad >= 0:
+            return bad
+    B, N = actions.shape[:2]
     follower, leader, rows0, u0, l0, k_at, t_at, msg0, m, n, u_max = maps  # RowMaps
-    (inputs, fw), (leader_inputs, leader_width), k = follower.shape, leader.shape, A - m
+    (inputs, fw), (leader_inputs, leader_width) = follower.shape, leader.shape
     R, weighted, cost_scale, effort_scale = weights
     obs, reward, V, terminated, truncated, error, u, time, cost = outputs  # Outputs
     row, leader_row = np.empty(fw), np.empty(leader_width)
     for b in range(B):
+        if act:
+            _write_actions(actions, source, maps, b)
         for i in range(N):
             r0 = rows0 + i * fw
-            for c in range(m):  # u_i / u_max = clip(a, -1, 1)
-                v = actions[b, i, c]
-                v = v if v > -1.0 else -1.0
-                source[b, r0 + u0 + c] = v if v < 1.0 else 1.0
-            for c in range(k):
-                source[b, msg0 + i * k + c] = actions[b, i, m + c]
             row_times(source[b, r0:r0 + inputs], follower, row)
             source[b, r0:r0 + fw] = row
         row_times(source[b, l0:l0 + leader_inputs], leader, leader_row)
@@ -177,12 +205,12 @@ def advance_and_gather(source, tables, slots, link, gather, obs, start, stop):
 
 
 @kernel
-def fused_step_with_channel(actions, bound, source, maps, weights, ending, streams, gather, outputs, tables, slots,
-                            link):
+def fused_step_with_channel(actions, bound, act, source, maps, weights, ending, streams, gather, outputs, tables,
+                            slots, link):
     """``fused_step`` with the stream hashes, then the channel state's step and the gather
-    (``advance_and_gather``, its arguments after ``gather``): the whole step of an engine whose kinds act in the
-    channel state only (no kind has a hook to call at a step). Returns what ``fused_step`` returns."""
-    bad = fused_step(actions, bound, source, maps, weights, ending, streams, True, gather, False, outputs)
+    (``advance_and_gather``, its arguments after ``gather``): the step of an engine whose channel hooks, if any,
+    ran before it. Returns what ``fused_step`` returns."""
+    bad = fused_step(actions, bound, act, source, maps, weights, ending, streams, True, gather, False, outputs)
     if bad < 0:
         advance_and_gather(source, tables, slots, link, gather, outputs[0], 0, actions.shape[0])
     return bad
