@@ -221,9 +221,12 @@ def test_seeds_train_one_run_folder_each(tmp_path):
 def test_sigint_stops_cleanly_and_marks_the_run_incomplete(tmp_path):
     out = tmp_path / "out"
     config = _config(tmp_path, ARS.replace("iterations: 2", "iterations: 100000"))
+    # started as a foreground command is: where the tests run in the background (SIGINT ignored, which a child
+    # inherits), Ctrl-C would otherwise not reach the run at all
     proc = subprocess.Popen([sys.executable, "-W", "ignore", "-m", "ftmas_env.cli", "train", "ars", "--config",
                              config, "--no-progress", "--out", str(out)], cwd=ROOT, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+                            stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.monotonic() + 180
     while not (out / "eval.csv").is_file() and proc.poll() is None and time.monotonic() < deadline:
         time.sleep(0.2)
