@@ -74,13 +74,14 @@ def chunk_envs(scenario) -> int:
     """The most envs of ``scenario`` whose rollout traces (``rollout_bytes``, which grows with the envs) fit in
     ``CHUNK_BYTES`` (at least 1)."""
     every = record_every(scenario)
-    low, high = 1, max(1, CHUNK_BYTES // rollout_bytes(scenario, 1, every))  # one env's bytes hold per env and more
-    while rollout_bytes(scenario, 2 * high, every) <= CHUNK_BYTES:
+    fits = lambda envs: rollout_bytes(scenario, envs, every) <= CHUNK_BYTES  # noqa: E731
+    high = 2
+    while fits(high):
         high *= 2
-    high *= 2  # does not fit
+    low = high // 2  # fits, or is 1
     while high - low > 1:  # low fits (or is 1), high does not
         middle = (low + high) // 2
-        low, high = (middle, high) if rollout_bytes(scenario, middle, every) <= CHUNK_BYTES else (low, middle)
+        low, high = (middle, high) if fits(middle) else (low, middle)
     return low
 
 

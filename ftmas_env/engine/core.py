@@ -153,7 +153,6 @@ class BatchedFTMAS:
         #: whether the fused step calls the channel hooks (if any) before its kernel, none of them reading the state:
         #: the kernel then also runs the channel state's step and the gather
         self._channel_first = all(not p.reads_state for p in self._stages["channel"])
-        self._hooks_first = self._stages["channel"] if self._channel_first else []
         self._streams = tuple(Streams(self._keys, self.link.step, self.step_hashes))
         self._link = tuple(self.link)  # the kernels' argument: its arrays change in place
         self._cost = np.empty((B, N))  # the fused step's scratch: each follower's e_i^T R e_i
@@ -416,11 +415,11 @@ class BatchedFTMAS:
                 raise self._action_error(a, np.unravel_index(bad, a.shape))
             for pert in self._stages["action"]:
                 pert.action(self.context)
-        if self._hooks_first:  # they read the step and the streams only
+        if self._channel_first and self._stages["channel"]:  # the hooks read the step and the streams only
             bad = checked_next_step(a, bound, self._k, self._streams)
             if bad >= 0:
                 raise self._action_error(a, np.unravel_index(bad, a.shape))
-            for pert in self._hooks_first:
+            for pert in self._stages["channel"]:
                 pert.channel(self.context)
         if self._channel_first and channel is not None:
             bad = fused_step_with_channel(a, bound, act, self.buffer, self._fused, *args, self._gather, tuple(out),
