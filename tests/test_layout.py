@@ -46,7 +46,7 @@ def test_the_memory_estimate_is_what_the_engine_allocates(name):
     if engine.channel is not None:
         ch = engine.channel
         assert engine.layout.channel_bytes(7, ch.H - 1) == sum(
-            a.nbytes for a in (ch.ring, ch.leader_ring, ch.sender, ch.receivers))
+            a.nbytes for a in (ch.ring, ch.sender, ch.receivers))
 
 
 def test_the_neighbour_slots_are_those_of_the_widest_switching_graph():

@@ -211,7 +211,7 @@ def test_the_channel_memory_estimate_is_what_the_channel_allocates():
     for scenario, perts in (("paper-rl-v0", ALL_FOUR), ("chain3-v0", [{"kind": "packet_loss", "params": {"p": 0.1}}])):
         _, core = _engine(scenario, batch=5, perturbations=perts)
         ch = core.channel
-        allocated = sum(a.nbytes for a in (ch.ring, ch.leader_ring, ch.sender, ch.receivers))
+        allocated = sum(a.nbytes for a in (ch.ring, ch.sender, ch.receivers))
         assert core.layout.channel_bytes(5, ch.H - 1) == allocated
 
 

@@ -59,6 +59,16 @@ class _Gate(Perturbation):
         self.closed[0] += int(np.count_nonzero(~sent & (senders >= 0)))
 
 
+class _Drop(Perturbation):
+    """A channel kind that reads no state, with a Python hook and no compiled draw: each link delivers with
+    probability ``kick``, from the step's stream."""
+
+    kind, stage, order, Params, uses_channel_state, reads_state = "test_drop", "channel", 6, _KickParams, True, False
+
+    def channel(self, ctx):
+        ctx.link.delivered[ctx.envs] = ctx.uniform(self.stream, ctx.link.delivered.shape[1:]) < self.params.kick
+
+
 class _Recorder(Perturbation):
     """Records what each of its hooks is called with."""
 
@@ -76,7 +86,7 @@ class _Recorder(Perturbation):
 
 @pytest.fixture
 def kinds(monkeypatch):
-    for cls in (_Kick, _Recorder, _Counted, _Gate):
+    for cls in (_Kick, _Recorder, _Counted, _Gate, _Drop):
         monkeypatch.setitem(perturbation_base._KINDS, cls.kind, cls)
 
 
@@ -258,6 +268,35 @@ def test_a_channel_kind_that_reads_the_state_sees_it_after_the_dynamics(kinds):
     assert _Gate.closed[0] > 0  # the gate decided something
     built_in = ftmas_env.get_scenario("paper-rl-v0", perturbations=EVERY_STEP).perturbation_kinds
     assert all(not kind.reads_state for kind in built_in if kind.stage == "channel")
+
+
+def test_the_built_in_channel_kinds_run_in_the_kernel_and_a_python_hook_before_it(kinds):
+    """Every built-in channel kind has a compiled draw, which the fused kernel runs; a kind that reads no state with
+    a Python hook (here beside a time-varying delay) is called before the kernel instead, on the step's stream
+    hashes: both as in the stage walk, bit for bit."""
+    assert BatchedFTMAS(ftmas_env.get_scenario("paper-rl-v0", perturbations=EVERY_STEP), 2)._draws is not None
+    drop = [EVERY_STEP[1], {"kind": "test_drop", "params": {"kick": 0.6}}]
+    sc, fused = _engine(drop, batch=3)
+    _, walked = _engine(drop, batch=3)
+    walked._fused = None
+    assert fused._fused is not None and fused._draws is None and fused._channel_in_kernel
+    rng = np.random.default_rng(7)
+    for _ in range(30):
+        a = rng.uniform(-1, 1, (3, sc.n_agents, sc.action_dim))
+        got, want = fused.step(a), walked.step(a)
+        assert all(np.array_equal(g, w) for g, w in zip(got[:4], want[:4]))
+    assert not fused.link.delivered.all() and fused.link.delivered.any()
+
+
+def test_a_draw_type_is_registered_once_and_an_unregistered_one_is_refused(kinds, monkeypatch):
+    from ftmas_env.engine import link_draws
+    from ftmas_env.errors import OptionError
+
+    with pytest.raises(TypeError, match="already registered"):
+        link_draws.register_draw((0, 0, 0, False), lambda draw, step_hashes, link, start, stop: None)
+    monkeypatch.setattr(_Drop, "draw", (0.5, 0.5, 0.5, 0.5, 0.5), raising=False)  # a type nobody registered
+    with pytest.raises(OptionError, match="'test_drop' has a draw of numba type .* no registered function"):
+        _engine([{"kind": "test_drop", "params": {"kick": 0.6}}])
 
 
 def test_a_kind_with_nothing_to_do_at_a_step_is_not_called():

@@ -10,20 +10,22 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ftmas_env.engine.compiled import kernel
+from ftmas_env.engine.compiled import inline, kernel
 from ftmas_env.engine.layout import BufferLayout
 
 
 class ChannelTables(NamedTuple):
-    """What the channel kernel reads of the layout: the source columns of each follower's [y_j, m_j] (N, p + k)
-    and of the leader information (n_leader,), each graph's senders (G, N, D) and pinned followers (G, N), whether
-    there are several graphs, and where a receivers row holds the slots' values, ages and delivered flags and the
-    leader information (``BufferLayout.receiver_slices``)."""
+    """What the channel kernel reads of the layout: ``columns``, one int64 array of the source columns of each
+    follower's [y_j, m_j] (N (p + k)), of the leader information (n_leader), each graph's senders (G N D) and
+    pinned followers (G N, 0 or 1), each flattened in C order (``tables_views`` gives them back); G, the width
+    W = p + k of what a follower sends and L = n_leader, whether there are several graphs, and where a receivers
+    row holds the slots' values, ages and delivered flags and the leader information
+    (``BufferLayout.receiver_slices``). One array, not four: each array a kernel takes costs its call about 0.2 us."""
 
-    value_columns: np.ndarray
-    leader_columns: np.ndarray
-    senders: np.ndarray
-    pinned: np.ndarray
+    columns: np.ndarray
+    G: int
+    W: int
+    L: int
     switching: bool
     values0: int
     age0: int
@@ -32,11 +34,10 @@ class ChannelTables(NamedTuple):
 
 
 class ChannelSlots(NamedTuple):
-    """The channel state the kernel writes: the rings (H, B, N, p + k) and (H, B, n_leader), the receivers
-    (B, receiver_dim) and each receiver slot's sender (B, N, D)."""
+    """The channel state the kernel writes: the ring (H, B, N (p + k) + n_leader) of what the followers sent and
+    of the leader information, the receivers (B, receiver_dim) and each receiver slot's sender (B, N, D)."""
 
     ring: np.ndarray
-    leader_ring: np.ndarray
     receivers: np.ndarray
     sender: np.ndarray
 
@@ -49,8 +50,9 @@ class ChannelState:
     def __init__(self, B: int, layout: BufferLayout, max_delay: int):
         N, D, W, L = layout.N, layout.D, layout.channel_width, layout.leader_info[1]
         self.H = H = max_delay + 1
-        self.ring = np.zeros((H, B, N, W))  # slot-major: a step writes one contiguous plane
-        self.leader_ring = np.zeros((H, B, L))
+        #: slot-major (a step writes one contiguous plane); per env, [y_j, m_j] of every follower j, then the
+        #: leader information
+        self.ring = np.zeros((H, B, N * W + L))
         self.sender = np.full((B, N, D), -1, dtype=np.int64)
         self.receivers = np.zeros((B, layout.receiver_dim))
         sl = layout.receiver_slices
@@ -61,13 +63,13 @@ class ChannelState:
         self.value_columns, self.leader_columns = layout.channel_columns()
         self.senders = layout.senders  # (G, N, D)
         self.pinned = layout.pinned
-        self.switching = layout.G > 1
+        columns = np.concatenate([self.value_columns.ravel(), self.leader_columns, self.senders.ravel(),
+                                  self.pinned.ravel()]).astype(np.int64)
         #: the arguments of ``_advance``, built by name, as plain tuples (numba unboxes a tuple faster than a
         #: NamedTuple)
-        self.tables = tuple(ChannelTables(self.value_columns, self.leader_columns, self.senders, self.pinned,
-                                          self.switching, sl["values"].start, sl["age"].start, sl["delivered"].start,
-                                          sl["leader"].start))
-        self.slots = tuple(ChannelSlots(self.ring, self.leader_ring, self.receivers, self.sender))
+        self.tables = tuple(ChannelTables(columns, layout.G, W, L, layout.G > 1, sl["values"].start, sl["age"].start,
+                                          sl["delivered"].start, sl["leader"].start))
+        self.slots = tuple(ChannelSlots(self.ring, self.receivers, self.sender))
 
     def reset(self, env_ids, source: np.ndarray) -> None:
         """From the envs' source rows (b, source_dim): every ring slot holds the first values (what a delayed
@@ -75,8 +77,7 @@ class ChannelState:
         delivered, age 0, and every follower the leader's first information."""
         values, leader = source[:, self.value_columns], source[:, self.leader_columns]
         senders = self.senders[0]
-        self.ring[:, env_ids] = values[None]
-        self.leader_ring[:, env_ids] = leader[None]
+        self.ring[:, env_ids] = np.concatenate([values.reshape(len(values), -1), leader], axis=1)[None]
         real = senders >= 0  # (N, D) in graph 0
         self.hold[env_ids] = np.where(real[None, ..., None], values[:, np.maximum(senders, 0)], 0.0)
         self.sender[env_ids] = senders
@@ -96,15 +97,28 @@ class ChannelState:
         _advance(source, self.tables, self.slots, tuple(link), envs.start, envs.stop)
 
 
+@inline
+def tables_views(tables, N, D):
+    """The four tables of ``ChannelTables.columns`` (``tables`` the fields of a ChannelTables): the value columns
+    (N, W), the leader columns (L,), the senders (G, N, D) and the pinned flags (G, N)."""
+    columns, G, W, L = tables[:4]
+    values_end, leader_end, senders_end = N * W, N * W + L, N * W + L + G * N * D
+    return (columns[:values_end].reshape((N, W)), columns[values_end:leader_end],
+            columns[leader_end:senders_end].reshape((G, N, D)),
+            columns[senders_end:senders_end + G * N].reshape((G, N)))
+
+
 @kernel
 def _advance(source, tables, slots, link, start, stop):
     """``ChannelState.advance`` of the envs start <= b < stop: ``tables`` the fields of a ChannelTables,
     ``slots`` those of the ChannelSlots written, ``link`` those of the step's Link, in their order."""
-    value_columns, leader_columns, senders, pinned, switching, values0, age0, delivered0, leader0 = tables
-    ring, leader_ring, receivers, sender = slots
+    _, _, W, L, switching, values0, age0, delivered0, leader0 = tables
+    ring, receivers, sender = slots
     graph, delay, delivered_in, leader_delay, step = link  # the fields of Link, in their order
-    H, _, N, W = ring.shape
-    D, L = sender.shape[2], leader_ring.shape[2]
+    H = ring.shape[0]
+    N, D = sender.shape[1], sender.shape[2]
+    value_columns, leader_columns, senders, pinned = tables_views(tables, N, D)
+    NW = N * W  # the ring's leader information starts here
     for b in range(start, stop):
         row = receivers[b]  # the views of ChannelState, of env b
         hold = row[values0:values0 + N * D * W].reshape((N, D, W))
@@ -115,9 +129,9 @@ def _advance(source, tables, slots, link, start, stop):
         if H > 1:
             for j in range(N):
                 for c in range(W):
-                    ring[slot, b, j, c] = source[b, value_columns[j, c]]
+                    ring[slot, b, j * W + c] = source[b, value_columns[j, c]]
             for c in range(L):
-                leader_ring[slot, b, c] = source[b, leader_columns[c]]
+                ring[slot, b, NW + c] = source[b, leader_columns[c]]
         g = graph[b]
         for i in range(N):
             for d in range(D):
@@ -140,7 +154,7 @@ def _advance(source, tables, slots, link, start, stop):
                         lag = min(delay[b, i, d], k)
                         read = slot - lag if slot >= lag else slot - lag + H
                         for c in range(W):
-                            hold[i, d, c] = ring[read, b, s, c]
+                            hold[i, d, c] = ring[read, b, s * W + c]
                     else:
                         lag = 0
                         for c in range(W):
@@ -153,4 +167,4 @@ def _advance(source, tables, slots, link, start, stop):
                 lag = min(leader_delay[b, i], k) if H > 1 else 0
                 read = slot - lag if slot >= lag else slot - lag + H
                 for c in range(L):
-                    leader_hold[i, c] = leader_ring[read, b, c] if H > 1 else source[b, leader_columns[c]]
+                    leader_hold[i, c] = ring[read, b, NW + c] if H > 1 else source[b, leader_columns[c]]

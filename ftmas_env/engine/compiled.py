@@ -8,9 +8,9 @@ is the IEEE result of the loop as written, the same alone, in a batch and in ano
 marks the small scalar helpers that kernels call (the stream hashes).
 
 numba keys a cached kernel on its own source file only: after an edit of a helper that kernels inline from
-another module (``blas``, ``streams``, ``rewards.agent_score``), a checkout's cached kernels are stale; delete
-the ``__pycache__/*.nbi`` files (or point ``NUMBA_CACHE_DIR`` at a fresh folder). An installed package is not
-affected: an upgrade rewrites every source file.
+another module (``blas``, ``streams``, ``rewards.agent_score``, a channel kind's registered draw), a checkout's
+cached kernels are stale; delete the ``__pycache__/*.nbi`` files (or point ``NUMBA_CACHE_DIR`` at a fresh
+folder). An installed package is not affected: an upgrade rewrites every source file.
 
 Where none of those folders is writable (a read-only install and home), the kernels compile without a disk
 cache, in memory in each process, and one ``UncachedWarning`` says how to get the cache back. That is more

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import copy
 
+import numba
 import numpy as np
 
 from ftmas_env.engine.channel import ChannelState
@@ -31,6 +32,7 @@ from ftmas_env.engine.fused import (
     row_maps,
 )
 from ftmas_env.engine.layout import BufferLayout, engine_bytes
+from ftmas_env.engine.link_draws import is_registered
 from ftmas_env.engine.observations import ObservationBuilder
 from ftmas_env.engine.pipeline import STAGES, Link, StepContext
 from ftmas_env.engine.simulator import LinearSimulator
@@ -150,9 +152,25 @@ class BatchedFTMAS:
         #: (``ftmas_env.engine.fused``) with the hooks of the kinds around it, bit-identical to the stage walk
         fused = not self._stages["dynamics"] and B * N <= FUSED_MAX_ROWS
         self._fused = row_maps(self.sim, self.layout) if fused else None
-        #: whether the fused step calls the channel hooks (if any) before its kernel, none of them reading the state:
+        channel_kinds = self._stages["channel"]
+        #: whether the fused step runs the channel stage before its dynamics, none of its kinds reading the state:
         #: the kernel then also runs the channel state's step and the gather
-        self._channel_first = all(not p.reads_state for p in self._stages["channel"])
+        self._channel_first = all(not p.reads_state for p in channel_kinds)
+        #: the channel kinds' compiled draws when every one has one (``ftmas_env.engine.link_draws``): the fused
+        #: kernel runs them; else None, and the fused step calls their hooks before its kernel
+        self._draws = tuple(p.draw for p in channel_kinds) if channel_kinds and all(
+            p.draw is not None for p in channel_kinds) else None
+        for kind in channel_kinds:
+            if kind.draw is not None and not is_registered(kind.draw):
+                raise OptionError(f"perturbation kind {kind.kind!r} has a draw of numba type "
+                                  f"{numba.typeof(kind.draw)} with no registered function: register one with "
+                                  "ftmas_env.engine.link_draws.register_draw")
+        #: the Gather's arrays that the kernel of a channel stage takes (the receivers and graph it has)
+        self._gather_tables = self._gather[0], self._gather[2], self._gather[3]
+        #: the channel state's arguments of the fused kernel (None: no channel state)
+        self._channel_args = None if self.channel is None else (self.channel.tables, self.channel.slots)
+        #: whether the fused kernel runs a channel stage (channel kinds or a channel state, none reading the state)
+        self._channel_in_kernel = self._channel_first and (self.channel is not None or bool(channel_kinds))
         self._streams = tuple(Streams(self._keys, self.link.step, self.step_hashes))
         self._link = tuple(self.link)  # the kernels' argument: its arrays change in place
         self._cost = np.empty((B, N))  # the fused step's scratch: each follower's e_i^T R e_i
@@ -406,8 +424,7 @@ class BatchedFTMAS:
         out = Outputs(np.empty((B, N, self.obs_dim)), np.empty((B, N)), np.empty(B), np.empty(B, dtype=bool),
                       np.empty(B, dtype=bool), np.empty((B, N, self.n)), np.empty((B, N, self.m)), np.empty(B),
                       self._cost)
-        perturbed, channel, args = bool(self.perturbations), self.channel, (self._score.weights, self._score.ending,
-                                                                             self._streams)
+        args = (self._score.weights, self._score.ending, self._streams)
         act = not self._stages["action"]  # whether the kernel runs the action stage itself
         if not act:  # the check, the saturation and the messages, then the action hooks on the inputs
             bad = fused_actions(a, bound, self.buffer, self._fused)
@@ -415,17 +432,18 @@ class BatchedFTMAS:
                 raise self._action_error(a, np.unravel_index(bad, a.shape))
             for pert in self._stages["action"]:
                 pert.action(self.context)
-        if self._channel_first and self._stages["channel"]:  # the hooks read the step and the streams only
+        if self._channel_in_kernel and self._stages["channel"] and self._draws is None:  # hooks reading no state
             bad = checked_next_step(a, bound, self._k, self._streams)
             if bad >= 0:
                 raise self._action_error(a, np.unravel_index(bad, a.shape))
             for pert in self._stages["channel"]:
                 pert.channel(self.context)
-        if self._channel_first and channel is not None:
-            bad = fused_step_with_channel(a, bound, act, self.buffer, self._fused, *args, self._gather, tuple(out),
-                                          channel.tables, channel.slots, self._link)
+        if self._channel_in_kernel:
+            bad = fused_step_with_channel(a, bound, act, self.buffer, self._fused, *args[:2], self._keys,
+                                          self.step_hashes, self._gather_tables, tuple(out), self._link, self._draws,
+                                          self._channel_args)
         else:
-            bad = fused_step(a, bound, act, self.buffer, self._fused, *args, perturbed, self._gather,
+            bad = fused_step(a, bound, act, self.buffer, self._fused, *args, bool(self.perturbations), self._gather,
                              self._channel_first, tuple(out))
         if bad >= 0:
             raise self._action_error(a, np.unravel_index(bad, a.shape))

@@ -1,14 +1,14 @@
 """The step as one compiled kernel at small batch: the action check, saturation, messages, the exact ZOH rows, the
-score (each follower's, then each env's V, termination, penalty and truncation), the info arrays, the channel
-state and the observation gather, env by env.
+score (each follower's, then each env's V, termination, penalty and truncation), the info arrays, the channel state
+and the observation gather, env by env.
 
 It is the stage walk of ``ftmas_env.engine.pipeline`` with nothing in the dynamics stage (the action kinds' hooks
-run between ``fused_actions`` and the kernel, the channel kinds' before the kernel, the sensing kinds' after
-it), and gives the same numbers bit for bit: the row products are the same BLAS calls as ``linalg.rowwise_matmul``
-(``blas.row_times``), the score is ``rewards.agent_score`` and ``rewards.env_score`` (V as numpy's sum adds a
-row), the gather is the observation builder's kernel. A channel kind that reads the state
-(``Perturbation.reads_state``) makes the engine walk the channel and sensing stages after the kernel
-(``BatchedFTMAS.step``). At N = 4 this saves most of the step's numpy calls (about 1 us each).
+run between ``fused_actions`` and the kernel, the channel kinds' compiled draws (``link_draws``) inside it or their
+Python hooks before it, the sensing kinds' after it), and gives the same numbers bit for bit: the row products are
+the same BLAS calls as ``linalg.rowwise_matmul`` (``blas.row_times``), the score is ``rewards.agent_score`` and
+``rewards.env_score`` (V as numpy's sum adds a row), the gather is the observation builder's kernel. A channel kind
+that reads the state (``Perturbation.reads_state``) makes the engine walk the channel and sensing stages after the
+kernel (``BatchedFTMAS.step``). At N = 4 this saves most of the step's numpy calls (about 1 us each).
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ import numpy as np
 from ftmas_env.engine.blas import row_times
 from ftmas_env.engine.channel import _advance
 from ftmas_env.engine.compiled import inline, kernel
+from ftmas_env.engine.link_draws import draw_links
 from ftmas_env.engine.observations import _gather
 from ftmas_env.engine.streams import hash_of_step
 from ftmas_env.rewards import agent_score, env_score
@@ -105,17 +106,23 @@ def first_bad_action(actions, bound):
     return -1
 
 
+@inline
+def _next_step(k, streams):
+    """The step after k (B,) (the leader rows' float step counts) and its stream hashes, into the fields of a
+    ``Streams``: what ``fused_step`` writes after the step, known before it."""
+    keys, steps, hashes = streams  # Streams
+    for b in range(k.shape[0]):
+        steps[b] = np.int64(k[b]) + 1
+        hashes[b] = hash_of_step(keys[b], steps[b])
+
+
 @kernel
 def checked_next_step(actions, bound, k, streams):
-    """``first_bad_action`` of the actions; when none, the step after k (B,) (the leader rows' float step counts)
-    and its stream hashes into the fields of a ``Streams``, what ``fused_step`` writes after the step, known
-    before it. Returns what ``first_bad_action`` returns."""
+    """``first_bad_action`` of the actions; when none, ``_next_step`` of k. Returns what ``first_bad_action``
+    returns."""
     bad = first_bad_action(actions, bound)
     if bad < 0:
-        keys, steps, hashes = streams  # Streams
-        for b in range(k.shape[0]):
-            steps[b] = np.int64(k[b]) + 1
-            hashes[b] = hash_of_step(keys[b], steps[b])
+        _next_step(k, streams)
     return bad
 
 
@@ -205,12 +212,32 @@ def advance_and_gather(source, tables, slots, link, gather, obs, start, stop):
 
 
 @kernel
-def fused_step_with_channel(actions, bound, act, source, maps, weights, ending, streams, gather, outputs, tables,
-                            slots, link):
-    """``fused_step`` with the stream hashes, then the channel state's step and the gather
-    (``advance_and_gather``, its arguments after ``gather``): the step of an engine whose channel hooks, if any,
-    ran before it. Returns what ``fused_step`` returns."""
-    bad = fused_step(actions, bound, act, source, maps, weights, ending, streams, True, gather, False, outputs)
-    if bad < 0:
-        advance_and_gather(source, tables, slots, link, gather, outputs[0], 0, actions.shape[0])
+def fused_step_with_channel(actions, bound, act, source, maps, weights, ending, keys, hashes, tables, outputs, link,
+                            draws, channel):
+    """The step of an engine whose channel kinds read no state: the action check (if ``act``: when an entry fails,
+    its index is returned and nothing is changed), the step's number and stream hashes, the channel kinds' draws
+    (``draws``: a tuple of ``ftmas_env.engine.link_draws`` draws, or None when the channel hooks ran before this
+    kernel or there are none) on ``link`` (the fields of the step's Link), ``fused_step``, then the channel state's
+    step and the gather (``advance_and_gather``; ``channel`` = (tables, slots) of the ChannelState) or, without a
+    channel state (``channel`` None), the gather alone. ``keys`` and ``hashes`` are the Streams' besides the step
+    (``Link.step``), ``tables`` the Gather's besides the receivers and the graph (the channel's and the Link's):
+    each array taken once, as each costs the call about 0.2 us. Returns what ``fused_step`` returns."""
+    if act:
+        bad = first_bad_action(actions, bound)
+        if bad >= 0:
+            return bad
+    B = actions.shape[0]
+    graph, step = link[0], link[4]  # Link
+    streams = (keys, step, hashes)  # Streams
+    _next_step(source[:, maps[4] + maps[5]], streams)  # RowMaps.leader0 + RowMaps.k: each env's step count
+    if draws is not None:
+        draw_links(draws, hashes, link, 0, B)
+    index, receiver_index, receiver_columns = tables
+    if channel is None:
+        gather = (index, np.zeros((B, 0)), receiver_index, receiver_columns, graph)  # Gather
+        return fused_step(actions, bound, act, source, maps, weights, ending, streams, False, gather, True, outputs)
+    channel_tables, slots = channel
+    gather = (index, slots[1], receiver_index, receiver_columns, graph)  # Gather, with ChannelSlots.receivers
+    bad = fused_step(actions, bound, act, source, maps, weights, ending, streams, False, gather, False, outputs)
+    advance_and_gather(source, channel_tables, slots, link, gather, outputs[0], 0, B)
     return bad

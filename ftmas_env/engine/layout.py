@@ -17,8 +17,8 @@ delay, packet loss) lives beside the buffer, per env:
     receivers     one row (receiver_dim,) per env: what each follower's receiver slots show, per follower
                   and slot [y_j, m_j] (N D (p + k)), the age of each slot (N D), its delivered flag
                   (N D), the leader information each follower receives (N n_leader; x_0 or y_0), and a 0
-    ring          the last H = max_delay + 1 values of [y_j, m_j] of every follower     (H, B, N, p + k)
-    leader_ring   the last H values of the leader information                         (H, B, n_leader)
+    ring          the last H = max_delay + 1 values of [y_j, m_j] of every follower,
+                  then of the leader information                                     (H, B, N (p + k) + n_leader)
     sender        the follower each receiver slot's value came from (-1: none)        (B, N, D)
 
 With channel state the observation's neighbour and leader blocks are gathered from the receivers row, the

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 from types import MappingProxyType
 from typing import ClassVar
 
+from ftmas_env.engine.link_draws import run_draw
 from ftmas_env.engine.pipeline import STAGES
 from ftmas_env.errors import ScenarioError, suggest
 from ftmas_env.validation import check_finite_tree, check_keys
@@ -157,6 +158,10 @@ class Perturbation:
     #: depends on the step, the streams and its own state only, as with every built-in kind) may be called before
     #: the dynamics, so that the engine's fused step runs the channel state and the gather in its kernel.
     reads_state: ClassVar[bool] = True
+    #: For a channel kind that reads no state: its hook as a compiled link draw (``ftmas_env.engine.link_draws``),
+    #: a plain tuple set by ``allocate``, or None (the default: ``channel`` is a Python hook). The fused step runs the
+    #: draws of the channel kinds inside its kernel when every one of them has one.
+    draw: tuple | None = None
     #: For a kind with modes: the ``Params`` field that selects the mode, and each parameter that only some
     #: modes read, with those modes (``check_modes`` refuses it in another mode).
     mode_field: ClassVar[str] = ""
@@ -195,3 +200,10 @@ class Perturbation:
 
     def reset(self, ctx) -> None:
         pass
+
+    def channel(self, ctx) -> None:
+        """The channel hook of a kind with a ``draw``: its registered function for the envs ``ctx.envs``."""
+        if self.draw is None:
+            raise NotImplementedError(f"perturbation kind {self.kind!r} of the channel stage needs a channel(ctx) "
+                                      "hook or a registered draw (ftmas_env.engine.link_draws)")
+        run_draw(self.draw, ctx.step_hashes, tuple(ctx.link), ctx.envs.start, ctx.envs.stop)

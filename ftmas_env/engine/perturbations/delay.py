@@ -22,6 +22,7 @@ from types import MappingProxyType
 import numpy as np
 
 from ftmas_env.engine.compiled import inline, kernel
+from ftmas_env.engine.link_draws import register_draw
 from ftmas_env.engine.perturbations.base import Perturbation, register_perturbation
 from ftmas_env.engine.streams import entry_offsets, uniform_at
 from ftmas_env.errors import ScenarioError
@@ -93,11 +94,11 @@ class Delay(Perturbation):
                          0, len(drawn))
             link.delay[env_ids], link.leader_delay[env_ids] = drawn, leader
 
-    def channel(self, ctx) -> None:
-        p, link, envs = self.params, ctx.link, ctx.envs
+    def allocate(self, ctx) -> None:
+        """A time-varying delay is drawn at every step: its draw (``ftmas_env.engine.link_draws``)."""
+        p = self.params
         if p.mode == "time_varying":
-            _draw_delays(ctx.step_hashes, self.stream, p.min_steps, p.max_steps, p.leader, link.delay,
-                         link.leader_delay, envs.start, envs.stop)
+            self.draw = (int(self.stream), int(p.min_steps), int(p.max_steps), bool(p.leader))
 
 
 @kernel
@@ -122,3 +123,13 @@ def _below(u, span):
     """A uniform u in [0, 1) as an integer in 0 .. span (each with probability 1 / (span + 1))."""
     return min(np.int64(u * (span + 1)), span)
 
+
+def _draw_time_varying(draw, step_hashes, link, start, stop):
+    """The draw of a time-varying delay, ``(stream, min_steps, max_steps, leader)``: ``_draw_delays`` into the
+    link."""
+    stream, low, high, leader = draw
+    _, delay, _, leader_delay, _ = link  # Link
+    _draw_delays(step_hashes, stream, low, high, leader, delay, leader_delay, start, stop)
+
+
+register_draw((0, 0, 0, False), _draw_time_varying)

@@ -19,6 +19,7 @@ from types import MappingProxyType
 import numpy as np
 
 from ftmas_env.engine.compiled import kernel
+from ftmas_env.engine.link_draws import register_draw
 from ftmas_env.engine.perturbations.base import Perturbation, register_perturbation
 from ftmas_env.engine.streams import entry_offsets, uniform_at
 from ftmas_env.errors import ScenarioError
@@ -62,18 +63,17 @@ class PacketLoss(Perturbation):
     mode_params = MappingProxyType({"p": ("bernoulli",), **{name: ("gilbert_elliott",) for name in GE_PARAMS}})
 
     def allocate(self, ctx) -> None:
+        """The Gilbert-Elliott states of the links, and the draw of the model (``ftmas_env.engine.link_draws``)."""
+        p = self.params
         self.bad = np.zeros((ctx.batch, ctx.agents, ctx.layout.D), dtype=bool)
+        if p.model == "bernoulli":
+            self.draw = (int(self.stream), float(p.p))
+        else:
+            chain = tuple(float(getattr(p, name)) for name in GE_PARAMS)  # as _gilbert_elliott reads it
+            self.draw = (int(self.stream), chain, self.bad)
 
     def reset(self, ctx) -> None:
         self.bad[ctx.env_ids] = False
-
-    def channel(self, ctx) -> None:
-        p, link, envs = self.params, ctx.link, ctx.envs
-        if p.model == "bernoulli":
-            _bernoulli(ctx.step_hashes, self.stream, p.p, link.delivered, envs.start, envs.stop)
-        else:
-            chain = (p.p_good_to_bad, p.p_bad_to_good, p.loss_good, p.loss_bad)
-            _gilbert_elliott(ctx.step_hashes, self.stream, chain, self.bad, link.delivered, envs.start, envs.stop)
 
 
 @kernel
@@ -103,3 +103,21 @@ def _gilbert_elliott(step_hashes, stream, chain, bad, delivered, start, stop):
                 bad[b, i, d] = flip >= p_bad_to_good if bad[b, i, d] else flip < p_good_to_bad
                 loss = loss_bad if bad[b, i, d] else loss_good
                 delivered[b, i, d] = uniform_at(step_hashes[b], offsets[e]) >= loss
+
+
+def _draw_bernoulli(draw, step_hashes, link, start, stop):
+    """The draw of the Bernoulli model, ``(stream, p)``."""
+    stream, p = draw
+    _, _, delivered, _, _ = link  # Link
+    _bernoulli(step_hashes, stream, p, delivered, start, stop)
+
+
+def _draw_gilbert_elliott(draw, step_hashes, link, start, stop):
+    """The draw of the Gilbert-Elliott model, ``(stream, chain, bad)``."""
+    stream, chain, bad = draw
+    _, _, delivered, _, _ = link  # Link
+    _gilbert_elliott(step_hashes, stream, chain, bad, delivered, start, stop)
+
+
+register_draw((0, 0.0), _draw_bernoulli)
+register_draw((0, (0.0, 0.0, 0.0, 0.0), np.zeros((1, 1, 1), dtype=bool)), _draw_gilbert_elliott)

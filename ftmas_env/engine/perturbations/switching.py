@@ -32,6 +32,7 @@ from scipy.sparse.csgraph import connected_components
 
 from ftmas_env import graphs as graph_lib
 from ftmas_env.engine.compiled import kernel
+from ftmas_env.engine.link_draws import register_draw
 from ftmas_env.engine.perturbations.base import Perturbation, plain, register_perturbation
 from ftmas_env.engine.streams import entry_offset, uniform_at
 from ftmas_env.errors import FTMASError, ScenarioError
@@ -142,19 +143,16 @@ class SwitchingTopology(Perturbation):
         return self._graphs
 
     def allocate(self, ctx) -> None:
+        """The steps each env has spent in its current graph, and the draw of the mode
+        (``ftmas_env.engine.link_draws``)."""
         self.since = np.zeros(ctx.batch, dtype=np.int64)  # steps in the current graph (link.graph)
+        if self._cumulative is None:
+            self.draw = (float(self._period_steps), int(self._whole_steps), len(self._graphs))
+        else:
+            self.draw = (int(self.stream), self._cumulative, max(self._dwell_steps, 1), self.since)
 
     def reset(self, ctx) -> None:
         self.since[ctx.env_ids] = 0
-
-    def channel(self, ctx) -> None:
-        link, envs = ctx.link, ctx.envs
-        if self._cumulative is None:
-            _periodic(link.step, self._period_steps, self._whole_steps, len(self._graphs), link.graph,
-                      envs.start, envs.stop)
-        else:
-            _markov(ctx.step_hashes, self.stream, self._cumulative, max(self._dwell_steps, 1), link.graph,
-                    self.since, envs.start, envs.stop)
 
 
 TOLERANCE = 1e-9  # relative: a step count this close to a whole number of periods has reached it
@@ -199,3 +197,21 @@ def _markov(step_hashes, stream, cumulative, min_dwell, current, since, start, s
         if nxt != g:
             current[b] = nxt
             since[b] = 0
+
+
+def _draw_periodic(draw, step_hashes, link, start, stop):
+    """The draw of the periodic mode, ``(period_steps, whole_steps, n_graphs)``."""
+    period_steps, whole_steps, n_graphs = draw
+    graph, _, _, _, step = link  # Link
+    _periodic(step, period_steps, whole_steps, n_graphs, graph, start, stop)
+
+
+def _draw_markov(draw, step_hashes, link, start, stop):
+    """The draw of the Markov mode, ``(stream, cumulative, min_dwell, since)``."""
+    stream, cumulative, min_dwell, since = draw
+    graph, _, _, _, _ = link  # Link
+    _markov(step_hashes, stream, cumulative, min_dwell, graph, since, start, stop)
+
+
+register_draw((0.0, 0, 0), _draw_periodic)
+register_draw((0, np.zeros((1, 1)), 0, np.zeros(1, dtype=np.int64)), _draw_markov)
