@@ -126,9 +126,7 @@ class BatchedFTMAS:
         self._keys = np.zeros(B, dtype=np.uint64)  # per-env key of the counter-based streams
         #: (B,) uint64: the hash of each env's key and current step, from which the step's numbers come
         self.step_hashes = np.zeros(B, dtype=np.uint64)
-        self.link = Link(graph=np.zeros(B, dtype=np.int64), delay=np.zeros((B, N, D), dtype=np.int64),
-                         delivered=np.ones((B, N, D), dtype=bool), leader_delay=np.zeros((B, N), dtype=np.int64),
-                         step=np.zeros(B, dtype=np.int64))
+        self.link, self._link_ints = Link.zeros(B, N, D)
         per_block = max(1, BLOCK_BYTES // (8 * N * self.obs_dim))
         #: slices of at most ``per_block`` envs: the blocks of the channel and sensing stages
         self._blocks = [slice(start, min(start + per_block, B)) for start in range(0, B, per_block)]
@@ -440,8 +438,8 @@ class BatchedFTMAS:
                 pert.channel(self.context)
         if self._channel_in_kernel:
             bad = fused_step_with_channel(a, bound, act, self.buffer, self._fused, *args[:2], self._keys,
-                                          self.step_hashes, self._gather_tables, tuple(out), self._link, self._draws,
-                                          self._channel_args)
+                                          self.step_hashes, self._gather_tables, tuple(out), self._link_ints,
+                                          self.link.delivered, self._draws, self._channel_args)
         else:
             bad = fused_step(a, bound, act, self.buffer, self._fused, *args, bool(self.perturbations), self._gather,
                              self._channel_first, tuple(out))

@@ -22,6 +22,7 @@ from ftmas_env.engine.channel import _advance
 from ftmas_env.engine.compiled import inline, kernel
 from ftmas_env.engine.link_draws import draw_links
 from ftmas_env.engine.observations import _gather
+from ftmas_env.engine.pipeline import link_of
 from ftmas_env.engine.streams import hash_of_step
 from ftmas_env.rewards import agent_score, env_score
 
@@ -212,21 +213,23 @@ def advance_and_gather(source, tables, slots, link, gather, obs, start, stop):
 
 
 @kernel
-def fused_step_with_channel(actions, bound, act, source, maps, weights, ending, keys, hashes, tables, outputs, link,
-                            draws, channel):
-    """The step of an engine whose channel kinds read no state: the action check (if ``act``: when an entry fails,
-    its index is returned and nothing is changed), the step's number and stream hashes, the channel kinds' draws
+def fused_step_with_channel(actions, bound, act, source, maps, weights, ending, keys, hashes, tables, outputs,
+                            link_ints, delivered, draws, channel):
+    """The step of an engine whose channel kinds read no state: the action check (if ``act``: when an entry fails, its
+    index is returned and nothing is changed), the step's number and stream hashes, the channel kinds' draws
     (``draws``: a tuple of ``ftmas_env.engine.link_draws`` draws, or None when the channel hooks ran before this
-    kernel or there are none) on ``link`` (the fields of the step's Link), ``fused_step``, then the channel state's
-    step and the gather (``advance_and_gather``; ``channel`` = (tables, slots) of the ChannelState) or, without a
-    channel state (``channel`` None), the gather alone. ``keys`` and ``hashes`` are the Streams' besides the step
-    (``Link.step``), ``tables`` the Gather's besides the receivers and the graph (the channel's and the Link's):
-    each array taken once, as each costs the call about 0.2 us. Returns what ``fused_step`` returns."""
+    kernel or there are none) on the step's Link (``link_of`` its ``link_ints`` and ``delivered``), ``fused_step``,
+    then the channel state's step and the gather (``advance_and_gather``; ``channel`` = (tables, slots) of the
+    ChannelState) or, without a channel state (``channel`` None), the gather alone. ``keys`` and ``hashes`` are the
+    Streams' besides the step (``Link.step``), ``tables`` the Gather's besides the receivers and the graph (the
+    channel's and the Link's): each array taken once, as each costs the call about 0.2 us. Returns what
+    ``fused_step`` returns."""
     if act:
         bad = first_bad_action(actions, bound)
         if bad >= 0:
             return bad
     B = actions.shape[0]
+    link = link_of(link_ints, delivered)
     graph, step = link[0], link[4]  # Link
     streams = (keys, step, hashes)  # Streams
     _next_step(source[:, maps[4] + maps[5]], streams)  # RowMaps.leader0 + RowMaps.k: each env's step count

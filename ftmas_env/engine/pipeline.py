@@ -23,6 +23,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from ftmas_env.engine.compiled import inline
 from ftmas_env.engine.streams import counter_normal, counter_uniform
 
 #: The stages with hooks, in the order the engine runs them (the score follows them).
@@ -41,6 +42,25 @@ class Link(NamedTuple):
     #: steps taken by each env (B,) int64: in the channel and sensing stages the step just taken (whose channel is
     #: decided), in the action and dynamics stages the ones before the step being taken
     step: np.ndarray
+
+    @classmethod
+    def zeros(cls, B: int, N: int, D: int) -> tuple[Link, np.ndarray]:
+        """The Link of B envs with N followers and D neighbour slots (every slot delivered, the rest 0), and the
+        one int64 array whose views its integer fields are (``link_of``): a kernel then takes two arrays, not five
+        (each array a kernel takes costs its call about 0.2 us)."""
+        ints = np.zeros(B * (2 + N * D + N), dtype=np.int64)
+        return cls(*link_of.py_func(ints, np.ones((B, N, D), dtype=bool))), ints
+
+
+@inline
+def link_of(ints, delivered):
+    """The fields of a Link, in order, from its delivered mask (B, N, D) and the int64 array ``ints`` of which the
+    other fields are views: graph (B,), delay (B, N, D), leader_delay (B, N), step (B,), in that order."""
+    B, N, D = delivered.shape
+    delay_end = B + B * N * D
+    leader_end = delay_end + B * N
+    return (ints[:B], ints[B:delay_end].reshape((B, N, D)), delivered, ints[delay_end:leader_end].reshape((B, N)),
+            ints[leader_end:leader_end + B])
 
 
 @dataclass(eq=False)
