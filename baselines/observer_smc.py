@@ -97,18 +97,18 @@ class ObserverSMCPolicy:
         self.K, self.L, self.P1, self.G, self.P2 = K, L, P1, G, P2
         n, m = a.n, a.m
         self.n, self.m, self.q = n, m, sc.leader.q
-        # Observer ZOH over one step, all in one product:
+        # Observer ZOH over one decision (dt = the decision interval, scenario.decision_dt), all in one product:
         # x^(t+dt) = [x^, Gamma0^T theta, m G C eps, sign(P1 eps)] @ [Ad^T; B^T Bd^T; -Bd^T; -d1 Bd^T]
         # The observer runs at a step of at most observer_dt (it is part of the agent's computer): with
         # a coarse control period the adaptive gain m_i would otherwise destabilize the discrete loop.
-        self.substeps = max(1, int(np.ceil(sc.dt / observer_dt - 1e-9)))
-        h = sc.dt / self.substeps
+        self.substeps = max(1, int(np.ceil(sc.decision_dt / observer_dt - 1e-9)))
+        h = sc.decision_dt / self.substeps
         Ad, Bd = discretize(A, np.eye(n), h)
         self._est_map = np.vstack([Ad.T, B.T @ Bd.T, -Bd.T, -d1 * Bd.T])
         # One product of eps gives [P1 eps, G C eps, sqrt(xi dt / 2) C eps, tau dt B^T P1 eps].
         self._eps_map = np.hstack([P1.T, (G @ C).T, np.sqrt(xi * h / 2) * C.T, tau * h * (B.T @ P1).T])
         # e = x - x^ enters through [K e, L e, dt L (A + B K) e].
-        e_map = np.hstack([K.T, L.T, sc.dt * (L @ (A + B @ K)).T])
+        e_map = np.hstack([K.T, L.T, sc.decision_dt * (L @ (A + B @ K)).T])
         dist_map = (np.linalg.solve(L @ B, L @ F)).T  # w -> (L B)^-1 L F w, (r, m)
         self._k = info.message_size
         self.layout = ObservationLayout(sc)

@@ -72,16 +72,17 @@ def tail_rms(times: np.ndarray, V: np.ndarray, n_agents: int, horizon: float,
 
 def episode_metrics(times: np.ndarray, err_inf: np.ndarray, V: np.ndarray, u: np.ndarray,
                     reward: np.ndarray, length: np.ndarray, terminated: np.ndarray, scenario,
-                    est_err_inf: np.ndarray | None = None) -> list[dict]:
+                    est_err_inf: np.ndarray | None = None, V_peak: np.ndarray | None = None) -> list[dict]:
     """Metrics per env from traces: times (K,), err_inf (K,B), V (K,B), u (K,B,N,m), reward (K,B),
-    length (B,) steps taken, terminated (B,) bool. Entries past an env's length must be NaN."""
+    length (B,) steps taken, terminated (B,) bool, at the decisions; V_peak (K,B): the largest V of each
+    decision's engine steps (default V: one engine step a decision). Entries past an env's length must be NaN."""
     sc = scenario
     within_T = times <= sc.ftb.T + 1e-12
-    peak = np.nanmax(np.where(within_T[:, None], V, np.nan), axis=0) / sc.ftb.c2
+    peak = np.nanmax(np.where(within_T[:, None], V if V_peak is None else V_peak, np.nan), axis=0) / sc.ftb.c2
     du = np.abs(np.diff(np.nan_to_num(u), axis=0)).sum(axis=(2, 3))
     valid_du = np.arange(1, len(times))[:, None] < length[None, :]
     chatter = time_sum(np.where(valid_du, du, 0.0))
-    energy = time_sum((u**2).sum(axis=(2, 3))) * sc.dt
+    energy = time_sum((u**2).sum(axis=(2, 3))) * sc.decision_dt
     returns = time_sum(reward)
     settle = settling_time(times, np.nan_to_num(err_inf, nan=np.inf))
     rms = tail_rms(times, V, sc.n_agents, sc.horizon)

@@ -114,11 +114,12 @@ def rollout_bytes(scenario: Scenario, batch: int, record_every: int = 1, estimat
                   n_steps: int | None = None) -> int:
     """Peak bytes of the arrays ``rollout`` allocates beside its engine (``engine_bytes``) and the policy.
 
-    With K steps (``n_steps``, default the scenario's), B = ``batch`` envs, R = K // record_every + 1
+    With K steps (``n_steps``, default the scenario's decisions), B = ``batch`` envs, R = K // record_every + 1
     recorded times, C steps of the error buffers (``_error_chunk_steps``) and N, n, m of the scenario,
     8-byte entries of:
-      per step      t (K); per env the max-errors, V and rewards (3 K B), the estimate's max-errors (K B) and
-                    the inputs (K + 1, B, N, m);
+      per step      t (K); per env the max-errors, V and rewards (3 K B), the peaks of V over the control period
+                    (K B, with a control period of more than one engine step), the estimate's max-errors (K B)
+                    and the inputs (K + 1, B, N, m);
       recorded      x (R, B, N, n), x0 (R, B, n), the estimate (R, B, N, n), the recorded steps (R);
       buffers       the errors (C, B, N, n), the estimate and x0 (C, B, N, n) and (C, B, n), rewards (C, B, N);
       transient     the largest of: a flush's absolute errors (C, B, N, n) (twice with an estimate), the
@@ -127,10 +128,10 @@ def rollout_bytes(scenario: Scenario, batch: int, record_every: int = 1, estimat
     ``estimate``: whether the policy reports an estimate (True gives an upper bound when it is not known);
     the terms marked "the estimate" count only then.
     """
-    K = scenario.n_steps if n_steps is None else n_steps
+    K = scenario.n_decisions if n_steps is None else n_steps
     B, N, n, m, e = batch, scenario.n_agents, scenario.agent.n, scenario.agent.m, int(estimate)
     R, C = K // record_every + 1, _error_chunk_steps(K, batch, scenario)
-    per_step = K + B * ((3 + e) * K + (K + 1) * N * m)
+    per_step = K + B * ((3 + e + int(scenario.control_period > 1)) * K + (K + 1) * N * m)
     recorded = R * (B * ((1 + e) * N * n + n) + 1)
     buffers = C * B * ((1 + e) * N * n + N + e * n)
     transient = max((1 + e) * C * B * N * n, 2 * K * B * N * m + 4 * K * B, R * (B * (N * m + 1) + 2))
@@ -148,18 +149,18 @@ def check_rollout_memory(scenario: Scenario, batch: int, record_every: int, esti
 
 def rollout(scenario, policy: Policy, seeds, record_every: int = 1, initial: dict | None = None,
             n_steps: int | None = None) -> Rollout:
-    """Run ``policy`` on ``len(seeds)`` copies of ``scenario`` (env b starts from episode seed seeds[b]).
-
-    Each env stops at its own termination; metrics use every step, the returned traces t = 0 and every
-    ``record_every``-th step. ``initial`` sets initial conditions as in ``BatchedFTMAS.reset``. Every
-    env's result depends only on its own seed, not on its place in ``seeds``. A rollout that would not fit in
-    memory (``rollout_bytes``) is an OptionError before its traces are allocated.
+    """Run ``policy`` on ``len(seeds)`` copies of ``scenario`` (env b starts from episode seed seeds[b]). A step is a
+    decision (``scenario.control_period`` engine steps; ``n_steps`` of them, default the episode's). Each env stops
+    at its own termination; metrics use every step (the FTB peak every engine step), the returned traces t = 0 and
+    every ``record_every``-th step. ``initial`` sets initial conditions as in ``BatchedFTMAS.reset``. Every env's
+    result depends only on its own seed, not on its place in ``seeds``. A rollout that would not fit in memory
+    (``rollout_bytes``) is an OptionError before its traces are allocated.
     """
     sc = get_scenario(scenario)
     check_policy(policy)
     seeds = check_seeds(seeds)
     record_every = integer(record_every, "record_every", minimum=1, error=OptionError)
-    K = sc.n_steps if n_steps is None else integer(n_steps, "n_steps", minimum=1, error=OptionError)
+    K = sc.n_decisions if n_steps is None else integer(n_steps, "n_steps", minimum=1, error=OptionError)
     B = len(seeds)
     core = BatchedFTMAS(sc, batch_size=B)
     given = core.validate_initial(initial, 1)  # once, for every env
@@ -169,9 +170,10 @@ def rollout(scenario, policy: Policy, seeds, record_every: int = 1, initial: dic
     has_est = hasattr(policy, "estimate")  # a policy that estimates x_0 declares the attribute
     check_rollout_memory(sc, B, record_every, has_est, K)
     N, n, m = sc.n_agents, sc.agent.n, sc.agent.m
-    times = (np.arange(K) + 1) * sc.dt
+    times = (np.arange(K) + 1) * sc.decision_dt
     err_inf = np.full((K, B), np.nan)
     V = np.full((K, B), np.nan)
+    V_peak = np.full((K, B), np.nan) if sc.control_period > 1 else V  # the largest V of each decision's steps
     reward = np.full((K, B), np.nan)
     u_all = np.full((K + 1, B, N, m), np.nan)  # u_all[k]: the input over step k (row K: none, at the horizon)
     global_state = uses_global_state(policy)
@@ -213,6 +215,7 @@ def rollout(scenario, policy: Policy, seeds, record_every: int = 1, initial: dic
             est_buf[c] = estimate_of(policy)
             x0_hist[c] = core.x0
         V[k] = info["ftb_value"]
+        V_peak[k] = info["ftb_peak"]
         u_all[k] = info["u"]
         c += 1
         if c == C:
@@ -234,7 +237,7 @@ def rollout(scenario, policy: Policy, seeds, record_every: int = 1, initial: dic
     # Entries after an env's end are NaN.
     for b in np.flatnonzero(end < K):
         after = slice(end[b], None)
-        for arr in (err_inf, V, reward) + ((est_inf,) if has_est else ()):
+        for arr in (err_inf, V, V_peak, reward) + ((est_inf,) if has_est else ()):
             arr[after, b] = np.nan
         u_all[after, b] = np.nan
         gone = np.r_[False, rec >= end[b]]
@@ -243,6 +246,6 @@ def rollout(scenario, policy: Policy, seeds, record_every: int = 1, initial: dic
         if has_est:
             ests[gone, b] = np.nan
     length, terminated_any = end, end < K
-    metrics = episode_metrics(times, err_inf, V, u_all[:K], reward, length, terminated_any, sc, est_inf)
+    metrics = episode_metrics(times, err_inf, V, u_all[:K], reward, length, terminated_any, sc, est_inf, V_peak)
     return Rollout(scenario=sc, times=np.r_[0.0, times[rec]], x=xs, x0=x0s, u=u_all[np.r_[0, rec + 1]],
                    V=np.concatenate([V_start[None], V[rec]]), estimate=ests, metrics=metrics)

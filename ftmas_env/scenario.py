@@ -88,10 +88,14 @@ class InitialDistribution:
 class Scenario:
     """A complete, frozen task definition.
 
-    dt: control period (s); horizon: episode length (s); u_max: input bound (each u_i entry is
-    saturated to [-u_max, u_max]); ftb: the FTB spec, whose c1 must cover the initial distribution;
-    perturbations: specs ``{kind, params}`` of ``ftmas_env.engine.perturbations`` (empty: the paper's ideal
-    conditions).
+    dt: the engine step (s), at which the plant is discretized exactly (ZOH), the channel runs and the FTB bound
+    is checked; horizon: episode length (s); u_max: input bound (each u_i entry is saturated to [-u_max, u_max]);
+    ftb: the FTB spec, whose c1 must cover the initial distribution; perturbations: specs ``{kind, params}`` of
+    ``ftmas_env.engine.perturbations`` (empty: the paper's ideal conditions); control_period: the steps of dt
+    between two decisions (the sampling period of a digital controller, ``decision_dt`` = control_period * dt
+    seconds): every action is held over that many exact engine steps, the rewards are summed, the FTB bound is
+    checked at every engine step, and observations and messages are delivered at decision times. The horizon must
+    be a whole number of control periods.
     """
 
     id: str
@@ -107,6 +111,7 @@ class Scenario:
     reward: RewardWeights = field(default_factory=RewardWeights)
     description: str = ""
     perturbations: tuple = ()
+    control_period: int = 1
 
     def __post_init__(self):
         a, ldr = self.agent, self.leader
@@ -128,6 +133,17 @@ class Scenario:
             raise ScenarioError(f"initial disturbance w0 has {len(self.init.w0)} entries, expected r = {a.r}")
         if self.n_steps != round(self.horizon / self.dt, 6):
             raise ScenarioError(f"horizon {self.horizon} s is not a whole number of steps of dt = {self.dt} s")
+        object.__setattr__(self, "control_period", integer(self.control_period, "control_period", minimum=1))
+        if self.n_steps % self.control_period:
+            raise ScenarioError(f"horizon {self.horizon} s ({self.n_steps} steps of dt = {self.dt} s) is not a whole "
+                                f"number of control periods of {self.control_period} steps: give a control_period "
+                                f"that divides {self.n_steps}, or another horizon")
+        T_steps = self.ftb.T / self.dt
+        if self.control_period > 1 and self.ftb.T < self.horizon and (
+                abs(T_steps - round(T_steps)) > 1e-9 * max(T_steps, 1) or round(T_steps) % self.control_period):
+            raise ScenarioError(f"ftb.T = {self.ftb.T:g} s must be a whole number of control periods "
+                                f"({self.control_period} x dt = {self.decision_dt:g} s) or at least the horizon, so "
+                                "that the FTB window ends at a decision")
         sup_v0 = self.n_agents * self.init.max_error_quadratic(self.ftb.R)
         if self.ftb.c1 < sup_v0 * (1 - 1e-9):
             raise ScenarioError(f"FTB c1 = {self.ftb.c1} does not cover the initial distribution "
@@ -174,6 +190,16 @@ class Scenario:
     @property
     def n_steps(self) -> int:
         return int(round(self.horizon / self.dt))
+
+    @property
+    def decision_dt(self) -> float:
+        """The time between two decisions (s): control_period * dt."""
+        return self.control_period * self.dt
+
+    @property
+    def n_decisions(self) -> int:
+        """The decisions of an episode: n_steps / control_period."""
+        return self.n_steps // self.control_period
 
     @property
     def action_dim(self) -> int:
@@ -248,6 +274,7 @@ class Scenario:
             "info": dataclasses.asdict(self.info), "init": dataclasses.asdict(self.init),
             "reward": dataclasses.asdict(self.reward),
             "perturbations": [spec.to_dict() for spec in self.perturbations],
+            "control_period": self.control_period,
         }
 
 
@@ -340,6 +367,7 @@ def scenario_from_dict(d: dict) -> Scenario:
         ftb=FTBSpec(**d["ftb"]), dt=d["dt"], horizon=d["horizon"], u_max=d["u_max"],
         info=InformationModel(**d.get("info", {})), init=InitialDistribution(**d.get("init", {})),
         reward=RewardWeights(**d.get("reward", {})), perturbations=d.get("perturbations", ()),
+        control_period=d.get("control_period", 1),
     )
 
 

@@ -83,10 +83,10 @@ def episode_returns(core, interface, normalizer, policies: np.ndarray, rngs, see
     interface.reset(seeds)
     start = np.ones(P, dtype=bool)
     total, tail_V, lived = np.zeros(P), np.zeros(P), 0
-    tail_from = int(np.ceil((1.0 - TAIL_FRACTION) * sc.n_steps))
+    tail_from = int(np.ceil((1.0 - TAIL_FRACTION) * sc.n_decisions))
     alive = np.ones(P, dtype=bool)
     seen = []
-    for step in range(sc.n_steps):
+    for step in range(sc.n_decisions):
         obs = core.observe()
         feats = interface.features(obs)
         if step % record_every == 0:
@@ -104,7 +104,7 @@ def episode_returns(core, interface, normalizer, policies: np.ndarray, rngs, see
             break
     if objective == "tail":  # -(tail RMS)^2, and a violation worse than any finished episode
         failed = -sc.ftb.c2 / sc.n_agents - 1.0  # a finished episode keeps V < c2
-        total = np.where(alive, -tail_V / (sc.n_steps - tail_from + 1) / sc.n_agents, failed)
+        total = np.where(alive, -tail_V / (sc.n_decisions - tail_from + 1) / sc.n_agents, failed)
     return total, seen, lived * sc.n_agents
 
 

@@ -81,7 +81,7 @@ def main(argv: list[str] | None = None) -> int:
     note = other_scenario_note(entry, args.scenario)
     if note:
         print(f"note: {note}", file=sys.stderr)
-    every = max(1, sc.n_steps // 2000)
+    every = max(1, sc.n_decisions // 2000)
     res = rollout(sc, policy, seeds=args.seeds, record_every=every)
     rows = [dict(seed=s, **m) for s, m in zip(args.seeds, res.metrics)]
     if args.json:

@@ -87,8 +87,9 @@ class PolicyInterface:
         self._own_to_output = to_output[info.own]
         self._own_map = None if same else to_output[info.own]  # None: the blocks are compared as they are
         self._leader_map = None if same else to_output[info.leader]
-        # an offset message is the sender's state one step ago: advanced by e^{A dt} it is compared with now
-        self._advance = (discretize(a.A, a.B, sc.dt)[0].T if info.own == "state" else np.eye(self.own_dim))
+        # an offset message is the sender's state one decision ago: advanced by e^{A decision_dt} it is compared
+        # with now
+        self._advance = (discretize(a.A, a.B, sc.decision_dt)[0].T if info.own == "state" else np.eye(self.own_dim))
         self.feature_dim = self.features(np.zeros((1, 1, layout.dim))).shape[-1]
 
     @classmethod

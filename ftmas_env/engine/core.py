@@ -88,6 +88,7 @@ class BatchedFTMAS:
         self.obs_dim = self.observer.layout.dim
         self.act_dim = sc.action_dim
         self._score = Score(sc)
+        self._period = sc.control_period
         self._u_max = sc.u_max
         self._action_bound = sc.info.action_bound
         with np.errstate(over="ignore"):  # a bound beyond float32 is inf for float32 actions, as numpy compares
@@ -372,13 +373,40 @@ class BatchedFTMAS:
                            reason=reason)
 
     def step(self, actions) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
-        """Advance every env one step. Returns obs (B,N,obs_dim), reward (B,N), terminated (B,),
-        truncated (B,), info {"error" (B,N,n), "ftb_value" (B,), "u" (B,N,m), "time" (B,)}.
+        """Advance every env one decision: ``scenario.control_period`` engine steps with the same actions. Returns
+        obs (B,N,obs_dim), reward (B,N), terminated (B,), truncated (B,), info {"error" (B,N,n), "ftb_value" (B,),
+        "ftb_peak" (B,), "u" (B,N,m), "time" (B,)}.
 
-        The stages of ``ftmas_env.engine.pipeline`` in order: action, dynamics, channel and sensing (block by
-        block of envs), score. The actions are validated before any state changes, so a rejected step leaves
-        the engine as it was.
+        Each engine step walks the stages of ``ftmas_env.engine.pipeline`` in order: action, dynamics, channel and
+        sensing (block by block of envs), score. Over a control period, the reward is the sum of the engine
+        steps' rewards and "ftb_peak" the largest V of its engine steps (the FTB bound is checked at every one);
+        an env that terminates or is truncated within the period returns the outputs of that engine step (its
+        reward summed up to it), and its engine state runs on to the end of the period, to be reset as every ended
+        env must be. The actions are validated before any state changes, so a rejected step leaves the engine as
+        it was.
         """
+        obs, reward, terminated, truncated, info = self._engine_step(actions)
+        info["ftb_peak"] = info["ftb_value"]
+        if self._period == 1:
+            return obs, reward, terminated, truncated, info
+        ended = terminated | truncated
+        peak = info["ftb_value"].copy()
+        info["ftb_peak"] = peak
+        for _ in range(self._period - 1):
+            if ended.all():
+                break
+            step_obs, step_reward, step_terminated, step_truncated, step_info = self._engine_step(actions)
+            live = ~ended
+            reward[live] += step_reward[live]
+            np.maximum(peak, np.where(live, step_info["ftb_value"], peak), out=peak)
+            for mine, theirs in ((obs, step_obs), (terminated, step_terminated), (truncated, step_truncated),
+                                 *((info[key], step_info[key]) for key in step_info)):
+                mine[live] = theirs[live]
+            ended |= step_terminated | step_truncated
+        return obs, reward, terminated, truncated, info
+
+    def _engine_step(self, actions) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
+        """One engine step of dt (``step`` without the control period)."""
         if self._fused is not None:
             return self._fused_step(actions)
         a = self.validate_actions(actions)

@@ -13,6 +13,11 @@ Registered ids (``n_agents`` and ``graph`` of chain3-v0 and chain4-v0 are factor
   chain3-v0   third order, n_agents = 6 followers on a graph = "path" (or "cycle"), follower 0 pinned.
   chain4-v0   fourth order, n_agents = 8 followers on a graph = "cycle" (or "path"), followers 0 and
               N // 2 pinned.
+  chain3-rl-v0, chain4-rl-v0   chain3-v0 and chain4-v0 with a decision every RL_CONTROL_PERIOD = 10 engine steps
+              (``control_period``: a digital controller at 10 Hz; the plant still steps exactly at dt = 0.01 s
+              and the FTB bound is checked at every engine step): 200 decisions an episode, for reinforcement
+              learning. The scripted controllers are continuous-time designs and lose the bound when sampled this
+              slowly; the oracle keeps it.
 Both graphs have maximum degree 2 (for N >= 3), so a variant keeps the observation layout of its default.
 """
 
@@ -96,3 +101,23 @@ def chain4_v0(n_agents: int = 8, graph: str = "cycle") -> Scenario:
     N = _check_chain_graph(n_agents, graph)
     return chain_scenario("chain4-v0", 4, CHAIN_GRAPHS[graph](N, pinned=(0, N // 2)), description=(
         f"Fourth-order integrator chains, {N} followers on a {graph}, followers 0 and {N // 2} see the leader."))
+
+
+#: the engine steps of dt = 0.01 s between two decisions of the RL variants (0.1 s)
+RL_CONTROL_PERIOD = 10
+
+
+@register_scenario("chain3-rl-v0")
+def chain3_rl_v0(n_agents: int = 6, graph: str = "path") -> Scenario:
+    """chain3-v0 with a decision every 0.1 s (control_period = 10 engine steps of 0.01 s)."""
+    sc = chain3_v0(n_agents, graph)
+    return sc.replace(id="chain3-rl-v0", control_period=RL_CONTROL_PERIOD,
+                      description=f"{sc.description} A decision every {RL_CONTROL_PERIOD} engine steps (0.1 s).")
+
+
+@register_scenario("chain4-rl-v0")
+def chain4_rl_v0(n_agents: int = 8, graph: str = "cycle") -> Scenario:
+    """chain4-v0 with a decision every 0.1 s (control_period = 10 engine steps of 0.01 s)."""
+    sc = chain4_v0(n_agents, graph)
+    return sc.replace(id="chain4-rl-v0", control_period=RL_CONTROL_PERIOD,
+                      description=f"{sc.description} A decision every {RL_CONTROL_PERIOD} engine steps (0.1 s).")
