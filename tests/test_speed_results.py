@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 
+import ftmas_env
 from benchmarks import speed_env, speed_results
 from benchmarks.speed_results import options, results_dir, write_results
 from ftmas_env.errors import OptionError
@@ -116,3 +117,23 @@ def test_every_shipped_model_config_names_the_trainer_that_retrains_it():
     assert trainers == {"paper-rl-v0": "ppo", "chain3-ars-v0": "ars", "chain4-ars-v0": "ars",
                         "chain3-residual-v0": "ars", "chain4-residual-v0": "ars", "chain3-dagger-v0": "dagger",
                         "chain4-dagger-v0": "dagger", "chain3-large-ars-v0": "ars"}
+
+
+@pytest.mark.parametrize("config", sorted((ROOT / "training" / "configs").glob("*.yaml")), ids=lambda p: p.stem)
+def test_every_config_is_a_valid_config_of_the_trainer_its_header_names(config):
+    """Each experiment's config (docs/LEARNING.md) loads and checks as its trainer would before a run, and its
+    scenario (with the config's overrides) builds."""
+    import importlib
+
+    from benchmarks.speed_train_runs import trainer_of
+    from training.runs import load_config
+
+    trainer = trainer_of(config)
+    if trainer in ("ppo", "sac", "td3"):
+        rl = importlib.import_module("training.rl")
+        cfg = rl.check_config(rl.config_for(trainer, config))
+    else:
+        module = importlib.import_module(f"training.{trainer}")
+        cfg = module.check_config(load_config(config, module.DEFAULTS, sections=("ppo",) if trainer == "rllib"
+                                              else ()))
+    assert ftmas_env.get_scenario(cfg["scenario"], **cfg["overrides"]).id == cfg["scenario"]
