@@ -13,7 +13,8 @@ def _scenarios(args) -> int:
 
     for scenario_id in list_scenarios():
         sc = get_scenario(scenario_id)
-        print(f"{scenario_id:22s} N={sc.n_agents:<4d} n={sc.agent.n} dt={sc.dt:g}s horizon={sc.horizon:g}s  "
+        period = f" decision={sc.decision_dt:g}s" if sc.control_period > 1 else ""
+        print(f"{scenario_id:22s} N={sc.n_agents:<4d} n={sc.agent.n} dt={sc.dt:g}s{period} horizon={sc.horizon:g}s  "
               f"{sc.description.strip().splitlines()[0]}")
     return 0
 

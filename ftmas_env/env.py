@@ -57,7 +57,9 @@ class FTMASParallelEnv(ParallelEnv):
     the leader obeys x_0' = A x_0 + B u_0 with u_0 = Gamma0(t)^T theta0, theta0 unknown to the
     followers (Xu et al., Symmetry 2025, 17, 2061, eqs. 1-3). Followers communicate on an undirected
     graph (weights w_ij) and only pinned followers (g_i > 0) see the leader. The plant is integrated
-    exactly (zero-order hold, matrix exponential) at the scenario's dt. Agents are ``follower_0`` ...
+    exactly (zero-order hold, matrix exponential) at the scenario's dt. A step is one decision: the action is
+    held over ``scenario.control_period`` engine steps of dt (default 1), and the step's observation is the one
+    at the decision time t + control_period * dt. Agents are ``follower_0`` ...
     ``follower_{N-1}``.
 
     ## Action space
@@ -81,7 +83,8 @@ class FTMASParallelEnv(ParallelEnv):
     With e_i = x_i - x_0 and V = sum_i e_i^T R e_i (the FTB quadratic of ``scenario.ftb``):
     r_i = -dt * (N e_i^T R e_i / c2 + effort_weight * ||u_i / u_max||^2), and additionally
     -penalty(t) for each agent on the step that terminates the episode at time t, by default
-    1 + (horizon - t)(1 + effort_weight) (``ftmas_env.rewards``): surviving longer always pays.
+    1 + (horizon - t)(1 + effort_weight) (``ftmas_env.rewards``): surviving longer always pays. With a control
+    period, a step's reward is the sum over its engine steps.
 
     ## Starting state
     x_0(0) and x_i(0) uniform in boxes, w_i(0) = w0 (+ uniform spread), v(0) = v0
@@ -89,7 +92,8 @@ class FTMASParallelEnv(ParallelEnv):
     ``leader_state`` (n,), ``follower_states`` (N, n), ``disturbance_states`` (N, r).
 
     ## Episode end
-    Termination (every agent): V(t) >= c2 at a time t <= T, a violation of finite-time boundedness.
+    Termination (every agent): V(t) >= c2 at a time t <= T, a violation of finite-time boundedness, checked
+    at every engine step (also within a control period: the step then returns that engine step's outputs).
     Truncation (every agent): t reaches the horizon ``scenario.horizon`` without a violation.
 
     ## Infos (per agent)

@@ -368,7 +368,9 @@ def test_noise_follows_the_current_graph_under_switching():
     {"kind": "packet_loss", "params": {"p": 0.0}},
     {"kind": "switching_topology", "params": {"graphs": [{"edges": [[0, 1], [0, 2], [1, 3], [2, 3]],
                                                           "pinning": [1.0, 0.0, 0.0, 0.0]}]}},
-    {"kind": "actuator_fault", "params": {"rho": 1.0}}, {"kind": "actuator_fault", "params": {"mode": "bias"}}])
+    {"kind": "actuator_fault", "params": {"rho": 1.0}}, {"kind": "actuator_fault", "params": {"mode": "bias"}},
+    {"kind": "exosystem_mismatch", "params": {"frequency_scale": 1.0}},
+    {"kind": "exosystem_mismatch", "params": {"mode": "matrix", "Phi": [[0.0, 1.0], [-1.0, 0.0]]}}])
 def test_zero_intensity_is_bit_identical_to_the_unperturbed_scenario(zero):
     _, clean = _engine("paper-distributed-v0", batch=3)
     sc, pert = _engine("paper-distributed-v0", batch=3, perturbations=[zero])
@@ -599,3 +601,43 @@ def test_switching_edges_that_are_no_edge_list_are_a_scenario_error(edges):
     with pytest.raises(ScenarioError, match=r"perturbations\[0\]\.params\.graphs\[0\]"):
         ftmas_env.get_scenario("paper-rl-v0", perturbations=[{"kind": "switching_topology", "params": {
             "graphs": graphs, "mode": "periodic", "period_s": 1.0}}])
+
+
+def test_an_exosystem_mismatch_simulates_the_true_phi_and_leaves_the_policies_the_nominal_one():
+    """w_i(t) = e^{s Phi t} w_i(0) at every step, the followers against solve_ivp with the true Phi, the nominal Phi in
+    the scenario (what every policy reads), and a scale of 1 bit-identical to the unperturbed scenario."""
+    from scipy.integrate import solve_ivp
+    from scipy.linalg import expm
+
+    spec = [{"kind": "exosystem_mismatch", "params": {"mode": "frequency", "frequency_scale": 2.0}}]
+    sc, core = _engine("chain3-v0", batch=2, perturbations=spec)
+    assert np.array_equal(sc.agent.Phi, ftmas_env.get_scenario("chain3-v0").agent.Phi) and core._fused is not None
+    a = sc.agent
+    w0, x0 = core.w[0, 2].copy(), core.x[0, 2].copy()
+    u = 0.3
+    for k in range(1, 51):
+        core.step(np.full((2, sc.n_agents, sc.action_dim), u / sc.u_max))
+        assert np.allclose(core.w[0, 2], expm(2.0 * a.Phi * k * sc.dt) @ w0, rtol=0, atol=1e-12)
+    flow = solve_ivp(lambda t, z: np.r_[a.A @ z[:3] + a.B[:, 0] * u + a.F @ z[3:], 2.0 * a.Phi @ z[3:]],
+                     (0, 50 * sc.dt), np.r_[x0, w0], rtol=1e-12, atol=1e-12)
+    assert np.allclose(core.x[0, 2], flow.y[:3, -1], rtol=0, atol=1e-9)
+    same = [{"kind": "exosystem_mismatch", "params": {"frequency_scale": 1.0}}]
+    _, mismatched = _engine("chain3-v0", batch=3, perturbations=same)
+    _, nominal = _engine("chain3-v0", batch=3)
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        act = rng.uniform(-1, 1, (3, sc.n_agents, sc.action_dim))
+        got, want = mismatched.step(act), nominal.step(act)
+        assert all(np.array_equal(g, w) for g, w in zip(got[:4], want[:4]))
+
+
+@pytest.mark.parametrize("params, match", [
+    ({"frequency_scale": 0.0}, "frequency_scale must be"), ({"frequency_scale": -1.0}, "frequency_scale must be"),
+    ({"mode": "matrix", "Phi": [[0.0, 1.0]]}, r"Phi must be an r x r = 2 x 2 matrix"),
+    ({"mode": "matrix", "Phi": [[0.0, "a"], [1.0, 0.0]]}, r"Phi must be an r x r"),
+    ({"mode": "matrix", "Phi": [[0.1, 0.5], [-0.5, 0.1]]}, "eigenvalue with real part 0.1 > 0"),
+    ({"mode": "matrix", "frequency_scale": 2.0, "Phi": [[0.0, 1.0], [-1.0, 0.0]]}, "frequency_scale is a parameter"),
+    ({"mode": "spectral"}, "exosystem_mismatch.mode must be one of")])
+def test_a_bad_exosystem_mismatch_is_refused(params, match):
+    with pytest.raises(ScenarioError, match=match):
+        ftmas_env.get_scenario("chain3-v0", perturbations=[{"kind": "exosystem_mismatch", "params": params}])

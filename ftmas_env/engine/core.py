@@ -82,7 +82,10 @@ class BatchedFTMAS:
         self.n, self.m, self.r, self.k = n, m, r, k = a.n, a.m, a.r, sc.info.message_size
         check_memory(engine_bytes(sc, B), f"{B} env(s) of {sc.id} with {N} followers",
                      "use a smaller batch_size or fewer followers", error=OptionError)
-        self.sim = sim = LinearSimulator(a, sc.leader, sc.dt, u_scale=sc.u_max)
+        plant = a  # the true follower model: the scenario's, changed by kinds such as an exosystem mismatch
+        for kind in sc.perturbation_kinds:
+            plant = kind.plant(plant)
+        self.sim = sim = LinearSimulator(plant, sc.leader, sc.dt, u_scale=sc.u_max)
         self.layout = BufferLayout(sc)
         self.observer = ObservationBuilder(sc, self.layout)
         self.obs_dim = self.observer.layout.dim

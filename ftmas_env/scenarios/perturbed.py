@@ -12,6 +12,8 @@ dt = 0.01 s over 10 s; each adds one perturbation family (``ftmas_env.engine.per
   chain3-delay-v0     chain3-v0 with every neighbour link and the leader's information 2 steps (0.02 s) late
   chain3-fault-v0     chain3-v0 with every follower's actuator at effectiveness rho ~ U(0.5, 0.9) per episode
                       from t = 1 s
+  paper-exo-v0        the disturbances' exosystem 1.5 times as fast as the nominal Phi every policy keeps
+  chain3-exo-v0       chain3-v0 with the gust at twice its nominal frequency (1 rad/s instead of 0.5)
 
 Any intensity can be changed by override, e.g. ``get_scenario("paper-delay-v0",
 perturbations=[{"kind": "delay", "params": {"steps": 10, "leader": True}}])``, or swept with ``ftmas sweep``.
@@ -34,6 +36,8 @@ PAPER_SWITCHING = {
 CHAIN3_DELAY_STEPS = 2
 PAPER_FAULT = {"mode": "loss_of_effectiveness", "agents": [1, 3], "onset_s": 2.0, "rho": {"uniform": [0.3, 0.7]}}
 CHAIN3_FAULT = {"mode": "loss_of_effectiveness", "onset_s": 1.0, "rho": {"uniform": [0.5, 0.9]}}
+PAPER_EXO_SCALE = 1.5
+CHAIN3_EXO_SCALE = 2.0
 
 
 def _paper(scenario_id: str, kind: str, params: dict, description: str) -> Scenario:
@@ -85,3 +89,17 @@ def chain3_fault_v0() -> Scenario:
     """chain3-v0 with every follower's actuator at effectiveness rho ~ U(0.5, 0.9) per episode from t = 1 s."""
     return chain3_v0().replace(id="chain3-fault-v0", description=chain3_fault_v0.__doc__,
                                perturbations=[{"kind": "actuator_fault", "params": CHAIN3_FAULT}])
+
+
+@register_scenario("paper-exo-v0")
+def paper_exo_v0() -> Scenario:
+    """Section 4, follower 1 pinned, dt = 0.01 s, 10 s, the disturbances' exosystem 1.5 times as fast as nominal."""
+    return _paper("paper-exo-v0", "exosystem_mismatch", {"mode": "frequency", "frequency_scale": PAPER_EXO_SCALE},
+                  paper_exo_v0.__doc__)
+
+
+@register_scenario("chain3-exo-v0")
+def chain3_exo_v0() -> Scenario:
+    """chain3-v0 with the gust's exosystem at twice its nominal frequency (1 rad/s instead of 0.5)."""
+    return chain3_v0().replace(id="chain3-exo-v0", description=chain3_exo_v0.__doc__, perturbations=[
+        {"kind": "exosystem_mismatch", "params": {"mode": "frequency", "frequency_scale": CHAIN3_EXO_SCALE}}])

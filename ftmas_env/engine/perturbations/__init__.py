@@ -10,6 +10,9 @@ Built-in kinds (parameters and units in each class's docstring):
 
   actuator_fault      action    from an onset time, some followers' actuators lose effectiveness, gain a bias
                                 or stick at a value (given or drawn per episode)
+  exosystem_mismatch  dynamics  the true exosystem of the disturbances differs from the nominal Phi that every
+                                policy keeps (its frequencies scaled, or another matrix); set when the engine is
+                                built, no step hook
   measurement_noise   sensing   Gaussian noise (and a constant bias) on the own measurement, the
                                 neighbours' outputs and, for pinned agents, the leader's state
   delay               channel   neighbour outputs and messages (and optionally the leader's information)
@@ -22,7 +25,14 @@ Built-in kinds (parameters and units in each class's docstring):
 ``docs/PERTURBATIONS.md`` shows how to add a kind.
 """
 
-from ftmas_env.engine.perturbations import delay, fault, loss, noise, switching  # noqa: E402,F401  (register the kinds)
+from ftmas_env.engine.perturbations import (  # noqa: E402,F401  (register the kinds)
+    delay,
+    exosystem,
+    fault,
+    loss,
+    noise,
+    switching,
+)
 from ftmas_env.engine.perturbations.base import (
     STAGES,
     Perturbation,

@@ -195,6 +195,12 @@ class Perturbation:
         """The graphs this kind switches between (None: the scenario's own topology only)."""
         return None
 
+    def plant(self, agent):
+        """The follower model (``ftmas_env.systems.AgentModel``) the engine simulates, given the one before this kind
+        (at first ``scenario.agent``): a kind that changes the true plant (an exosystem mismatch) returns a changed
+        copy, which the engine discretizes once; the policies keep ``scenario.agent``. Default: ``agent``."""
+        return agent
+
     def allocate(self, ctx) -> None:
         pass
 
