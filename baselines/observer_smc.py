@@ -38,6 +38,31 @@ from ftmas_env.linalg import discretize, rowwise_matmul
 from ftmas_env.seeding import policy_streams, streams_for_batch
 
 
+def disturbance_bound_of(scenario, M: np.ndarray) -> float:
+    """max ||M w(t_k)||_2 over the episode's engine steps t_k = k dt (k = 0 .. n_steps) and over the scenario's
+    initial box of w (w0 +- w_spread: its vertices, as the norm is convex), for the nominal exosystem w' = Phi w that
+    the controller knows: the bound of (58) on ||(L B)^-1 L F w_i|| (M, (m, r)) where w_i is not measured. Exact at
+    the steps at which the controller acts; a true exosystem other than the nominal one is not covered."""
+    sc = scenario
+    a, init = sc.agent, sc.init
+    r = a.r
+    corners = np.array(np.meshgrid(*[[-1.0, 1.0]] * r)).reshape(r, -1) * init.w_spread if r else np.zeros((0, 1))
+    w = np.asarray(init.w0, dtype=float)[:, None] + corners  # (r, 2^r)
+    step = discretize(a.Phi, np.zeros((r, 1)), sc.dt)[0]
+    block = min(sc.n_steps + 1, 1024)
+    powers = np.empty((block, r, r))  # step^j, j < block: one block of steps in one product
+    powers[0] = np.eye(r)
+    for j in range(1, block):
+        powers[j] = step @ powers[j - 1]
+    leap, best = step @ powers[-1], 0.0
+    for start in range(0, sc.n_steps + 1, block):
+        count = min(block, sc.n_steps + 1 - start)
+        values = M @ (powers[:count] @ w)  # (count, m, 2^r)
+        best = max(best, float(np.sqrt((values**2).sum(axis=1).max())))
+        w = leap @ w
+    return best
+
+
 class ObserverSMCPolicy:
     """Observer + sliding-mode baseline; every agent and env in one vectorized call.
 
@@ -47,7 +72,8 @@ class ObserverSMCPolicy:
     scenario, "paper": the printed Sec. 4 gains, "paper-symmetrized": (P1 + P1^T)/2 with G recomputed];
     switch ["dwell", "bound", or a time in s]; switch_tol [0.1]; dwell [0.05 s]; before_switch ["zero" or
     "feedforward"]; boundary_layer [0: sign; phi > 0: sat(s / phi)]; theta_error_bound [2] the bound used in
-    d2 for ||theta_i(T1) - theta0||; disturbance_bound [None: use the measured w_i; a number: bound on
+    d2 for ||theta_i(T1) - theta0||; disturbance_bound [None: use the measured w_i, or where w_i is not
+    measured the bound of the nominal exosystem and initial box (``disturbance_bound_of``); a number: bound on
     ||(L B)^-1 L F w_i|| when w_i is not measured]; known_input [False: True is Corollary 1, the observer
     uses u_0 = Gamma0^T theta0 (theta0 read from the scenario) instead of estimating theta]; observer_dt
     [1e-3 s] the largest step of the observer's integration (it substeps a coarser control period).
@@ -81,9 +107,9 @@ class ObserverSMCPolicy:
         if info.message_size < a.n:
             raise OptionError(f"{sc.id}: the observer sends x^_i (n = {a.n}) to its neighbours, but messages have "
                              f"size {info.message_size}; use a scenario with message_size >= {a.n}")
-        if not info.measure_disturbance and disturbance_bound is None:
-            raise OptionError(f"{sc.id} does not measure w_i: give disturbance_bound, a bound on "
-                             "||(L B)^-1 L F w_i||, for d2 in (58)")
+        if disturbance_bound is not None and not (np.isfinite(disturbance_bound) and disturbance_bound >= 0):
+            raise OptionError(f"disturbance_bound must be a finite number >= 0 (a bound on ||(L B)^-1 L F w_i||), "
+                              f"got {disturbance_bound!r}")
         self.params = dict(d1=d1, eta=eta, xi=xi, tau=tau, m_init=m_init, theta_init=theta_init,
                            xhat_init=xhat_init, gains=gains, switch=switch, switch_tol=switch_tol, dwell=dwell,
                            before_switch=before_switch, boundary_layer=boundary_layer,
@@ -110,6 +136,9 @@ class ObserverSMCPolicy:
         # e = x - x^ enters through [K e, L e, dt L (A + B K) e].
         e_map = np.hstack([K.T, L.T, sc.decision_dt * (L @ (A + B @ K)).T])
         dist_map = (np.linalg.solve(L @ B, L @ F)).T  # w -> (L B)^-1 L F w, (r, m)
+        if not info.measure_disturbance and disturbance_bound is None:
+            disturbance_bound = disturbance_bound_of(sc, dist_map.T)
+            self.params["disturbance_bound"] = disturbance_bound
         self._k = info.message_size
         self.layout = ObservationLayout(sc)
         self.T1_bound = dsg.T1_bound

@@ -145,9 +145,9 @@ def test_information_model_requirements():
     with pytest.raises(ValueError, match="message_size"):
         ObserverSMCPolicy(ftmas_env.get_scenario("paper-v0", message_size=0))
     blind = ftmas_env.get_scenario("paper-v0", measure_disturbance=False)
-    with pytest.raises(ValueError, match="disturbance_bound"):
-        ObserverSMCPolicy(blind)
-    ObserverSMCPolicy(blind, disturbance_bound=0.2)
+    with pytest.raises(ValueError, match="disturbance_bound must be a finite number >= 0"):
+        ObserverSMCPolicy(blind, disturbance_bound=-0.1)
+    assert ObserverSMCPolicy(blind, disturbance_bound=0.2).params["disturbance_bound"] == 0.2
     with pytest.raises(ValueError, match="paper scenarios"):
         ObserverSMCPolicy("chain3-v0", gains="paper")
     with pytest.raises(ValueError, match="unknown policy"):
@@ -187,3 +187,19 @@ def test_random_draws_ahead_what_it_would_draw_step_by_step(monkeypatch, ahead_b
         a = policy.act(obs, np.zeros(3, dtype=bool))
         want = np.stack([rng.uniform(-0.5, 0.5, (sc.n_agents, sc.agent.m)) for rng in streams])
         assert np.array_equal(a[..., : sc.agent.m], want) and not a[..., sc.agent.m:].any()
+
+
+@pytest.mark.parametrize("scenario_id", ["paper-unmeasured-v0", "chain3-unmeasured-v0"])
+def test_without_a_measured_disturbance_the_smc_takes_the_bound_of_the_nominal_exosystem(scenario_id):
+    """The bound is max ||(L B)^-1 L F e^{Phi t_k} w(0)|| over the engine's steps and the corners of the initial box,
+    computed here with the matrix exponential at every step."""
+    from scipy.linalg import expm
+
+    sc = ftmas_env.get_scenario(scenario_id)
+    policy = ObserverSMCPolicy(sc)
+    a, init = sc.agent, sc.init
+    M = np.linalg.solve(policy.L @ a.B, policy.L @ a.F)
+    corners = [np.asarray(init.w0) + init.w_spread * (2 * np.array(s) - 1) for s in np.ndindex(*(2,) * a.r)]
+    want = max(np.linalg.norm(M @ expm(a.Phi * k * sc.dt) @ w) for k in range(sc.n_steps + 1) for w in corners)
+    assert policy.params["disturbance_bound"] == pytest.approx(want, rel=1e-9)
+    assert "disturbance" not in policy.layout.slices

@@ -14,6 +14,9 @@ dt = 0.01 s over 10 s; each adds one perturbation family (``ftmas_env.engine.per
                       from t = 1 s
   paper-exo-v0        the disturbances' exosystem 1.5 times as fast as the nominal Phi every policy keeps
   chain3-exo-v0       chain3-v0 with the gust at twice its nominal frequency (1 rad/s instead of 0.5)
+  paper-unmeasured-v0, chain3-unmeasured-v0   w_i not measured (``info.measure_disturbance = False``, an
+                      information model, not a kind): the observer + SMC uses the bound of the nominal exosystem
+                      (``baselines.observer_smc.disturbance_bound_of``) instead of cancelling w_i
 
 Any intensity can be changed by override, e.g. ``get_scenario("paper-delay-v0",
 perturbations=[{"kind": "delay", "params": {"steps": 10, "leader": True}}])``, or swept with ``ftmas sweep``.
@@ -103,3 +106,18 @@ def chain3_exo_v0() -> Scenario:
     """chain3-v0 with the gust's exosystem at twice its nominal frequency (1 rad/s instead of 0.5)."""
     return chain3_v0().replace(id="chain3-exo-v0", description=chain3_exo_v0.__doc__, perturbations=[
         {"kind": "exosystem_mismatch", "params": {"mode": "frequency", "frequency_scale": CHAIN3_EXO_SCALE}}])
+
+
+@register_scenario("paper-unmeasured-v0")
+def paper_unmeasured_v0() -> Scenario:
+    """Section 4, follower 1 pinned, dt = 0.01 s, 10 s, with w_i not measured (no disturbance block observed)."""
+    base = paper_scenario("paper-unmeasured-v0", pinning=[1.0, 0.0, 0.0, 0.0], dt=0.01, horizon=10.0,
+                          description=paper_unmeasured_v0.__doc__)
+    return base.replace(measure_disturbance=False)
+
+
+@register_scenario("chain3-unmeasured-v0")
+def chain3_unmeasured_v0() -> Scenario:
+    """chain3-v0 with w_i not measured (no disturbance block observed)."""
+    return chain3_v0().replace(id="chain3-unmeasured-v0", description=chain3_unmeasured_v0.__doc__,
+                               measure_disturbance=False)
