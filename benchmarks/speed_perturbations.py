@@ -8,7 +8,8 @@ topology) against the same scenario without perturbations, side by side in one r
 1. the ParallelEnv step on paper-rl-v0 (N = 4);
 2. the batched engine step at batch x agents = 1e5 (paper-rl-v0, 25,000 envs), and with all four at 1e3 and
    1e4 agents (where the state fits the processor's cache);
-each also with one family at a time, and an actuator fault (every follower at effectiveness U(0.3, 0.7)) alone
+each also with one family at a time, and alone each kind of the second map: an actuator fault (every follower at
+effectiveness U(0.3, 0.7)), an exosystem mismatch (1.5 times the frequency) and a gust (std 0.2, tau = 0.5 s)
 (cost ratio = unperturbed steps/s over perturbed steps/s). The configurations
 are timed in turn, round after round (best round of each), so that the machine's slow spells hit all alike.
 
@@ -39,11 +40,17 @@ MODERATE = [
 ]
 
 
-#: an actuator fault of the second robustness map, timed alone (not in "all_four")
-FAULT = {"kind": "actuator_fault", "params": {"mode": "loss_of_effectiveness", "rho": {"uniform": [0.3, 0.7]}}}
+#: the kinds of the second robustness map, each timed alone (not in "all_four"): an actuator fault, an exosystem
+#: mismatch (no step hook) and a gust (a dynamics kind: the step walks the stages)
+SECOND_MAP = [
+    {"kind": "actuator_fault", "params": {"mode": "loss_of_effectiveness", "rho": {"uniform": [0.3, 0.7]}}},
+    {"kind": "exosystem_mismatch", "params": {"mode": "frequency", "frequency_scale": 1.5}},
+    {"kind": "gust", "params": {"std": 0.2, "time_constant_s": 0.5}},
+]
 
 
-CONFIGS = (("unperturbed", []), ("all_four", MODERATE)) + tuple((spec["kind"], [spec]) for spec in MODERATE + [FAULT])
+CONFIGS = (("unperturbed", []), ("all_four", MODERATE)) + tuple((spec["kind"], [spec])
+                                                               for spec in MODERATE + SECOND_MAP)
 
 
 def _ratios(rates: dict) -> dict:

@@ -14,6 +14,8 @@ dt = 0.01 s over 10 s; each adds one perturbation family (``ftmas_env.engine.per
                       from t = 1 s
   paper-exo-v0        the disturbances' exosystem 1.5 times as fast as the nominal Phi every policy keeps
   chain3-exo-v0       chain3-v0 with the gust at twice its nominal frequency (1 rad/s instead of 0.5)
+  paper-gust-v0       an Ornstein-Uhlenbeck gust through F beside w_i: std 0.2 per component, tau = 0.5 s
+  chain3-gust-v0      chain3-v0 with an Ornstein-Uhlenbeck gust: std 0.5 per component, tau = 0.5 s
   paper-unmeasured-v0, chain3-unmeasured-v0   w_i not measured (``info.measure_disturbance = False``, an
                       information model, not a kind): the observer + SMC uses the bound of the nominal exosystem
                       (``baselines.observer_smc.disturbance_bound_of``) instead of cancelling w_i
@@ -39,6 +41,8 @@ PAPER_SWITCHING = {
 CHAIN3_DELAY_STEPS = 2
 PAPER_FAULT = {"mode": "loss_of_effectiveness", "agents": [1, 3], "onset_s": 2.0, "rho": {"uniform": [0.3, 0.7]}}
 CHAIN3_FAULT = {"mode": "loss_of_effectiveness", "onset_s": 1.0, "rho": {"uniform": [0.5, 0.9]}}
+PAPER_GUST = {"std": 0.2, "time_constant_s": 0.5}
+CHAIN3_GUST = {"std": 0.5, "time_constant_s": 0.5}
 PAPER_EXO_SCALE = 1.5
 CHAIN3_EXO_SCALE = 2.0
 
@@ -121,3 +125,16 @@ def chain3_unmeasured_v0() -> Scenario:
     """chain3-v0 with w_i not measured (no disturbance block observed)."""
     return chain3_v0().replace(id="chain3-unmeasured-v0", description=chain3_unmeasured_v0.__doc__,
                                measure_disturbance=False)
+
+
+@register_scenario("paper-gust-v0")
+def paper_gust_v0() -> Scenario:
+    """Section 4, follower 1 pinned, dt = 0.01 s, 10 s, with an Ornstein-Uhlenbeck gust (std 0.2, tau = 0.5 s)."""
+    return _paper("paper-gust-v0", "gust", PAPER_GUST, paper_gust_v0.__doc__)
+
+
+@register_scenario("chain3-gust-v0")
+def chain3_gust_v0() -> Scenario:
+    """chain3-v0 with an Ornstein-Uhlenbeck gust through F (std 0.5 per component, tau = 0.5 s)."""
+    return chain3_v0().replace(id="chain3-gust-v0", description=chain3_gust_v0.__doc__,
+                               perturbations=[{"kind": "gust", "params": CHAIN3_GUST}])

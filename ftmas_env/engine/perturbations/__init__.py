@@ -13,6 +13,8 @@ Built-in kinds (parameters and units in each class's docstring):
   exosystem_mismatch  dynamics  the true exosystem of the disturbances differs from the nominal Phi that every
                                 policy keeps (its frequencies scaled, or another matrix); set when the engine is
                                 built, no step hook
+  gust                dynamics  an Ornstein-Uhlenbeck gust through F beside the exosystem's w_i (stationary
+                                covariance, correlation time), discretized exactly (Van Loan)
   measurement_noise   sensing   Gaussian noise (and a constant bias) on the own measurement, the
                                 neighbours' outputs and, for pinned agents, the leader's state
   delay               channel   neighbour outputs and messages (and optionally the leader's information)
@@ -29,6 +31,7 @@ from ftmas_env.engine.perturbations import (  # noqa: E402,F401  (register the k
     delay,
     exosystem,
     fault,
+    gust,
     loss,
     noise,
     switching,

@@ -1,0 +1,120 @@
+"""``gust``: a stochastic gust on every follower, an Ornstein-Uhlenbeck process outside the exosystem (dynamics stage).
+
+Params:
+  std              the stationary standard deviation of each gust component (>= 0), or
+  covariance       the stationary covariance Sigma of the gust (r x r, symmetric positive semidefinite; instead
+                   of std, which is then Sigma = std^2 I)
+  time_constant_s  the gust's correlation time tau (s, > 0): its autocorrelation is e^{-|s| / tau}
+Follower i's disturbance input becomes F (w_i + g_i): g_i' = -g_i / tau + xi_i with white noise xi_i of intensity
+2 Sigma / tau, so that g_i is stationary with covariance Sigma; every episode starts from a stationary draw
+g_i(0) ~ N(0, Sigma). The step is exact: over a step of dt the effect on x_i, d_i = int_0^dt e^{A (dt - s)} F g_i(s)
+ds, and g_i(t + dt) are jointly Gaussian given g_i(t), with the mean and covariance of the joint system
+[d; g]' = [[A, F], [0, -I / tau]] [d; g] + [0; xi] from the matrix exponential (Van Loan, 1978), so the statistics
+do not depend on dt. The gust is not part of w_i: it is not measured, it is not bounded by delta (the FTB bound on
+w), and no policy's model contains it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import expm
+
+from ftmas_env.engine.perturbations.base import Perturbation, plain, register_perturbation
+from ftmas_env.errors import ScenarioError
+from ftmas_env.validation import real_number
+
+#: how far below 0 an eigenvalue of a covariance may lie (relative to its largest) and still count as 0
+PSD_TOLERANCE = 1e-12
+
+
+@dataclass(frozen=True)
+class GustParams:
+    std: float = 0.0
+    covariance: tuple = ()
+    time_constant_s: float = 1.0
+
+    def __post_init__(self):
+        object.__setattr__(self, "std", real_number(self.std, "gust.std", minimum=0.0))
+        object.__setattr__(self, "time_constant_s", real_number(self.time_constant_s, "gust.time_constant_s",
+                                                                positive=True))
+
+
+def gust_step(A: np.ndarray, F: np.ndarray, covariance: np.ndarray, tau: float, dt: float):
+    """The exact step of the gust over dt: (Gamma (n, r), a (r, r), Q (n + r, n + r)) with, given g(t),
+    E[d] = Gamma g(t), E[g(t + dt)] = a g(t) and Cov([d; g(t + dt)]) = Q (Van Loan's block exponential of the joint
+    system of the module docstring)."""
+    n, r = F.shape
+    M = np.zeros((n + r, n + r))
+    M[:n, :n], M[:n, n:], M[n:, n:] = A, F, -np.eye(r) / tau
+    W = np.zeros((n + r, n + r))
+    W[n:, n:] = 2.0 * covariance / tau  # the intensity of the noise driving g
+    E = expm(np.block([[-M, W], [np.zeros_like(M), M.T]]) * dt)  # Van Loan: [[., Phi^-1 Q], [0, Phi^T]]
+    flow = E[n + r:, n + r:].T  # e^{M dt}
+    Q = flow @ E[: n + r, n + r:]
+    return flow[:n, n:], flow[n:, n:], 0.5 * (Q + Q.T)
+
+
+def _psd_sqrt(Q: np.ndarray) -> np.ndarray:
+    """S with S S^T = Q for a symmetric positive semidefinite Q (from its eigendecomposition: Q may be singular)."""
+    values, vectors = np.linalg.eigh(Q)
+    return vectors * np.sqrt(np.clip(values, 0.0, None))
+
+
+@register_perturbation
+class Gust(Perturbation):
+    __doc__ = __doc__
+    kind = "gust"
+    stage = "dynamics"
+    Params = GustParams
+
+    def __init__(self, params, scenario, stream: int, where: str):
+        """Sigma: r x r, symmetric, positive semidefinite; the exact step at the scenario's dt."""
+        super().__init__(params, scenario, stream, where)
+        a = scenario.agent
+        r = a.r
+        if params.covariance:
+            if params.std:
+                raise ScenarioError(f"{where}: give gust.std or gust.covariance, not both")
+            try:
+                sigma = np.array(plain(params.covariance), dtype=float)
+            except (TypeError, ValueError):
+                sigma = None
+            if sigma is None or sigma.shape != (r, r):
+                raise ScenarioError(f"{where}.params.covariance must be an r x r = {r} x {r} matrix of real numbers "
+                                    f"(the scenario's r), got {plain(params.covariance)!r}")
+            if not np.allclose(sigma, sigma.T, rtol=1e-12, atol=0.0):
+                raise ScenarioError(f"{where}.params.covariance must be symmetric, got {sigma.tolist()}")
+            low = np.linalg.eigvalsh(sigma).min() if r else 0.0
+            if low < -PSD_TOLERANCE * max(1.0, np.abs(sigma).max()):
+                raise ScenarioError(f"{where}.params.covariance is not positive semidefinite (an eigenvalue "
+                                    f"{low:.3g} < 0): a covariance must be")
+        else:
+            sigma = params.std**2 * np.eye(r)
+        self.sigma = sigma
+        self.Gamma, self.a, Q = gust_step(a.A, a.F, sigma, params.time_constant_s, scenario.dt)
+        #: S (n + r, n + r) with S S^T = Q, and the stationary S0 (r, r) with S0 S0^T = Sigma
+        self.S, self.S0 = _psd_sqrt(Q), _psd_sqrt(sigma)
+        self._n, self._r = a.n, r
+
+    @property
+    def per_step(self) -> bool:
+        """A gust of zero covariance does nothing."""
+        return bool(np.any(self.sigma))
+
+    def allocate(self, ctx) -> None:
+        self.g = np.zeros((ctx.batch, ctx.agents, self._r))  # each follower's gust (B, N, r)
+
+    def reset(self, ctx) -> None:
+        """A stationary draw g_i(0) ~ N(0, Sigma), from entries of the stream that no step uses."""
+        N, n, r = ctx.agents, self._n, self._r
+        z = ctx.normal(self.stream, (N * (n + r) + N * r,))[:, N * (n + r):].reshape(-1, N, r)
+        self.g[ctx.env_ids] = z @ self.S0.T
+
+    def dynamics(self, ctx) -> None:
+        """x_i += Gamma g_i + (the x part of S z); g_i = a g_i + (its g part), z standard normal of the step."""
+        N, n, r = ctx.agents, self._n, self._r
+        noise = ctx.normal(self.stream, (N, n + r)) @ self.S.T  # (B, N, n + r)
+        ctx.x += self.g @ self.Gamma.T + noise[..., :n]
+        self.g[...] = self.g @ self.a.T + noise[..., n:]

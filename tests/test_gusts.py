@@ -1,0 +1,102 @@
+"""The ``gust`` kind: an Ornstein-Uhlenbeck gust through F, stepped exactly. Its step's mean and covariance against
+the integrals they are, its samples against them, its statistics independent of dt, zero gust bit-identical."""
+
+import numpy as np
+import pytest
+from scipy.integrate import quad_vec
+from scipy.linalg import expm
+
+import ftmas_env
+from ftmas_env.engine.core import BatchedFTMAS
+from ftmas_env.engine.perturbations.gust import gust_step
+from ftmas_env.errors import ScenarioError
+
+TAU = 0.4
+SIGMA = np.array([[0.25, 0.05], [0.05, 0.16]])
+
+
+def _gusty(batch, dt=0.01, covariance=SIGMA, seed=0):
+    spec = [{"kind": "gust", "params": {"covariance": covariance.tolist(), "time_constant_s": TAU}}]
+    sc = ftmas_env.get_scenario("chain3-v0", dt=dt, perturbations=spec)
+    engine = BatchedFTMAS(sc, batch)
+    still = {"follower_states": np.zeros((sc.n_agents, 3)), "disturbance_states": np.zeros((sc.n_agents, 2))}
+    engine.reset(np.random.default_rng(seed), initial=still)
+    return sc, engine, engine.perturbations[0]
+
+
+@pytest.mark.parametrize("dt", [0.01, 0.3])
+def test_the_step_is_the_integral_of_the_joint_system(dt):
+    """Gamma = int_0^dt e^{A (dt - s)} F e^{-s / tau} ds, a = e^{-dt / tau} I and Q = int_0^dt e^{M s} W e^{M^T s} ds,
+    by quadrature."""
+    a = ftmas_env.get_scenario("chain3-v0").agent
+    n, r = a.F.shape
+    Gamma, decay, Q = gust_step(a.A, a.F, SIGMA, TAU, dt)
+    want = quad_vec(lambda s: expm(a.A * (dt - s)) @ a.F * np.exp(-s / TAU), 0.0, dt, epsabs=1e-14)[0]
+    assert np.allclose(Gamma, want, rtol=0, atol=1e-12)
+    assert np.allclose(decay, np.exp(-dt / TAU) * np.eye(r), rtol=0, atol=1e-14)
+    M = np.block([[a.A, a.F], [np.zeros((r, n)), -np.eye(r) / TAU]])
+    W = np.zeros((n + r, n + r))
+    W[n:, n:] = 2 * SIGMA / TAU
+    want_Q = quad_vec(lambda s: expm(M * s) @ W @ expm(M * s).T, 0.0, dt, epsabs=1e-14)[0]
+    assert np.allclose(Q, want_Q, rtol=1e-10, atol=1e-14)
+    assert np.allclose(Q[n:, n:], SIGMA * (1 - np.exp(-2 * dt / TAU)), rtol=1e-10)  # the OU variance
+
+
+def test_one_step_samples_have_that_mean_and_covariance():
+    """From x = 0, w = 0 and a fixed gust, the state after one step is the gust's effect d alone."""
+    B = 6000
+    sc, engine, gust = _gusty(B)
+    g0 = np.array([0.3, -0.2])
+    gust.g[...] = g0
+    engine.step(np.zeros((B, sc.n_agents, sc.action_dim)))
+    samples = np.concatenate([engine.x, gust.g], axis=-1).reshape(-1, 5)  # B N draws of [d, g(dt)]
+    Gamma, decay, Q = gust_step(sc.agent.A, sc.agent.F, SIGMA, TAU, sc.dt)
+    mean = np.r_[Gamma @ g0, decay @ g0]
+    sd = np.sqrt(np.diag(Q))
+    assert np.all(np.abs(samples.mean(axis=0) - mean) < 5 * sd / np.sqrt(len(samples)))
+    cov = np.cov(samples.T)
+    assert np.all(np.abs(cov - Q) < 5 * np.sqrt(np.outer(np.diag(Q), np.diag(Q)) * 2 / len(samples)))
+
+
+@pytest.mark.parametrize("dt", [0.01, 0.05])
+def test_the_statistics_do_not_depend_on_dt(dt):
+    """The stationary covariance Sigma (from the first draw on) and the autocorrelation e^{-lag / tau} at lag 0.2 s."""
+    B = 3000
+    sc, engine, gust = _gusty(B, dt=dt)
+    first = gust.g.reshape(-1, 2).copy()
+    lag = int(round(0.2 / dt))
+    for _ in range(lag):
+        engine.step(np.zeros((B, sc.n_agents, sc.action_dim)))
+    later = gust.g.reshape(-1, 2)
+    count = len(first)
+    assert np.allclose(np.cov(first.T), SIGMA, atol=5 * 0.25 * np.sqrt(2 / count))
+    assert np.allclose(np.cov(later.T), SIGMA, atol=5 * 0.25 * np.sqrt(2 / count))
+    corr = (first[:, 0] * later[:, 0]).mean() / SIGMA[0, 0]
+    assert corr == pytest.approx(np.exp(-0.2 / TAU), abs=5 / np.sqrt(count))
+
+
+def test_a_gust_is_the_same_alone_and_in_a_batch_and_zero_gust_changes_nothing():
+    sc, alone, _ = _gusty(1, seed=5)
+    _, batch, _ = _gusty(3, seed=5)
+    a = np.full((3, sc.n_agents, sc.action_dim), 0.1)
+    for _ in range(30):
+        assert np.array_equal(alone.step(a[:1])[0][0], batch.step(a)[0][0])
+    zero = ftmas_env.get_scenario("chain3-v0", perturbations=[{"kind": "gust", "params": {"std": 0.0}}])
+    clean = ftmas_env.get_scenario("chain3-v0")
+    engines = [BatchedFTMAS(s, 2) for s in (zero, clean)]
+    for engine in engines:
+        engine.reset(np.random.default_rng(1))
+    assert engines[0]._fused is not None  # nothing to do at a step: the step stays one kernel
+    for _ in range(30):
+        got, want = (engine.step(a[:2]) for engine in engines)
+        assert all(np.array_equal(g, w) for g, w in zip(got[:4], want[:4]))
+
+
+@pytest.mark.parametrize("params, match", [
+    ({"std": -0.1}, "gust.std must be"), ({"std": 0.1, "time_constant_s": 0.0}, "time_constant_s must be"),
+    ({"covariance": [[1.0, 2.0], [2.0, 1.0]]}, "not positive semidefinite"),
+    ({"covariance": [[1.0, 0.5], [0.0, 1.0]]}, "must be symmetric"),
+    ({"covariance": [[1.0]]}, r"r x r = 2 x 2"), ({"covariance": [[1.0, 0.0], [0.0, 1.0]], "std": 0.3}, "not both")])
+def test_a_bad_gust_is_refused(params, match):
+    with pytest.raises(ScenarioError, match=match):
+        ftmas_env.get_scenario("chain3-v0", perturbations=[{"kind": "gust", "params": params}])
