@@ -163,8 +163,11 @@ EVERY_STEP = [
                                               "graphs": [{"edges": [[0, 1], [2, 3]], "pinning": [1, 0, 0, 0]},
                                                          {"edges": [[0, 2], [1, 3]], "pinning": [0, 1, 0, 0]}]}},
 ]
-#: every registered scenario (none has a kind in the dynamics stage), and the kinds above with an actuator fault
-VARIANTS = [(name, None) for name in ftmas_env.list_scenarios()] + [
+#: the registered scenarios without a kind acting in the dynamics stage at each step (the step of the others walks
+#: the stages: a gust), and the kinds above with an actuator fault
+STEPPED_DYNAMICS = ("gust",)
+VARIANTS = [(name, None) for name in ftmas_env.list_scenarios()
+            if not any(spec.kind in STEPPED_DYNAMICS for spec in ftmas_env.get_scenario(name).perturbations)] + [
     ("paper-rl-v0", EVERY_STEP), ("paper-rl-v0", EVERY_STEP[1:2]),
     ("paper-rl-v0", EVERY_STEP + [{"kind": "actuator_fault", "params": {"mode": "bias", "agents": [1, 2],
                                                                         "bias": {"uniform": [-0.5, 0.5]}}}])]
@@ -310,3 +313,6 @@ def test_a_kind_with_nothing_to_do_at_a_step_is_not_called():
 
 def test_a_kind_of_the_dynamics_stage_walks_the_stages(kinds):
     assert _engine([{"kind": "test_kick", "params": {"kick": 0.0}}])[1]._fused is None
+    gusty = [name for name in ftmas_env.list_scenarios()
+             if any(spec.kind in STEPPED_DYNAMICS for spec in ftmas_env.get_scenario(name).perturbations)]
+    assert gusty and all(BatchedFTMAS(ftmas_env.get_scenario(name), 1)._fused is None for name in gusty)
