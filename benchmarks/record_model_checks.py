@@ -79,9 +79,9 @@ class _Recorder:
 
 
 def n_steps(scenario, n_envs: int, max_steps: int = MAX_STEPS) -> int:
-    """How many steps a record of ``n_envs`` episodes holds: at most ``max_steps`` and ``OBS_BYTES``."""
+    """How many steps (decisions) a record of ``n_envs`` episodes holds: at most ``max_steps`` and ``OBS_BYTES``."""
     step_bytes = n_envs * scenario.n_agents * ObservationLayout(scenario).dim * np.dtype(np.float64).itemsize
-    return max(1, min(max_steps, scenario.n_steps, OBS_BYTES // step_bytes))
+    return max(1, min(max_steps, scenario.n_decisions, OBS_BYTES // step_bytes))
 
 
 def record(path: str | Path, seeds=SEEDS, max_steps: int = MAX_STEPS) -> dict:

@@ -67,7 +67,8 @@ def check_options(workers, time_limit_s, executor: str) -> tuple[int, float | No
 
 
 def record_every(scenario) -> int:
-    return max(1, scenario.n_steps // TRACE_POINTS)
+    """The decisions between two recorded states of a cell's rollout: about TRACE_POINTS of them an episode."""
+    return max(1, scenario.n_decisions // TRACE_POINTS)
 
 
 def chunk_envs(scenario) -> int:
