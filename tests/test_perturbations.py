@@ -637,7 +637,7 @@ def test_an_exosystem_mismatch_simulates_the_true_phi_and_leaves_the_policies_th
     ({"mode": "matrix", "Phi": [[0.0, "a"], [1.0, 0.0]]}, r"Phi must be an r x r"),
     ({"mode": "matrix", "Phi": [[0.1, 0.5], [-0.5, 0.1]]}, "eigenvalue with real part 0.1 > 0"),
     ({"mode": "matrix", "frequency_scale": 2.0, "Phi": [[0.0, 1.0], [-1.0, 0.0]]}, "frequency_scale is a parameter"),
-    ({"mode": "spectral"}, "exosystem_mismatch.mode must be one of")])
+    ({"mode": "spectral"}, "exosystem_mismatch.mode must be one of"), ({"mode": "matrix"}, "mode 'matrix' needs Phi")])
 def test_a_bad_exosystem_mismatch_is_refused(params, match):
     with pytest.raises(ScenarioError, match=match):
         ftmas_env.get_scenario("chain3-v0", perturbations=[{"kind": "exosystem_mismatch", "params": params}])

@@ -58,6 +58,9 @@ class ExosystemMismatch(Perturbation):
         nominal = scenario.agent.Phi
         if params.mode == "frequency":
             true = params.frequency_scale * nominal
+        elif not params.Phi:
+            raise ScenarioError(f"{where}: mode 'matrix' needs Phi, the true exosystem matrix (r x r = "
+                                f"{nominal.shape[0]} x {nominal.shape[1]})")
         else:
             try:
                 true = np.array(plain(params.Phi), dtype=float)
