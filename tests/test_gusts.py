@@ -76,11 +76,18 @@ def test_the_statistics_do_not_depend_on_dt(dt):
 
 
 def test_a_gust_is_the_same_alone_and_in_a_batch_and_zero_gust_changes_nothing():
-    sc, alone, _ = _gusty(1, seed=5)
-    _, batch, _ = _gusty(3, seed=5)
-    a = np.full((3, sc.n_agents, sc.action_dim), 0.1)
+    from ftmas_env.seeding import episode_rng
+
+    spec = [{"kind": "gust", "params": {"covariance": SIGMA.tolist(), "time_constant_s": TAU}}]
+    sc = ftmas_env.get_scenario("chain3-v0", perturbations=spec)
+    alone, batch = BatchedFTMAS(sc, 1), BatchedFTMAS(sc, 64)
+    alone.reset(episode_rng(7))
+    for b in range(64):
+        batch.reset(episode_rng(7 if b == 21 else 100 + b), env_ids=[b])
+    a = np.random.default_rng(0).uniform(-0.5, 0.5, (64, sc.n_agents, sc.action_dim))
     for _ in range(30):
-        assert np.array_equal(alone.step(a[:1])[0][0], batch.step(a)[0][0])
+        one, many = alone.step(a[21:22]), batch.step(a)
+        assert np.array_equal(one[0][0], many[0][21]) and np.array_equal(one[1][0], many[1][21])
     zero = ftmas_env.get_scenario("chain3-v0", perturbations=[{"kind": "gust", "params": {"std": 0.0}}])
     clean = ftmas_env.get_scenario("chain3-v0")
     engines = [BatchedFTMAS(s, 2) for s in (zero, clean)]

@@ -23,6 +23,7 @@ from scipy.linalg import expm
 
 from ftmas_env.engine.perturbations.base import Perturbation, plain, register_perturbation
 from ftmas_env.errors import ScenarioError
+from ftmas_env.linalg import rowwise_matmul
 from ftmas_env.validation import real_number
 
 #: how far below 0 an eigenvalue of a covariance may lie (relative to its largest) and still count as 0
@@ -110,11 +111,12 @@ class Gust(Perturbation):
         """A stationary draw g_i(0) ~ N(0, Sigma), from entries of the stream that no step uses."""
         N, n, r = ctx.agents, self._n, self._r
         z = ctx.normal(self.stream, (N * (n + r) + N * r,))[:, N * (n + r):].reshape(-1, N, r)
-        self.g[ctx.env_ids] = z @ self.S0.T
+        self.g[ctx.env_ids] = rowwise_matmul(z, self.S0.T)
 
     def dynamics(self, ctx) -> None:
-        """x_i += Gamma g_i + (the x part of S z); g_i = a g_i + (its g part), z standard normal of the step."""
+        """x_i += Gamma g_i + (the x part of S z); g_i = a g_i + (its g part), z standard normal of the step (each
+        row's product on its own: the same in any batch)."""
         N, n, r = ctx.agents, self._n, self._r
-        noise = ctx.normal(self.stream, (N, n + r)) @ self.S.T  # (B, N, n + r)
-        ctx.x += self.g @ self.Gamma.T + noise[..., :n]
-        self.g[...] = self.g @ self.a.T + noise[..., n:]
+        noise = rowwise_matmul(ctx.normal(self.stream, (N, n + r)), self.S.T)  # (B, N, n + r)
+        ctx.x += rowwise_matmul(self.g, self.Gamma.T) + noise[..., :n]
+        self.g[...] = rowwise_matmul(self.g, self.a.T) + noise[..., n:]
