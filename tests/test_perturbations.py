@@ -95,8 +95,9 @@ def test_specs_round_trip_through_json_yaml_show_and_overrides(tmp_path):
                                                "transition": [[0.5, "a"], [0.5, 0.5]]}}, "2 x 2 matrix"),
     ({"kind": "switching_topology", "params": {"graphs": SPLIT, "mode": "markov", "transition": [0.5] * 4}},
      "2 x 2 matrix"),
-    ({"kind": "gust", "params": {}},
-     "unknown perturbation kind 'gust'.*known kinds: actuator_fault, delay, measurement_noise"),
+    ({"kind": "hail", "params": {}},
+     "unknown perturbation kind 'hail'.*known kinds: actuator_fault, delay, exosystem_mismatch, gust, "
+     "measurement_noise"),
     ({"kind": "delays", "params": {}}, "did you mean 'delay'"),
     ({"kind": "delay", "params": {"stepz": 2}}, "did you mean 'steps'"),
 ])

@@ -129,6 +129,8 @@ def test_every_config_is_a_valid_config_of_the_trainer_its_header_names(config):
     from training.runs import load_config
 
     trainer = trainer_of(config)
+    if trainer == "rllib":
+        pytest.importorskip("ray")  # the rllib trainer imports Ray (the ray extra; CI's Ray stage has it)
     if trainer in ("ppo", "sac", "td3"):
         rl = importlib.import_module("training.rl")
         cfg = rl.check_config(rl.config_for(trainer, config))
