@@ -19,6 +19,20 @@ from ftmas_env.errors import FTMASError, ScenarioError, suggest
 MEMORY_FRACTION = 0.5
 
 
+def real_matrix(rows, size: int) -> np.ndarray | None:
+    """``rows`` as a (size, size) float array if it is a list of ``size`` lists of ``size`` real numbers (no
+    strings, no booleans); None otherwise (the caller names the field and the shape in its error)."""
+    if not _is_list(rows, size) or not all(_is_list(row, size) for row in rows):
+        return None
+    if not all(isinstance(v, numbers.Real) and not isinstance(v, (bool, np.bool_)) for row in rows for v in row):
+        return None
+    return np.array(rows, dtype=float).reshape(size, size)
+
+
+def _is_list(value, size: int) -> bool:
+    return isinstance(value, (list, tuple, np.ndarray)) and len(value) == size
+
+
 def real_number(value, field: str, *, minimum: float | None = None, positive: bool = False,
                 allow_inf: bool = False, error: type[FTMASError] = ScenarioError) -> float:
     """``value`` as a float; it must be a real number (not a bool or a string), finite unless ``allow_inf``,

@@ -103,7 +103,9 @@ def test_a_gust_is_the_same_alone_and_in_a_batch_and_zero_gust_changes_nothing()
     ({"std": -0.1}, "gust.std must be"), ({"std": 0.1, "time_constant_s": 0.0}, "time_constant_s must be"),
     ({"covariance": [[1.0, 2.0], [2.0, 1.0]]}, "not positive semidefinite"),
     ({"covariance": [[1.0, 0.5], [0.0, 1.0]]}, "must be symmetric"),
-    ({"covariance": [[1.0]]}, r"r x r = 2 x 2"), ({"covariance": [[1.0, 0.0], [0.0, 1.0]], "std": 0.3}, "not both")])
+    ({"covariance": [[1.0]]}, r"r x r = 2 x 2"), ({"covariance": [[1.0, 0.0], [0.0, "1"]]}, r"r x r = 2 x 2"),
+    ({"covariance": [[True, 0.0], [0.0, 1.0]]}, r"r x r = 2 x 2"),
+    ({"covariance": [[1.0, 0.0], [0.0, 1.0]], "std": 0.3}, "not both")])
 def test_a_bad_gust_is_refused(params, match):
     with pytest.raises(ScenarioError, match=match):
         ftmas_env.get_scenario("chain3-v0", perturbations=[{"kind": "gust", "params": params}])

@@ -636,6 +636,8 @@ def test_an_exosystem_mismatch_simulates_the_true_phi_and_leaves_the_policies_th
     ({"frequency_scale": 0.0}, "frequency_scale must be"), ({"frequency_scale": -1.0}, "frequency_scale must be"),
     ({"mode": "matrix", "Phi": [[0.0, 1.0]]}, r"Phi must be an r x r = 2 x 2 matrix"),
     ({"mode": "matrix", "Phi": [[0.0, "a"], [1.0, 0.0]]}, r"Phi must be an r x r"),
+    ({"mode": "matrix", "Phi": [[0.0, "1"], [-1.0, 0.0]]}, r"Phi must be an r x r"),
+    ({"mode": "matrix", "Phi": [[False, 1.0], [-1.0, 0.0]]}, r"Phi must be an r x r"),
     ({"mode": "matrix", "Phi": [[0.1, 0.5], [-0.5, 0.1]]}, "eigenvalue with real part 0.1 > 0"),
     ({"mode": "matrix", "frequency_scale": 2.0, "Phi": [[0.0, 1.0], [-1.0, 0.0]]}, "frequency_scale is a parameter"),
     ({"mode": "spectral"}, "exosystem_mismatch.mode must be one of"), ({"mode": "matrix"}, "mode 'matrix' needs Phi")])

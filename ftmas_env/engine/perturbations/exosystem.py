@@ -23,7 +23,7 @@ import numpy as np
 
 from ftmas_env.engine.perturbations.base import Perturbation, plain, register_perturbation
 from ftmas_env.errors import ScenarioError
-from ftmas_env.validation import real_number
+from ftmas_env.validation import real_matrix, real_number
 
 MODES = ("frequency", "matrix")
 #: the largest real part an eigenvalue of the true Phi may have (relative to its norm): a neutral mode's rounding
@@ -62,11 +62,8 @@ class ExosystemMismatch(Perturbation):
             raise ScenarioError(f"{where}: mode 'matrix' needs Phi, the true exosystem matrix (r x r = "
                                 f"{nominal.shape[0]} x {nominal.shape[1]})")
         else:
-            try:
-                true = np.array(plain(params.Phi), dtype=float)
-            except (TypeError, ValueError):
-                true = None
-            if true is None or true.shape != nominal.shape:
+            true = real_matrix(params.Phi, nominal.shape[0])
+            if true is None:
                 raise ScenarioError(f"{where}.params.Phi must be an r x r = {nominal.shape[0]} x {nominal.shape[1]} "
                                     f"matrix of real numbers (the scenario's r), got {plain(params.Phi)!r}")
         growth = np.linalg.eigvals(true).real.max() if true.size else 0.0

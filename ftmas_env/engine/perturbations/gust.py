@@ -24,7 +24,7 @@ from scipy.linalg import expm
 from ftmas_env.engine.perturbations.base import Perturbation, plain, register_perturbation
 from ftmas_env.errors import ScenarioError
 from ftmas_env.linalg import rowwise_matmul
-from ftmas_env.validation import real_number
+from ftmas_env.validation import real_matrix, real_number
 
 #: how far below 0 an eigenvalue of a covariance may lie (relative to its largest) and still count as 0
 PSD_TOLERANCE = 1e-12
@@ -78,11 +78,8 @@ class Gust(Perturbation):
         if params.covariance:
             if params.std:
                 raise ScenarioError(f"{where}: give gust.std or gust.covariance, not both")
-            try:
-                sigma = np.array(plain(params.covariance), dtype=float)
-            except (TypeError, ValueError):
-                sigma = None
-            if sigma is None or sigma.shape != (r, r):
+            sigma = real_matrix(params.covariance, r)
+            if sigma is None:
                 raise ScenarioError(f"{where}.params.covariance must be an r x r = {r} x {r} matrix of real numbers "
                                     f"(the scenario's r), got {plain(params.covariance)!r}")
             if not np.allclose(sigma, sigma.T, rtol=1e-12, atol=0.0):

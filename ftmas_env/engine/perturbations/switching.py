@@ -21,7 +21,6 @@ show the current graph's mask and weights.
 
 from __future__ import annotations
 
-import numbers
 from collections.abc import Mapping
 from dataclasses import dataclass
 from types import MappingProxyType
@@ -36,7 +35,7 @@ from ftmas_env.engine.link_draws import register_draw
 from ftmas_env.engine.perturbations.base import Perturbation, plain, register_perturbation
 from ftmas_env.engine.streams import entry_offset, uniform_at
 from ftmas_env.errors import FTMASError, ScenarioError
-from ftmas_env.validation import real_number
+from ftmas_env.validation import real_matrix, real_number
 
 MODES = ("periodic", "markov")
 MAX_STEP_COUNT = 2.0**63  # the first step count an int64 cannot hold
@@ -61,24 +60,10 @@ class SwitchingParams:
         object.__setattr__(self, "dwell_s", real_number(self.dwell_s, "switching_topology.dwell_s", minimum=0.0))
         if self.mode == "markov":
             G = len(self.graphs)
-            P = _real_matrix(self.transition, G)
+            P = real_matrix(self.transition, G)
             if P is None or np.any(P < 0) or not np.allclose(P.sum(axis=1), 1.0):
                 raise ScenarioError(f"switching_topology.transition must be a {G} x {G} matrix of probabilities "
                                     f"(each >= 0, each row summing to 1), got {self.transition!r}")
-
-
-def _real_matrix(rows, size: int) -> np.ndarray | None:
-    """``rows`` as a (size, size) float array if it is a list of ``size`` lists of ``size`` real numbers (no
-    strings, no booleans); None otherwise."""
-    if not _is_list(rows, size) or not all(_is_list(row, size) for row in rows):
-        return None
-    if not all(isinstance(v, numbers.Real) and not isinstance(v, (bool, np.bool_)) for row in rows for v in row):
-        return None
-    return np.array(rows, dtype=float)
-
-
-def _is_list(value, size: int) -> bool:
-    return isinstance(value, (list, tuple, np.ndarray)) and len(value) == size
 
 
 def _check_step_counts(params: SwitchingParams, dt: float, where: str) -> None:
