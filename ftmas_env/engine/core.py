@@ -453,7 +453,7 @@ class BatchedFTMAS:
         out = Outputs(np.empty((B, N, self.obs_dim)), np.empty((B, N)), np.empty(B), np.empty(B, dtype=bool),
                       np.empty(B, dtype=bool), np.empty((B, N, self.n)), np.empty((B, N, self.m)), np.empty(B),
                       self._cost)
-        args = (self._score.weights, self._score.ending, self._streams)
+        weights, ending = self._score.weights, self._score.ending
         act = not self._stages["action"]  # whether the kernel runs the action stage itself
         if not act:  # the check, the saturation and the messages, then the action hooks on the inputs
             bad = fused_actions(a, bound, self.buffer, self._fused)
@@ -468,12 +468,12 @@ class BatchedFTMAS:
             for pert in self._stages["channel"]:
                 pert.channel(self.context)
         if self._channel_in_kernel:
-            bad = fused_step_with_channel(a, bound, act, self.buffer, self._fused, *args[:2], self._keys,
+            bad = fused_step_with_channel(a, bound, act, self.buffer, self._fused, weights, ending, self._keys,
                                           self.step_hashes, self._gather_tables, tuple(out), self._link_ints,
                                           self.link.delivered, self._draws, self._channel_args)
         else:
-            bad = fused_step(a, bound, act, self.buffer, self._fused, *args, bool(self.perturbations), self._gather,
-                             self._channel_first, tuple(out))
+            bad = fused_step(a, bound, act, self.buffer, self._fused, weights, ending, self._streams,
+                             bool(self.perturbations), self._gather, self._channel_first, tuple(out))
         if bad >= 0:
             raise self._action_error(a, np.unravel_index(bad, a.shape))
         if not self._channel_first:  # the channel hooks, the channel state's step, the gather, the sensing hooks

@@ -168,6 +168,14 @@ def fused_step(actions, bound, act, source, maps, weights, ending, streams, hash
         bad = first_bad_action(actions, bound)
         if bad >= 0:
             return bad
+    _step_envs(actions, act, source, maps, weights, ending, streams, hashing, gather, observe, outputs)
+    return -1
+
+
+@inline
+def _step_envs(actions, act, source, maps, weights, ending, streams, hashing, gather, observe, outputs):
+    """``fused_step`` after its action check: the actions written if ``act``, every env stepped and scored, the
+    hashes if ``hashing``, the gather if ``observe``."""
     B, N = actions.shape[:2]
     follower, leader, rows0, u0, l0, k_at, t_at, msg0, m, n, u_max = maps  # RowMaps
     (inputs, fw), (leader_inputs, leader_width) = follower.shape, leader.shape
@@ -199,7 +207,6 @@ def fused_step(actions, bound, act, source, maps, weights, ending, streams, hash
     if observe:
         index, receivers, receiver_index, receiver_columns, graph = gather  # Gather
         _gather(source, index, receivers, receiver_index, receiver_columns, graph, obs, 0, B)
-    return -1
 
 
 @kernel
@@ -222,8 +229,8 @@ def fused_step_with_channel(actions, bound, act, source, maps, weights, ending, 
     then the channel state's step and the gather (``advance_and_gather``; ``channel`` = (tables, slots) of the
     ChannelState) or, without a channel state (``channel`` None), the gather alone. ``keys`` and ``hashes`` are the
     Streams' besides the step (``Link.step``), ``tables`` the Gather's besides the receivers and the graph (the
-    channel's and the Link's): each array taken once, as each costs the call about 0.2 us. Returns what
-    ``fused_step`` returns."""
+    channel's and the Link's): each array taken once, as each costs the call about 0.2 us. The actions are checked
+    once. Returns what ``fused_step`` returns."""
     if act:
         bad = first_bad_action(actions, bound)
         if bad >= 0:
@@ -238,9 +245,10 @@ def fused_step_with_channel(actions, bound, act, source, maps, weights, ending, 
     index, receiver_index, receiver_columns = tables
     if channel is None:
         gather = (index, np.zeros((B, 0)), receiver_index, receiver_columns, graph)  # Gather
-        return fused_step(actions, bound, act, source, maps, weights, ending, streams, False, gather, True, outputs)
+        _step_envs(actions, act, source, maps, weights, ending, streams, False, gather, True, outputs)
+        return -1
     channel_tables, slots = channel
     gather = (index, slots[1], receiver_index, receiver_columns, graph)  # Gather, with ChannelSlots.receivers
-    bad = fused_step(actions, bound, act, source, maps, weights, ending, streams, False, gather, False, outputs)
+    _step_envs(actions, act, source, maps, weights, ending, streams, False, gather, False, outputs)
     advance_and_gather(source, channel_tables, slots, link, gather, outputs[0], 0, B)
-    return bad
+    return -1
