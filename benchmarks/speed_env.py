@@ -85,13 +85,14 @@ def raw_batched_stepping(slots: int = 100_000) -> dict:
     core = BatchedFTMAS(sc, batch_size=B)
     core.reset(np.random.default_rng(0))
     sim = core.sim
-    Ad, Bd = sim.Ad, sim.Bd
-    z = np.random.default_rng(1).standard_normal((B, sc.n_agents, Ad.shape[0]))
+    nz = sim.follower_fields["u"]
+    Ad_T, Bd_T = sim.follower_map_T[:nz, :nz], sim.follower_map_T[nz:, :nz]  # the exact step's (n+r) outputs
+    z = np.random.default_rng(1).standard_normal((B, sc.n_agents, nz))
     u = np.zeros((B, sc.n_agents, sc.agent.m))
     a = np.zeros((B, sc.n_agents, sc.action_dim))
 
     def bare():
-        return z @ Ad.T + u @ Bd.T
+        return z @ Ad_T + u @ Bd_T
 
     bare_rate = best_rate(bare, 50)
     sim_rate = best_rate(lambda: sim.step(core.rows, core.leader_rows), 50)

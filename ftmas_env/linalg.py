@@ -16,10 +16,11 @@ def rowwise_matmul(X: np.ndarray, M: np.ndarray) -> np.ndarray:
 
 
 def discretize(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """ZOH pair (Ad, Bd) = (e^{A dt}, int_0^dt e^{A s} ds B) from expm([[A, B], [0, 0]] dt)."""
-    n, m = B.shape
-    M = np.zeros((n + m, n + m))
-    M[:n, :n] = A
-    M[:n, n:] = B
+    """ZOH pair (Ad, Bd) = (e^{A dt}, int_0^dt e^{A s} ds B) from expm([[A, B], [0, 0]] dt), for A (..., n, n) and
+    B (..., n, m): a stack of pairs is discretized pair by pair."""
+    n, m = B.shape[-2:]
+    M = np.zeros((*A.shape[:-2], n + m, n + m))
+    M[..., :n, :n] = A
+    M[..., :n, n:] = B
     E = expm(M * dt)
-    return E[:n, :n], E[:n, n:]
+    return E[..., :n, :n], E[..., :n, n:]

@@ -41,23 +41,15 @@ class LinearSimulator:
         self.dt = float(dt)
         self.u_scale = float(u_scale)
         self.n, self.r, self.s, self.m, self.p = n, r, s, m, p
-        Az = np.block([[agent.A, agent.F], [np.zeros((r, n)), agent.Phi]])
-        Bz = np.vstack([agent.B, np.zeros((r, m))])
         A0 = np.block([[agent.A, agent.B @ leader.input_matrix], [np.zeros((s, n)), leader.S]])
-        self.Ad, self.Bd = discretize(Az, Bz, dt)
         self.A0d, _ = discretize(A0, np.zeros((n + s, 1)), dt)
         # Row fields and widths: ftmas_env.engine.layout.
         f, self.follower_width = follower_row(agent)
         ld, self.leader_width = leader_row(agent, leader)
         self.follower_fields, self.leader_fields = f, ld
-        # Follower row map: [x, w, u] (n+r+m) -> [x', w', u, y'] (n+r+m+p).
-        nz = f["u"]
-        M = np.zeros((self.follower_width, f["y"]))
-        M[:nz, :nz] = self.Ad
-        M[:nz, nz:] = self.Bd * u_scale
-        M[nz:f["y"], nz:] = np.eye(m)
-        M[f["y"]:] = agent.C @ M[:n]
-        self.follower_map_T = np.ascontiguousarray(M.T)
+        self.plant = agent
+        #: the follower row map, transposed: (inputs, width), or (B, N, inputs, width) once ``heterogeneous``
+        self.follower_map_T = self.follower_maps(agent.A, agent.B)
         # Leader row map: [x0, v, k, 1] (n+s+2) -> [x0', v', k+1, 1, y0', Gamma0^T', t'] (n+s+3+p+mq).
         n0 = ld["k"]
         G = leader.gamma_map.reshape(mq, s)
@@ -71,9 +63,38 @@ class LinearSimulator:
         self.leader_map_T = np.ascontiguousarray(M0.T)
         self.leader_outputs = (agent.C, G)
 
+    def follower_maps(self, A: np.ndarray, B: np.ndarray) -> np.ndarray:
+        """The transposed follower row maps [x, w, u] (n+r+m) -> [x', w', u, y'] (n+r+m+p) of followers with the
+        models A (..., n, n), B (..., n, m) and the plant's F, Phi and C: (..., n+r+m, n+r+m+p), each the exact
+        ZOH step of z_i = [x_i; w_i] with z_i' = [[A_i, F], [0, Phi]] z_i + [B_i; 0] u_i."""
+        agent, f, n, r, m = self.plant, self.follower_fields, self.n, self.r, self.m
+        lead = A.shape[:-2]
+        Az = np.zeros((*lead, n + r, n + r))
+        Az[..., :n, :n], Az[..., :n, n:], Az[..., n:, n:] = A, agent.F, agent.Phi
+        Bz = np.zeros((*lead, n + r, m))
+        Bz[..., :n, :] = B
+        Ad, Bd = discretize(Az, Bz, self.dt)
+        nz = f["u"]
+        M = np.zeros((*lead, self.follower_width, f["y"]))
+        M[..., :nz, :nz] = Ad
+        M[..., :nz, nz:] = Bd * self.u_scale
+        M[..., nz:f["y"], nz:] = np.eye(m)
+        M[..., f["y"]:, :] = agent.C @ M[..., :n, :]
+        return np.ascontiguousarray(np.swapaxes(M, -1, -2))
+
+    def heterogeneous(self, batch: int, agents: int) -> None:
+        """Give every follower of ``batch`` envs its own row map (``set_models``), the nominal one to begin with."""
+        self.follower_map_T = np.ascontiguousarray(np.broadcast_to(self.follower_map_T, (
+            batch, agents, *self.follower_map_T.shape)))
+
+    def set_models(self, env_ids: np.ndarray, A: np.ndarray, B: np.ndarray) -> None:
+        """The true models of the followers of envs ``env_ids`` (b,): A (b, N, n, n), B (b, N, n, m), discretized
+        exactly (after ``heterogeneous``)."""
+        self.follower_map_T[env_ids] = self.follower_maps(A, B)
+
     def step(self, rows: np.ndarray, leader_rows: np.ndarray) -> None:
         """Advance in place by dt, the inputs u held constant: rows (B, N, n+r+m+p), leader_rows (B, ...)."""
-        rows[...] = rowwise_matmul(rows[..., : self.follower_fields["y"]], self.follower_map_T)
+        rows[...] = rowwise_matmul(rows[..., : self.follower_fields["y"]], self.follower_map_T)  # shared or per row
         leader_rows[...] = rowwise_matmul(leader_rows[..., : self.leader_fields["y0"]], self.leader_map_T)
 
     def refresh_follower_outputs(self, rows: np.ndarray, which: np.ndarray | None = None) -> None:
