@@ -64,6 +64,32 @@ def is_stabilizable(A: np.ndarray, B: np.ndarray) -> bool:
     )
 
 
+def stabilizability_radius(A: np.ndarray, B: np.ndarray, grid: int = 41) -> float:
+    """The distance of (A, B) to the nearest unstabilizable pair: min over Re(s) >= 0 of the smallest singular
+    value of [A - s I, B] (Eising's distance, taken over the closed right half-plane).
+
+    Every pair (A + dA, B + dB) with ||[dA, dB]||_2 below it is stabilizable (the smallest singular value moves by
+    at most the norm of the change), also for complex changes, so for real ones the bound is conservative. The
+    minimum is found on a ``grid`` x ``grid`` grid of s = a + i b over 0 <= a, b <= ||A||_2 + f(0) (beyond, the
+    singular value exceeds f(0) = sigma_min([A, B]); b >= 0 suffices for a real pair), then refined from the best
+    grid point by Nelder-Mead.
+    """
+    from scipy.optimize import minimize
+
+    n = A.shape[0]
+
+    def smallest(point) -> float:
+        s = complex(abs(point[0]), point[1])
+        return float(np.linalg.svd(np.hstack([A - s * np.eye(n), B]), compute_uv=False)[-1])
+
+    reach = np.linalg.norm(A, 2) + smallest((0.0, 0.0))
+    axis = np.linspace(0.0, reach, grid)
+    values = [(smallest((a, b)), a, b) for a in axis for b in axis]
+    best, a, b = min(values)
+    refined = minimize(smallest, [a, b], method="Nelder-Mead", options={"xatol": 1e-10, "fatol": 1e-12})
+    return min(best, float(refined.fun))
+
+
 def is_detectable(A: np.ndarray, C: np.ndarray) -> bool:
     """PBH test on the dual pair: (A, C) detectable iff (A^T, C^T) stabilizable."""
     return is_stabilizable(A.T, C.T)

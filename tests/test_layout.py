@@ -16,6 +16,7 @@ CASES = {
     "chain3-v0": [],
     "paper-loss-v0": None,  # the scenario's own perturbations
     "chain3-delay-v0": None,
+    "chain3-mismatch-v0": None,
     "paper-switching-v0": None,
     "paper-rl-v0": [{"kind": "switching_topology", "params": {"graphs": STAR, "period_s": 0.05}},
                     {"kind": "delay", "params": {"steps": 2}}],
@@ -34,8 +35,10 @@ def _allocated(engine: BatchedFTMAS) -> int:
     link = sum(v.nbytes for v in engine.link._asdict().values())
     index = engine.observer.index.nbytes + engine.observer.receiver_index.nbytes
     obs = engine.observe()
+    models = engine.sim.follower_map_T.nbytes + sum(kind.A.nbytes + kind.B.nbytes for kind in engine.perturbations
+                                                    if kind.heterogeneous) if engine._models is not None else 0
     return (engine.buffer.nbytes + index + link + engine._keys.nbytes + engine.step_hashes.nbytes + obs.nbytes
-            + obs.astype(np.float32).nbytes)
+            + obs.astype(np.float32).nbytes + models)
 
 
 @pytest.mark.parametrize("name", sorted(CASES))

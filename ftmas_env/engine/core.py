@@ -147,12 +147,17 @@ class BatchedFTMAS:
                                    batch=B, agents=N, envs=slice(0, B))
         for pert in self.perturbations:
             pert.allocate(self.context)
+        #: the kind that gives each follower its own true model (``Perturbation.heterogeneous``), or None
+        self._models = next((p for p in self.perturbations if p.heterogeneous), None)
+        if self._models is not None:
+            self.sim.heterogeneous(B, N)
         #: the arguments of the observation gather, over the channel's receivers where there is a channel state
         self._gather = gather_of(self.observer, self._no_receivers if self.channel is None else self.channel.receivers,
                                  self.link.graph)
-        #: with nothing in the dynamics stage and at most FUSED_MAX_ROWS follower rows, the step is one kernel
+        #: with nothing in the dynamics stage, one row map for every follower (no heterogeneous kind) and at most
+        #: FUSED_MAX_ROWS follower rows, the step is one kernel
         #: (``ftmas_env.engine.fused``) with the hooks of the kinds around it, bit-identical to the stage walk
-        fused = not self._stages["dynamics"] and B * N <= FUSED_MAX_ROWS
+        fused = not self._stages["dynamics"] and self._models is None and B * N <= FUSED_MAX_ROWS
         self._fused = row_maps(self.sim, self.layout) if fused else None
         channel_kinds = self._stages["channel"]
         #: whether the fused step runs the channel stage before its dynamics, none of its kinds reading the state:
@@ -186,6 +191,8 @@ class BatchedFTMAS:
             out.update({f"channel.{k}": v for k, v in vars(self.channel).items() if isinstance(v, np.ndarray)})
         for i, pert in enumerate(self.perturbations):
             out.update({f"{i}.{k}": v for k, v in vars(pert).items() if isinstance(v, np.ndarray)})
+        if self._models is not None:
+            out["sim.follower_map_T"] = self.sim.follower_map_T  # each follower's discretized true model
         return out
 
     def __getstate__(self) -> dict:
@@ -309,6 +316,8 @@ class BatchedFTMAS:
         for pert in self.perturbations:
             pert.reset(ctx)
         ctx.env_ids = None
+        if self._models is not None:
+            self.sim.set_models(ids, *self._models.models(ids))
         if self.channel is not None:
             self.channel.reset(ids, self.buffer[ids])
 

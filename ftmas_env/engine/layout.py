@@ -158,7 +158,8 @@ def observation_blocks(scenario) -> dict[str, ObservationBlock]:
 def engine_bytes(scenario, batch_size: int) -> int:
     """Bytes an engine of ``batch_size`` envs allocates, estimated before allocating it: its source buffer, the
     observation index of every communication graph (and of the receivers with channel state), the link arrays
-    of the channel stage, and the observations of one step (float64 and a float32 copy). The channel state
+    of the channel stage, the observations of one step (float64 and a float32 copy), and with a heterogeneous kind
+    (``model_mismatch``) each follower's row map and true model. The channel state
     itself is ``BufferLayout.channel_bytes``."""
     N, D, G, B = scenario.n_agents, max_degree(scenario), len(scenario.communication_graphs), batch_size
     blocks = observation_blocks(scenario)
@@ -169,7 +170,11 @@ def engine_bytes(scenario, batch_size: int) -> int:
     source = sum(size for _, size in _source_sizes(scenario, D, G)) + 1
     index = 8 * G * N * (obs_dim + received)
     link = B * (N * D * (8 + 1) + N * 8 + 2 * 8 + 2 * 8)  # delay, delivered, leader_delay, graph, step; key, hash
-    return 8 * B * source + index + link + 12 * B * N * obs_dim
+    a = scenario.agent
+    # a heterogeneous kind: each follower's row map (inputs x width) and its true (A_i, B_i)
+    models = 8 * B * N * ((a.n + a.r + a.m) * (a.n + a.r + a.m + a.p) + a.n * (a.n + a.m)) if any(
+        kind.heterogeneous for kind in scenario.perturbation_kinds) else 0
+    return 8 * B * source + index + link + 12 * B * N * obs_dim + models
 
 
 class BufferLayout:

@@ -16,6 +16,9 @@ dt = 0.01 s over 10 s; each adds one perturbation family (``ftmas_env.engine.per
   chain3-exo-v0       chain3-v0 with the gust at twice its nominal frequency (1 rad/s instead of 0.5)
   paper-gust-v0       an Ornstein-Uhlenbeck gust through F beside w_i: std 0.2 per component, tau = 0.5 s
   chain3-gust-v0      chain3-v0 with an Ornstein-Uhlenbeck gust: std 0.5 per component, tau = 0.5 s
+  paper-mismatch-v0   heterogeneous followers: per episode A_i = A + dA_i with ||dA_i||_2 <= 0.3 and
+                      B_i = B (1 + db_i) with |db_i| <= 0.2; every policy keeps the nominal model
+  chain3-mismatch-v0  chain3-v0 with heterogeneous followers: ||dA_i||_2 <= 0.2, |db_i| <= 0.2 per episode
   paper-unmeasured-v0, chain3-unmeasured-v0   w_i not measured (``info.measure_disturbance = False``, an
                       information model, not a kind): the observer + SMC uses the bound of the nominal exosystem
                       (``baselines.observer_smc.disturbance_bound_of``) instead of cancelling w_i
@@ -43,6 +46,8 @@ PAPER_FAULT = {"mode": "loss_of_effectiveness", "agents": [1, 3], "onset_s": 2.0
 CHAIN3_FAULT = {"mode": "loss_of_effectiveness", "onset_s": 1.0, "rho": {"uniform": [0.5, 0.9]}}
 PAPER_GUST = {"std": 0.2, "time_constant_s": 0.5}
 CHAIN3_GUST = {"std": 0.5, "time_constant_s": 0.5}
+PAPER_MISMATCH = {"mode": "drawn", "dA_norm": 0.3, "db_max": 0.2}
+CHAIN3_MISMATCH = {"mode": "drawn", "dA_norm": 0.2, "db_max": 0.2}
 PAPER_EXO_SCALE = 1.5
 CHAIN3_EXO_SCALE = 2.0
 
@@ -138,3 +143,18 @@ def chain3_gust_v0() -> Scenario:
     """chain3-v0 with an Ornstein-Uhlenbeck gust through F (std 0.5 per component, tau = 0.5 s)."""
     return chain3_v0().replace(id="chain3-gust-v0", description=chain3_gust_v0.__doc__,
                                perturbations=[{"kind": "gust", "params": CHAIN3_GUST}])
+
+
+@register_scenario("paper-mismatch-v0")
+def paper_mismatch_v0() -> Scenario:
+    """Section 4, follower 1 pinned, dt = 0.01 s, 10 s, heterogeneous followers: A_i = A + dA_i (||dA_i||_2 <= 0.3)
+    and B_i = B (1 + db_i) (|db_i| <= 0.2), drawn per episode; every policy keeps the nominal model."""
+    return _paper("paper-mismatch-v0", "model_mismatch", PAPER_MISMATCH, paper_mismatch_v0.__doc__)
+
+
+@register_scenario("chain3-mismatch-v0")
+def chain3_mismatch_v0() -> Scenario:
+    """chain3-v0 with heterogeneous followers: A_i = A + dA_i (||dA_i||_2 <= 0.2), B_i = B (1 + db_i) (|db_i| <= 0.2),
+    drawn per episode; every policy keeps the nominal model."""
+    return chain3_v0().replace(id="chain3-mismatch-v0", description=chain3_mismatch_v0.__doc__,
+                               perturbations=[{"kind": "model_mismatch", "params": CHAIN3_MISMATCH}])

@@ -15,6 +15,9 @@ Built-in kinds (parameters and units in each class's docstring):
                                 built, no step hook
   gust                dynamics  an Ornstein-Uhlenbeck gust through F beside the exosystem's w_i (stationary
                                 covariance, correlation time), discretized exactly (Van Loan)
+  model_mismatch      dynamics  heterogeneous followers: A_i = A + dA_i, B_i = B (1 + db_i), drawn per episode
+                                within a norm bound or given; each follower discretized exactly on its own, every
+                                policy keeps the nominal model
   measurement_noise   sensing   Gaussian noise (and a constant bias) on the own measurement, the
                                 neighbours' outputs and, for pinned agents, the leader's state
   delay               channel   neighbour outputs and messages (and optionally the leader's information)
@@ -33,6 +36,7 @@ from ftmas_env.engine.perturbations import (  # noqa: E402,F401  (register the k
     fault,
     gust,
     loss,
+    mismatch,
     noise,
     switching,
 )

@@ -103,6 +103,12 @@ def check_perturbations(items, scenario) -> tuple[tuple[PerturbationSpec, ...], 
         check_modes(cls, spec.params, params, where)
         built.append(cls(params, scenario, stream=i + 1, where=where))
         specs.append(spec)
+    mixed = [p for p in built if p.heterogeneous or p.needs_nominal_plant]
+    if len(mixed) > 1 and any(p.heterogeneous for p in mixed):
+        names = " and ".join(repr(p.kind) for p in mixed)
+        raise ScenarioError(f"perturbation kinds {names} cannot be combined: a heterogeneous kind gives each follower "
+                            "its own model, and the other needs that model to be the nominal one (or is "
+                            "heterogeneous too)")
     kinds = [s.kind for s in specs]
     twice = sorted({k for k in kinds if kinds.count(k) > 1})
     if twice:
@@ -162,6 +168,12 @@ class Perturbation:
     #: a plain tuple set by ``allocate``, or None (the default: ``channel`` is a Python hook). The fused step runs the
     #: draws of the channel kinds inside its kernel when every one of them has one.
     draw: tuple | None = None
+    #: Whether the kind gives each follower of each env its own true model (``models``, read when an env is reset):
+    #: the engine then discretizes every follower on its own. At most one kind of a scenario does.
+    heterogeneous: ClassVar[bool] = False
+    #: Whether the kind's exact step uses the nominal follower dynamics A (a gust's): it cannot then be combined with a
+    #: heterogeneous kind.
+    needs_nominal_plant: ClassVar[bool] = False
     #: For a kind with modes: the ``Params`` field that selects the mode, and each parameter that only some
     #: modes read, with those modes (``check_modes`` refuses it in another mode).
     mode_field: ClassVar[str] = ""
@@ -200,6 +212,11 @@ class Perturbation:
         (at first ``scenario.agent``): a kind that changes the true plant (an exosystem mismatch) returns a changed
         copy, which the engine discretizes once; the policies keep ``scenario.agent``. Default: ``agent``."""
         return agent
+
+    def models(self, env_ids):
+        """A ``heterogeneous`` kind's true follower models of the envs ``env_ids`` (b,) for their current episode:
+        A (b, N, n, n) and B (b, N, n, m)."""
+        raise NotImplementedError(f"perturbation kind {self.kind!r} is heterogeneous and needs models(env_ids)")
 
     def allocate(self, ctx) -> None:
         pass

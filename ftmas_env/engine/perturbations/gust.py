@@ -10,7 +10,8 @@ Follower i's disturbance input becomes F (w_i + g_i): g_i' = -g_i / tau + xi_i w
 g_i(0) ~ N(0, Sigma). The step is exact: over a step of dt the effect on x_i, d_i = int_0^dt e^{A (dt - s)} F g_i(s)
 ds, and g_i(t + dt) are jointly Gaussian given g_i(t), with the mean and covariance of the joint system
 [d; g]' = [[A, F], [0, -I / tau]] [d; g] + [0; xi] from the matrix exponential (Van Loan, 1978), so the statistics
-do not depend on dt. The gust is not part of w_i: it is not measured, it is not bounded by delta (the FTB bound on
+do not depend on dt. The step uses the nominal A, so a gust cannot be combined with ``model_mismatch``. The gust
+is not part of w_i: it is not measured, it is not bounded by delta (the FTB bound on
 w), and no policy's model contains it.
 """
 
@@ -69,6 +70,7 @@ class Gust(Perturbation):
     kind = "gust"
     stage = "dynamics"
     Params = GustParams
+    needs_nominal_plant = True  # Gamma and the noise's covariance come from the nominal A
 
     def __init__(self, params, scenario, stream: int, where: str):
         """Sigma: r x r, symmetric, positive semidefinite; the exact step at the scenario's dt."""

@@ -1,0 +1,23 @@
+# PPO from scratch on chain3-rl-v0: chain3-rl-ppo-raw-reward-v0.yaml with one factor changed, a linear policy
+# (no hidden layer in the actor: the mean action is a linear map of the normalized features, as in ARS; the critic
+# keeps its two layers of 64; docs/LEARNING.md, the control period).
+#   ftmas train ppo --config training/configs/chain3-rl-ppo-linear-v0.yaml --out runs/chain3-rl-ppo-linear
+scenario: chain3-rl-v0
+timesteps: 6000000
+num_envs: 16
+seed: 0
+features: relative
+messages: offset
+message_scale: 2.0
+shaping: 1.0
+normalize_reward: false
+eval_every: 500000
+eval_seeds: [10000, 10001, 10002, 10003, 10004, 10005, 10006, 10007]
+checkpoint_every: 2000000
+ppo:
+  n_steps: 256
+  batch_size: 4096
+  learning_rate: 0.0003
+  gamma: 0.99
+  n_epochs: 5
+  policy_kwargs: {net_arch: {pi: [], vf: [64, 64]}, log_std_init: -3.0}
