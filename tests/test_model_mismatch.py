@@ -160,3 +160,17 @@ def test_a_mismatch_with_a_gust_is_refused():
     with pytest.raises(ScenarioError, match="cannot be combined"):
         ftmas_env.get_scenario("chain3-v0", perturbations=[{"kind": "model_mismatch", "params": DRAWN},
                                                            {"kind": "gust", "params": {"std": 0.1}}])
+
+
+def test_the_exponential_of_a_stack_is_scipys_to_rounding_and_each_matrixs_own():
+    from scipy.linalg import expm
+
+    from ftmas_env.linalg import expm_stack
+
+    rng = np.random.default_rng(0)
+    for scale in (1e-3, 0.3, 3.0, 30.0):  # no squaring, then up to 7
+        X = rng.standard_normal((64, 7, 7)) * scale
+        want = expm(X)
+        got = expm_stack(X)
+        assert np.abs(got - want).max() <= 1e-12 * np.abs(want).max()
+        assert np.array_equal(expm_stack(X[9:10])[0], got[9])

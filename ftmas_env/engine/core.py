@@ -154,10 +154,9 @@ class BatchedFTMAS:
         #: the arguments of the observation gather, over the channel's receivers where there is a channel state
         self._gather = gather_of(self.observer, self._no_receivers if self.channel is None else self.channel.receivers,
                                  self.link.graph)
-        #: with nothing in the dynamics stage, one row map for every follower (no heterogeneous kind) and at most
-        #: FUSED_MAX_ROWS follower rows, the step is one kernel
+        #: with nothing in the dynamics stage and at most FUSED_MAX_ROWS follower rows, the step is one kernel
         #: (``ftmas_env.engine.fused``) with the hooks of the kinds around it, bit-identical to the stage walk
-        fused = not self._stages["dynamics"] and self._models is None and B * N <= FUSED_MAX_ROWS
+        fused = not self._stages["dynamics"] and B * N <= FUSED_MAX_ROWS
         self._fused = row_maps(self.sim, self.layout) if fused else None
         channel_kinds = self._stages["channel"]
         #: whether the fused step runs the channel stage before its dynamics, none of its kinds reading the state:

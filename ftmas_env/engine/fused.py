@@ -31,7 +31,7 @@ class RowMaps(NamedTuple):
     """The simulator's row maps and where their rows and fields sit in a source row (``ftmas_env.engine.layout``);
     the widths of the rows and of their inputs are the maps' shapes."""
 
-    follower: np.ndarray  # (inputs, follower_width): [x, w, u] -> [x', w', u, y']
+    follower: np.ndarray  # (1, 1, inputs, follower_width), or (B, N, ...) per follower: [x, w, u] -> [x', w', u, y']
     leader: np.ndarray  # (leader_inputs, leader_width): [x0, v, k, 1] -> the new leader row
     rows0: int  # offset of follower 0's row
     u: int  # offset of u in a follower row
@@ -82,8 +82,9 @@ class Outputs(NamedTuple):
 def row_maps(sim, layout) -> tuple:
     """The fields of the ``RowMaps`` of a ``LinearSimulator`` laid out by a ``BufferLayout``, as a plain tuple
     (numba unboxes a tuple faster than a NamedTuple)."""
-    ld = sim.leader_fields
-    return tuple(RowMaps(sim.follower_map_T, sim.leader_map_T, layout.slices["rows"].start, sim.follower_fields["u"],
+    ld, follower = sim.leader_fields, sim.follower_map_T
+    follower = follower if follower.ndim == 4 else follower[None, None]  # shared by every follower
+    return tuple(RowMaps(follower, sim.leader_map_T, layout.slices["rows"].start, sim.follower_fields["u"],
                          layout.slices["leader"].start, ld["k"], ld["t"], layout.msg0, sim.m, sim.n, sim.u_scale))
 
 
@@ -132,7 +133,7 @@ def _write_actions(actions, source, maps, b):
     """The action stage of env b: u_i / u_max = clip(a, -1, 1) and the messages, into its source row."""
     _, N, A = actions.shape
     follower, _, rows0, u0, _, _, _, msg0, m, _, _ = maps  # RowMaps
-    fw, k = follower.shape[1], A - m
+    fw, k = follower.shape[3], A - m
     for i in range(N):
         r0 = rows0 + i * fw
         for c in range(m):
@@ -178,7 +179,8 @@ def _step_envs(actions, act, source, maps, weights, ending, streams, hashing, ga
     hashes if ``hashing``, the gather if ``observe``."""
     B, N = actions.shape[:2]
     follower, leader, rows0, u0, l0, k_at, t_at, msg0, m, n, u_max = maps  # RowMaps
-    (inputs, fw), (leader_inputs, leader_width) = follower.shape, leader.shape
+    shared_envs, shared_agents, inputs, fw = follower.shape
+    leader_inputs, leader_width = leader.shape
     R, weighted, cost_scale, effort_scale = weights
     obs, reward, V, terminated, truncated, error, u, time, cost = outputs  # Outputs
     row, leader_row = np.empty(fw), np.empty(leader_width)
@@ -187,7 +189,7 @@ def _step_envs(actions, act, source, maps, weights, ending, streams, hashing, ga
             _write_actions(actions, source, maps, b)
         for i in range(N):
             r0 = rows0 + i * fw
-            row_times(source[b, r0:r0 + inputs], follower, row)
+            row_times(source[b, r0:r0 + inputs], follower[min(b, shared_envs - 1), min(i, shared_agents - 1)], row)
             source[b, r0:r0 + fw] = row
         row_times(source[b, l0:l0 + leader_inputs], leader, leader_row)
         source[b, l0:l0 + leader_width] = leader_row

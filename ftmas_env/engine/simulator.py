@@ -84,13 +84,19 @@ class LinearSimulator:
 
     def heterogeneous(self, batch: int, agents: int) -> None:
         """Give every follower of ``batch`` envs its own row map (``set_models``), the nominal one to begin with."""
+        self._nominal_map_T = self.follower_map_T
         self.follower_map_T = np.ascontiguousarray(np.broadcast_to(self.follower_map_T, (
             batch, agents, *self.follower_map_T.shape)))
 
     def set_models(self, env_ids: np.ndarray, A: np.ndarray, B: np.ndarray) -> None:
         """The true models of the followers of envs ``env_ids`` (b,): A (b, N, n, n), B (b, N, n, m), discretized
-        exactly (after ``heterogeneous``)."""
-        self.follower_map_T[env_ids] = self.follower_maps(A, B)
+        exactly (after ``heterogeneous``). A follower whose model is the plant's gets the nominal map, bit for bit;
+        the others are discretized as a stack (``linalg.expm_stack``)."""
+        maps = np.empty((len(env_ids), *self.follower_map_T.shape[1:]))
+        nominal = np.all(A == self.plant.A, axis=(-2, -1)) & np.all(B == self.plant.B, axis=(-2, -1))
+        maps[nominal] = self._nominal_map_T
+        maps[~nominal] = self.follower_maps(A[~nominal], B[~nominal])
+        self.follower_map_T[env_ids] = maps
 
     def step(self, rows: np.ndarray, leader_rows: np.ndarray) -> None:
         """Advance in place by dt, the inputs u held constant: rows (B, N, n+r+m+p), leader_rows (B, ...)."""

@@ -13,8 +13,8 @@ Params:
 Follower i's [x_i; w_i] is discretized exactly with its own (A_i, B_i) and the plant's F, Phi (zero-order hold, as
 the nominal), once per episode; C is the nominal. Every policy keeps the nominal model ``scenario.agent`` (the
 observer + SMC's design, the oracle, the training interface); the leader keeps the nominal A and B. A zero mismatch
-gives the nominal scenario's numbers bit for bit. The step runs the stage walk (no fused kernel), its row products
-one per follower row as before.
+gives the nominal scenario's numbers bit for bit. Each follower row is stepped by its own map, in the fused kernel
+as in the stage walk.
 """
 
 from __future__ import annotations
