@@ -22,7 +22,10 @@ follower switches on its own: when ||eps_i|| has stayed below ``switch_tol`` for
 What it assumes (and what breaks under ``ftmas_env.engine.perturbations``): exact measurements (with noise the
 sign terms chatter on the noise), instantaneous messages (with a delay or packet loss it uses the last
 delivered x^_j as if it were current; it does not read ``neighbor_age``), and the design of the scenario's
-``topology`` (under switching, the design of that graph; the adaptive gain m_i does the rest).
+``topology`` (under switching, the design of that graph; the adaptive gain m_i does the rest). On a directed
+graph (``topology.directed``) the laws are the same, with eps_i summing over the neighbours i hears (edges j -> i),
+and the design reads lambda_min(H), lambda_max(H) as min Re lambda(H), max |lambda(H)| (``Topology.eigenvalues_H``):
+Theorem 1 does not cover it.
 """
 
 from __future__ import annotations

@@ -50,6 +50,10 @@ def _design(args) -> int:
         return 0
     o, s = d.observer, d.sliding
     print(f"# Design of {sc.id} (verified by eigenvalues; solver {o.solver})")
+    if not sc.topology.is_undirected:
+        print("\nThe graph is directed: Theorem 1 and every certificate below assume an undirected graph (Assumption "
+              "2, H symmetric) and do NOT cover it. The gains use the directed-graph reading, min Re lambda(H) and "
+              "max |lambda(H)| in place of lambda_min(H) and lambda_max(H); they certify nothing here.")
     print(f"\nObserver, Theorem 1: LMI (12) with kappa = {o.kappa:g}: lambda_max = {o.lmi_max_eig:.3e} (< 0), "
           f"cond(P1) = {o.condition_number:.3g}")
     print(_matrix("P1", o.P1))

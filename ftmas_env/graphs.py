@@ -1,8 +1,11 @@
-"""Communication topology: weighted undirected graph among followers plus leader pinning (Assumption 2).
+"""Communication topology: weighted graph among followers plus leader pinning (Assumption 2).
 
-W = [w_ij] (N, N) symmetric, non-negative, zero diagonal; D = diag(g_i), g_i > 0 iff follower i sees the
-leader; L = diag(W 1) - W; H = L + D (symmetric, positive definite iff every connected component of
-the follower graph contains a pinned follower). Stored sparse (CSR), so N = 10,000 is practical.
+W = [w_ij] (N, N) non-negative, zero diagonal, w_ij > 0 iff follower i receives from follower j; D = diag(g_i),
+g_i > 0 iff follower i sees the leader; L = diag(W 1) - W; H = L + D. Undirected (the paper's Assumption 2): W
+symmetric, and H is positive definite iff every connected component of the follower graph contains a pinned
+follower. Directed (``directed=True``, beyond the paper): W may be asymmetric (one-way edges j -> i), and every
+follower must be reachable from the leader along the edges (a spanning tree rooted at the leader), which makes
+every eigenvalue of H have a positive real part. Stored sparse (CSR), so N = 10,000 is practical.
 """
 
 from __future__ import annotations
@@ -12,8 +15,8 @@ from functools import cached_property
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.sparse.csgraph import connected_components
-from scipy.sparse.linalg import eigsh
+from scipy.sparse.csgraph import breadth_first_order, connected_components
+from scipy.sparse.linalg import eigs, eigsh
 
 from ftmas_env.errors import TopologyError
 
@@ -34,13 +37,15 @@ def build_bytes(n_agents: int, n_edges: int | None) -> int:
 class Topology:
     """Follower graph ``adjacency`` (N, N) sparse, leader pinning weights ``pinning`` (N,).
 
-    ``positions`` (N, 2), optional, is a layout used only for rendering.
+    ``positions`` (N, 2), optional, is a layout used only for rendering. ``directed``: W may be asymmetric, w_ij > 0
+    for an edge j -> i (i receives from j); every follower must then be reachable from the leader along the edges.
     """
 
     adjacency: sp.csr_array
     pinning: np.ndarray
     positions: np.ndarray | None = None
     check_reachable: bool = field(default=True, repr=False)  # False: one graph of a switching list
+    directed: bool = False
 
     def __post_init__(self):
         W = _as_sparse(self.adjacency)
@@ -55,24 +60,26 @@ class Topology:
             raise TopologyError("adjacency has negative weights; Assumption 2 needs w_ij >= 0")
         if np.any(W.diagonal() != 0):
             raise TopologyError("adjacency has self-loops (non-zero diagonal); set w_ii = 0")
-        if W.nnz and abs(W - W.T).max() > 1e-12 * max(1.0, abs(W).max()):
-            raise TopologyError("adjacency is not symmetric: the graph must be undirected "
-                                "(Assumption 2); use (W + W.T) / 2 or add the reverse edges")
+        if not isinstance(self.directed, (bool, np.bool_)):
+            raise TopologyError(f"directed must be true or false, got {self.directed!r}")
+        if not self.directed and W.nnz and abs(W - W.T).max() > 1e-12 * max(1.0, abs(W).max()):
+            raise TopologyError("adjacency is not symmetric: an undirected graph (Assumption 2) needs w_ij = w_ji; "
+                                "use (W + W.T) / 2, add the reverse edges, or declare the graph directed")
         g = np.array(self.pinning, dtype=np.float64).reshape(-1)
         if g.shape != (N,):
             raise TopologyError(f"pinning has {g.size} entries for {N} followers; give one g_i per follower")
         if not np.all(np.isfinite(g)) or np.any(g < 0):
             raise TopologyError("pinning weights g_i must be finite and >= 0")
         W.eliminate_zeros()
-        n_comp, labels = connected_components(W, directed=False)
-        pinned = np.zeros(n_comp, dtype=bool)  # component c holds a pinned follower
-        pinned[labels[g > 0]] = True
-        if self.check_reachable and not pinned.all():
-            orphan = np.flatnonzero(~pinned)[0]
-            members = np.flatnonzero(labels == orphan)
-            raise TopologyError(
-                f"followers {members[:10].tolist()}{'...' if members.size > 10 else ''} cannot be reached "
-                "from the leader (Assumption 2): pin one of them (g_i > 0) or connect them to a pinned follower")
+        if self.check_reachable:
+            unreached = _unreached(W, g) if self.directed else _unpinned_components(W, g)
+            if unreached.size:
+                fix = ("pin one of them (g_i > 0) or add an edge into them from a reached follower" if self.directed
+                       else "pin one of them (g_i > 0) or connect them to a pinned follower")
+                how = "along the directed edges (no spanning tree rooted at the leader)" if self.directed else \
+                    "(Assumption 2)"
+                raise TopologyError(f"followers {unreached[:10].tolist()}{'...' if unreached.size > 10 else ''} "
+                                    f"cannot be reached from the leader {how}: {fix}")
         g.setflags(write=False)
         object.__setattr__(self, "adjacency", W)
         object.__setattr__(self, "pinning", g)
@@ -85,6 +92,12 @@ class Topology:
     @property
     def n_agents(self) -> int:
         return self.adjacency.shape[0]
+
+    @property
+    def is_undirected(self) -> bool:
+        """Whether W is symmetric (Assumption 2): an undirected graph, or a directed one with every edge both ways."""
+        W = self.adjacency
+        return not self.directed or not W.nnz or abs(W - W.T).max() <= 1e-12 * max(1.0, abs(W).max())
 
     @cached_property
     def degree(self) -> np.ndarray:
@@ -133,12 +146,21 @@ class Topology:
         return index, weight, mask
 
     def eigenvalues_H(self) -> tuple[float, float]:
-        """(lambda_min(H), lambda_max(H)); dense for N <= 2000, Lanczos beyond (computed once)."""
+        """(lambda_min(H), lambda_max(H)) of a symmetric H; dense for N <= 2000, Lanczos beyond (computed once).
+
+        For a directed graph with an asymmetric W (beyond Theorem 1, which needs a symmetric H), the reading the
+        baselines use: (min Re lambda(H), max |lambda(H)|), both > 0 when the leader reaches every follower."""
         return self._eigenvalues_H
 
     @cached_property
     def _eigenvalues_H(self) -> tuple[float, float]:
         H = self.H
+        if not self.is_undirected:
+            if self.n_agents <= _DENSE_EIG_LIMIT:
+                eig = np.linalg.eigvals(H.toarray())
+            else:
+                eig = np.concatenate([eigs(H, k=1, which=which, return_eigenvectors=False) for which in ("SR", "LM")])
+            return float(eig.real.min()), float(np.abs(eig).max())
         if self.n_agents <= _DENSE_EIG_LIMIT:
             eig = np.linalg.eigvalsh(H.toarray())
             return float(eig[0]), float(eig[-1])
@@ -147,13 +169,39 @@ class Topology:
         return float(lo), float(hi)
 
     def to_dict(self) -> dict:
+        """The scenario file's form: undirected edges [i, j, w_ij] with i < j, or directed edges [j, i, w_ij] (j sends
+        to i) and ``directed``."""
         W = self.adjacency.tocoo()
-        out = {"n_agents": self.n_agents,
-               "edges": [[int(i), int(j), float(w)] for i, j, w in zip(W.row, W.col, W.data) if i < j],
-               "pinning": self.pinning.tolist()}
+        edges = [[int(j), int(i), float(w)] for i, j, w in zip(W.row, W.col, W.data)] if self.directed else [
+            [int(i), int(j), float(w)] for i, j, w in zip(W.row, W.col, W.data) if i < j]
+        out = {"n_agents": self.n_agents, "edges": edges, "pinning": self.pinning.tolist()}
+        if self.directed:
+            out["directed"] = True
         if self.positions is not None:
             out["positions"] = self.positions.tolist()
         return out
+
+
+def _unpinned_components(W: sp.csr_array, g: np.ndarray) -> np.ndarray:
+    """The followers of the first connected component (of the undirected graph W) without a pinned follower."""
+    n_comp, labels = connected_components(W, directed=False)
+    pinned = np.zeros(n_comp, dtype=bool)  # component c holds a pinned follower
+    pinned[labels[g > 0]] = True
+    if pinned.all():
+        return np.zeros(0, dtype=np.int64)
+    return np.flatnonzero(labels == np.flatnonzero(~pinned)[0])
+
+
+def _unreached(W: sp.csr_array, g: np.ndarray) -> np.ndarray:
+    """The followers that no directed path from the leader reaches (the leader, node N, sends to the pinned
+    followers, follower j to every i with w_ij > 0), sorted."""
+    N = W.shape[0]
+    pins = sp.csr_array((np.ones(np.count_nonzero(g > 0)), (np.zeros(np.count_nonzero(g > 0), dtype=int),
+                                                            np.flatnonzero(g > 0))), shape=(1, N))
+    sends = sp.csr_array(sp.block_array([[W.T, None], [pins, None]], format="csr"), shape=(N + 1, N + 1))
+    reached = np.zeros(N + 1, dtype=bool)
+    reached[breadth_first_order(sends, N, directed=True, return_predecessors=False)] = True
+    return np.flatnonzero(~reached[:N])
 
 
 def _as_sparse(adjacency) -> sp.csr_array:
@@ -193,11 +241,13 @@ def pinning_vector(n_agents: int, pinned, weight: float = 1.0) -> np.ndarray:
     return g
 
 
-def edge_adjacency(n_agents: int, edges, weight: float = 1.0) -> sp.csr_array:
-    """Symmetric sparse W (N, N) from an undirected edge list [(i, j) or (i, j, w_ij)].
+def edge_adjacency(n_agents: int, edges, weight: float = 1.0, directed: bool = False) -> sp.csr_array:
+    """Sparse W (N, N) from an edge list [(i, j) or (i, j, w_ij)]: undirected (symmetric W), or ``directed``, where
+    an edge (j, i, w_ij) goes from j to i (i receives from j: W[i, j] = w_ij).
 
-    Each undirected edge may appear once: (0, 1) together with (1, 0) is a duplicate and an error, as are
-    self-loops, node indices that are not integers in [0, N) and weights that are not finite and > 0.
+    Each edge may appear once: undirected, (0, 1) together with (1, 0) is a duplicate and an error (directed, they are
+    two edges), as are self-loops, node indices that are not integers in [0, N) and weights that are not finite and
+    > 0.
     """
     if isinstance(n_agents, bool) or not isinstance(n_agents, (int, np.integer)) or n_agents < 1:
         raise TopologyError(f"n_agents must be an integer >= 1, got {n_agents!r}")
@@ -220,24 +270,32 @@ def edge_adjacency(n_agents: int, edges, weight: float = 1.0) -> sp.csr_array:
                                 f"(0 .. {n_agents - 1})")
         if i == j:
             raise TopologyError(f"edge {k} {list(e)!r} is a self-loop; remove it")
-        pair = (min(i, j), max(i, j))
+        pair = (i, j) if directed else (min(i, j), max(i, j))
         if pair in seen:
-            raise TopologyError(f"edge {k} {list(e)!r} repeats edge {seen[pair]} (edges are undirected: (i, j) "
-                                "and (j, i) are the same edge); give each edge once")
+            same = "" if directed else " (edges are undirected: (i, j) and (j, i) are the same edge)"
+            raise TopologyError(f"edge {k} {list(e)!r} repeats edge {seen[pair]}{same}; give each edge once")
         seen[pair] = k
         w = e[2] if len(e) > 2 else weight
         if isinstance(w, bool) or not isinstance(w, (int, float, np.integer, np.floating)) or not (
                 np.isfinite(w) and w > 0):
             raise TopologyError(f"edge {k} {list(e)!r}: the weight w_ij must be a finite number > 0, got {w!r}")
-        rows += [i, j]
-        cols += [j, i]
-        data += [float(w), float(w)]
+        if directed:  # i sends to j
+            rows.append(j)
+            cols.append(i)
+            data.append(float(w))
+        else:
+            rows += [i, j]
+            cols += [j, i]
+            data += [float(w), float(w)]
     return sp.csr_array(sp.coo_array((data, (rows, cols)), shape=(n_agents, n_agents)).tocsr())
 
 
-def from_edges(n_agents: int, edges, pinned=(0,), weight: float = 1.0, positions=None) -> Topology:
-    """Topology from an undirected edge list [(i, j) or (i, j, w_ij)]; ``pinned`` as in pinning_vector."""
-    return Topology(edge_adjacency(n_agents, edges, weight), pinning_vector(n_agents, pinned), positions)
+def from_edges(n_agents: int, edges, pinned=(0,), weight: float = 1.0, positions=None,
+               directed: bool = False) -> Topology:
+    """Topology from an edge list [(i, j) or (i, j, w_ij)], undirected or ``directed`` (i -> j: j receives from i);
+    ``pinned`` as in pinning_vector."""
+    return Topology(edge_adjacency(n_agents, edges, weight, directed), pinning_vector(n_agents, pinned), positions,
+                    directed=directed)
 
 
 def _circle(n: int) -> np.ndarray:
@@ -338,18 +396,18 @@ def erdos_renyi_connected(n_agents: int, p: float, seed: int = 0, pinned=(0,), w
                         f"about log(N)/N = {np.log(n_agents) / n_agents:.3g}")
 
 
-def from_adjacency(adjacency, pinning, positions=None) -> Topology:
-    """Topology from a dense or sparse (N, N) adjacency and pinning weights (N,) or indices."""
+def from_adjacency(adjacency, pinning, positions=None, directed: bool = False) -> Topology:
+    """Topology from a dense or sparse (N, N) adjacency (w_ij > 0: i receives from j) and pinning weights (N,) or
+    indices."""
     W = _as_sparse(adjacency)
-    return Topology(W, pinning_vector(W.shape[0], pinning), positions)
+    return Topology(W, pinning_vector(W.shape[0], pinning), positions, directed=directed)
 
 
 def from_networkx(graph, pinned=(0,), weight: str = "weight") -> Topology:
-    """Topology from an undirected networkx graph; nodes are ordered as ``list(graph.nodes)``."""
+    """Topology from a networkx graph, undirected or directed (an edge u -> v: v receives from u); nodes are ordered
+    as ``list(graph.nodes)``."""
     import networkx as nx
 
-    if graph.is_directed():
-        raise TopologyError("the networkx graph is directed; Assumption 2 needs an undirected graph "
-                            "(use graph.to_undirected())")
     W = nx.to_scipy_sparse_array(graph, weight=weight, format="csr")
-    return Topology(W, pinning_vector(W.shape[0], pinned))
+    directed = graph.is_directed()
+    return Topology(sp.csr_array(W.T) if directed else W, pinning_vector(W.shape[0], pinned), directed=directed)

@@ -27,8 +27,9 @@ class Renderer:
             ang = 2 * np.pi * np.arange(N) / N
             self.pos = np.stack([np.cos(ang), np.sin(ang)], axis=1)
         W = topo.adjacency.tocoo()
-        keep = W.row < W.col
-        self.edges = np.stack([W.row[keep], W.col[keep]], axis=1)
+        self.directed = not topo.is_undirected
+        keep = np.ones(W.nnz, dtype=bool) if self.directed else W.row < W.col
+        self.edges = np.stack([W.col[keep], W.row[keep]], axis=1)  # [sender j, receiver i] of w_ij
         self.times: list[float] = []
         self.errors: list[np.ndarray] = []
         self.ratios: list[float] = []
@@ -58,8 +59,12 @@ class Renderer:
         norm = colors.Normalize(vmin=0.0, vmax=max(float(err.max()), 1e-6))
         P = self.pos
         if len(self.edges) <= 20000:
-            for i, j in self.edges:
-                ax_g.plot(P[[i, j], 0], P[[i, j], 1], color="0.75", lw=0.8, zorder=1)
+            for j, i in self.edges:
+                if self.directed:  # an arrow from the sender j to the receiver i
+                    ax_g.annotate("", xy=P[i], xytext=P[j], zorder=1, arrowprops={
+                        "arrowstyle": "-|>", "color": "0.6", "lw": 0.8, "shrinkA": 8, "shrinkB": 8})
+                else:
+                    ax_g.plot(P[[i, j], 0], P[[i, j], 1], color="0.75", lw=0.8, zorder=1)
         leader = np.array([P[:, 0].mean(), P[:, 1].max() + 0.3 * (np.ptp(P[:, 1]) + 1.0)])
         for i in np.flatnonzero(self.scenario.topology.pinning > 0):
             ax_g.plot([leader[0], P[i, 0]], [leader[1], P[i, 1]], color="tab:red", lw=0.8, ls="--", zorder=1)

@@ -281,7 +281,7 @@ class Scenario:
 SECTIONS = {
     "agent": ("A", "B", "C", "F", "Phi", "check_assumptions"),
     "leader": ("S", "v0", "gamma_map", "theta0"),
-    "topology": ("n_agents", "edges", "adjacency", "pinning", "positions"),
+    "topology": ("n_agents", "edges", "adjacency", "pinning", "positions", "directed"),
 }
 REQUIRED = {
     "": ("agent", "leader", "topology", "ftb", "dt", "horizon", "u_max"),
@@ -348,7 +348,8 @@ def scenario_from_dict(d: dict) -> Scenario:
     """Build a Scenario from a dict with the keys of ``Scenario.to_dict`` (see README for an example).
 
     ``topology`` is ``{"n_agents", "edges": [[i, j, w], ...], "pinning": [...]}`` or
-    ``{"adjacency": [[...]], "pinning": [...]}``; ``pinning`` holds the N weights g_i. Unknown keys at
+    ``{"adjacency": [[...]], "pinning": [...]}``; ``pinning`` holds the N weights g_i. With ``"directed": true`` an
+    edge [j, i, w] goes one way, from j to i (i receives from j), and ``adjacency[i][j]`` is its weight. Unknown keys at
     any level, missing required keys and non-finite numbers anywhere raise ``ScenarioError`` naming them, and
     so, before anything is read or built, do followers and edges that would not fit in memory.
     """
@@ -356,11 +357,15 @@ def scenario_from_dict(d: dict) -> Scenario:
     top = d["topology"]
     _check_size(top)
     check_finite_tree(d, "")
+    directed = top.get("directed", False)
+    if not isinstance(directed, bool):
+        raise ScenarioError(f"topology.directed must be true or false, got {directed!r}")
     if "adjacency" in top:
         W = top["adjacency"]
     else:
-        W = graphs.edge_adjacency(integer(top["n_agents"], "topology.n_agents", minimum=1), top["edges"])
-    topology = graphs.Topology(W, top["pinning"], top.get("positions"))
+        W = graphs.edge_adjacency(integer(top["n_agents"], "topology.n_agents", minimum=1), top["edges"],
+                                  directed=directed)
+    topology = graphs.Topology(W, top["pinning"], top.get("positions"), directed=directed)
     return Scenario(
         id=d.get("id", "custom-v0"), description=d.get("description", ""),
         agent=AgentModel(**d["agent"]), leader=Leader(**d["leader"]), topology=topology,

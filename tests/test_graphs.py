@@ -63,8 +63,8 @@ def test_from_networkx_and_adjacency():
     assert topo.n_agents == 10 and np.all(topo.degree == 3)
     same = graphs.from_adjacency(nx.to_numpy_array(G), pinning=(0, 5))
     assert (topo.adjacency != same.adjacency).nnz == 0
-    with pytest.raises(TopologyError, match="directed"):
-        graphs.from_networkx(nx.DiGraph([(0, 1)]))
+    one_way = graphs.from_networkx(nx.DiGraph([(0, 1), (1, 2)]))  # u -> v: v receives from u
+    assert one_way.directed and one_way.adjacency[1, 0] == 1 and one_way.adjacency[0, 1] == 0
 
 
 def test_large_sparse_graph_is_practical():

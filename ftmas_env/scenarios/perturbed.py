@@ -19,6 +19,9 @@ dt = 0.01 s over 10 s; each adds one perturbation family (``ftmas_env.engine.per
   paper-mismatch-v0   heterogeneous followers: per episode A_i = A + dA_i with ||dA_i||_2 <= 0.3 and
                       B_i = B (1 + db_i) with |db_i| <= 0.2; every policy keeps the nominal model
   chain3-mismatch-v0  chain3-v0 with heterogeneous followers: ||dA_i||_2 <= 0.2, |db_i| <= 0.2 per episode
+  paper-directed-v0   a directed graph: the one-way cycle 1 -> 2 -> 3 -> 4 -> 1, follower 1 pinned (beyond
+                      Assumption 2: Theorem 1 does not cover it)
+  chain3-directed-v0  chain3-v0 on the one-way path 0 -> 1 -> ... -> 5 (predecessor following), follower 0 pinned
   paper-unmeasured-v0, chain3-unmeasured-v0   w_i not measured (``info.measure_disturbance = False``, an
                       information model, not a kind): the observer + SMC uses the bound of the nominal exosystem
                       (``baselines.observer_smc.disturbance_bound_of``) instead of cancelling w_i
@@ -29,6 +32,7 @@ perturbations=[{"kind": "delay", "params": {"steps": 10, "leader": True}}])``, o
 
 from __future__ import annotations
 
+from ftmas_env import graphs
 from ftmas_env.registry import register_scenario
 from ftmas_env.scenario import Scenario
 from ftmas_env.scenarios.integrator_chain import chain3_v0
@@ -158,3 +162,25 @@ def chain3_mismatch_v0() -> Scenario:
     drawn per episode; every policy keeps the nominal model."""
     return chain3_v0().replace(id="chain3-mismatch-v0", description=chain3_mismatch_v0.__doc__,
                                perturbations=[{"kind": "model_mismatch", "params": CHAIN3_MISMATCH}])
+
+
+@register_scenario("paper-directed-v0")
+def paper_directed_v0() -> Scenario:
+    """Section 4, dt = 0.01 s, 10 s, on the directed cycle 1 -> 2 -> 3 -> 4 -> 1 with follower 1 pinned: each follower
+    hears one neighbour (beyond Assumption 2; Theorem 1 does not cover it)."""
+    base = paper_scenario("paper-directed-v0", pinning=[1.0, 0.0, 0.0, 0.0], dt=0.01, horizon=10.0,
+                          description=paper_directed_v0.__doc__)
+    one_way = graphs.from_edges(4, [[0, 1], [1, 2], [2, 3], [3, 0]], pinned=(0,), positions=base.topology.positions,
+                                directed=True)
+    return base.replace(topology=one_way)
+
+
+@register_scenario("chain3-directed-v0")
+def chain3_directed_v0() -> Scenario:
+    """chain3-v0 on the directed path 0 -> 1 -> ... -> 5 (predecessor following), follower 0 pinned (beyond
+    Assumption 2; Theorem 1 does not cover it)."""
+    base = chain3_v0()
+    N = base.n_agents
+    one_way = graphs.from_edges(N, [[i, i + 1] for i in range(N - 1)], pinned=(0,), positions=base.topology.positions,
+                                directed=True)
+    return base.replace(id="chain3-directed-v0", description=chain3_directed_v0.__doc__, topology=one_way)

@@ -3,7 +3,7 @@
 # keeps its two layers of 64; docs/LEARNING.md, the control period).
 #   ftmas train ppo --config training/configs/chain3-rl-ppo-linear-v0.yaml --out runs/chain3-rl-ppo-linear
 scenario: chain3-rl-v0
-timesteps: 6000000
+timesteps: 20000000
 num_envs: 16
 seed: 0
 features: relative
@@ -11,9 +11,9 @@ messages: offset
 message_scale: 2.0
 shaping: 1.0
 normalize_reward: false
-eval_every: 500000
+eval_every: 1000000
 eval_seeds: [10000, 10001, 10002, 10003, 10004, 10005, 10006, 10007]
-checkpoint_every: 2000000
+checkpoint_every: 4000000
 ppo:
   n_steps: 256
   batch_size: 4096

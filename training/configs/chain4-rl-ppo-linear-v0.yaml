@@ -1,0 +1,22 @@
+# PPO from scratch on chain4-rl-v0: chain3-rl-ppo-linear-v0.yaml with the scenario changed (a linear policy, the
+# critic with two layers of 64, a decision every 0.1 s; docs/LEARNING.md, the control period).
+#   ftmas train ppo --config training/configs/chain4-rl-ppo-linear-v0.yaml --out runs/chain4-rl-ppo-linear
+scenario: chain4-rl-v0
+timesteps: 20000000
+num_envs: 16
+seed: 0
+features: relative
+messages: offset
+message_scale: 2.0
+shaping: 1.0
+normalize_reward: false
+eval_every: 1000000
+eval_seeds: [10000, 10001, 10002, 10003, 10004, 10005, 10006, 10007]
+checkpoint_every: 4000000
+ppo:
+  n_steps: 256
+  batch_size: 4096
+  learning_rate: 0.0003
+  gamma: 0.99
+  n_epochs: 5
+  policy_kwargs: {net_arch: {pi: [], vf: [64, 64]}, log_std_init: -3.0}
