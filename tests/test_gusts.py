@@ -1,9 +1,10 @@
-"""The ``gust`` kind: an Ornstein-Uhlenbeck gust through F, stepped exactly. Its step's mean and covariance against
-the integrals they are, its samples against them, its statistics independent of dt, zero gust bit-identical."""
+"""The ``gust`` kind: an Ornstein-Uhlenbeck gust or band-limited noise through F, stepped exactly. Its step's mean
+and covariance against the integrals they are, its samples against them, its statistics independent of dt, zero
+gust bit-identical; band-limited gusts against their sinusoids and their variance."""
 
 import numpy as np
 import pytest
-from scipy.integrate import quad_vec
+from scipy.integrate import quad_vec, solve_ivp
 from scipy.linalg import expm
 
 import ftmas_env
@@ -107,5 +108,58 @@ def test_a_gust_is_the_same_alone_and_in_a_batch_and_zero_gust_changes_nothing()
     ({"covariance": [[True, 0.0], [0.0, 1.0]]}, r"r x r = 2 x 2"),
     ({"covariance": [[1.0, 0.0], [0.0, 1.0]], "std": 0.3}, "not both")])
 def test_a_bad_gust_is_refused(params, match):
+    with pytest.raises(ScenarioError, match=match):
+        ftmas_env.get_scenario("chain3-v0", perturbations=[{"kind": "gust", "params": params}])
+
+
+BAND = {"mode": "band_limited", "std": 0.4, "band_hz": [0.2, 2.0], "components": 6}
+
+
+def test_band_limited_gusts_are_the_sum_of_their_sinusoids_stepped_exactly():
+    """x_i of the engine (zero actions, x and w starting at 0) against solve_ivp of x' = A x + F g_i(t) with
+    g_i(t) = std sqrt(2 / K) sum_k sin(omega_k t + phi_k), the phases read from the episode's oscillator states."""
+    sc = ftmas_env.get_scenario("chain3-v0", perturbations=[{"kind": "gust", "params": BAND}])
+    engine = BatchedFTMAS(sc, 1)
+    still = {"follower_states": np.zeros((sc.n_agents, 3)), "disturbance_states": np.zeros((sc.n_agents, 2))}
+    engine.reset(np.random.default_rng(2), initial=still)
+    kind = engine.perturbations[0]
+    phases = np.arctan2(kind.z[0, :, 0::2], kind.z[0, :, 1::2])  # (N, r K): [sin, cos] per (component, sinusoid)
+    K, (low, high) = BAND["components"], BAND["band_hz"]
+    omega = 2 * np.pi * (low + (np.arange(K) + 0.5) * (high - low) / K)
+    a = np.zeros((1, sc.n_agents, sc.action_dim))
+    steps = 300
+    xs = np.array([engine.step(a) and engine.x[0].copy() for _ in range(steps)])
+    A, F = sc.agent.A, sc.agent.F
+    times = sc.dt * np.arange(1, steps + 1)
+    for i in range(sc.n_agents):
+        phi = phases[i].reshape(2, K)
+
+        def gust(t, phi=phi):
+            return BAND["std"] * np.sqrt(2 / K) * np.sin(omega * t + phi).sum(axis=1)
+
+        sol = solve_ivp(lambda t, x, gust=gust: A @ x + F @ gust(t), (0, times[-1]), np.zeros(3), t_eval=times,
+                        rtol=1e-11, atol=1e-13, method="DOP853")
+        assert np.allclose(xs[:, i], sol.y.T, rtol=0, atol=1e-8)
+
+
+def test_band_limited_gusts_have_the_variance_asked_for_and_zero_std_changes_nothing():
+    sc = ftmas_env.get_scenario("chain3-v0", perturbations=[{"kind": "gust", "params": BAND}])
+    engine = BatchedFTMAS(sc, 500)
+    engine.reset(np.random.default_rng(0))
+    kind = engine.perturbations[0]
+    K = BAND["components"]
+    g = BAND["std"] * np.sqrt(2 / K) * kind.z[..., 0::2].reshape(500, sc.n_agents, 2, K).sum(axis=-1)
+    assert np.var(g) == pytest.approx(BAND["std"] ** 2, rel=0.1)
+    assert abs(np.mean(g)) < 0.05
+    zero = ftmas_env.get_scenario("chain3-v0", perturbations=[{"kind": "gust", "params": dict(BAND, std=0.0)}])
+    assert BatchedFTMAS(zero, 1)._fused is not None
+
+
+@pytest.mark.parametrize("params, match", [
+    (dict(BAND, band_hz=[2.0, 1.0]), "low < high"), (dict(BAND, band_hz=[1.0]), r"\[low, high\]"),
+    (dict(BAND, components=0), "components"), (dict(BAND, covariance=[[1.0, 0.0], [0.0, 1.0]]), "of mode 'ou'"),
+    (dict(BAND, time_constant_s=0.5), "of mode 'ou'"), ({"std": 0.1, "band_hz": [0.1, 1.0]}, "of mode 'band_limited'"),
+    (dict(BAND, mode="pink"), "gust.mode must be one of")])
+def test_a_bad_band_limited_gust_is_refused(params, match):
     with pytest.raises(ScenarioError, match=match):
         ftmas_env.get_scenario("chain3-v0", perturbations=[{"kind": "gust", "params": params}])

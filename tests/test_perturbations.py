@@ -96,7 +96,7 @@ def test_specs_round_trip_through_json_yaml_show_and_overrides(tmp_path):
     ({"kind": "switching_topology", "params": {"graphs": SPLIT, "mode": "markov", "transition": [0.5] * 4}},
      "2 x 2 matrix"),
     ({"kind": "hail", "params": {}},
-     "unknown perturbation kind 'hail'.*known kinds: actuator_fault, delay, exosystem_mismatch, gust, "
+     "unknown perturbation kind 'hail'.*known kinds: actuator_fault, delay, exosystem_mismatch, gust, gust_event, "
      "measurement_noise"),
     ({"kind": "delays", "params": {}}, "did you mean 'delay'"),
     ({"kind": "delay", "params": {"stepz": 2}}, "did you mean 'steps'"),

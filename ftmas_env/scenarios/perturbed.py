@@ -22,6 +22,10 @@ dt = 0.01 s over 10 s; each adds one perturbation family (``ftmas_env.engine.per
   paper-directed-v0   a directed graph: the one-way cycle 1 -> 2 -> 3 -> 4 -> 1, follower 1 pinned (beyond
                       Assumption 2: Theorem 1 does not cover it)
   chain3-directed-v0  chain3-v0 on the one-way path 0 -> 1 -> ... -> 5 (predecessor following), follower 0 pinned
+  paper-bandgust-v0   band-limited gusts through F: std 0.2 per component, 8 random-phase sinusoids in 0.1-2 Hz
+  chain3-bandgust-v0  chain3-v0 with band-limited gusts: std 0.5 per component, 8 sinusoids in 0.1-2 Hz
+  paper-pulse-v0      a gust pulse on followers 2 and 4: onset U(2, 6) s, 0.5 s long, amplitude U(-1, 1) per component
+  chain3-pulse-v0     chain3-v0 with a gust pulse on every follower: onset U(2, 15) s, 1 s, amplitude U(-0.5, 0.5)
   paper-unmeasured-v0, chain3-unmeasured-v0   w_i not measured (``info.measure_disturbance = False``, an
                       information model, not a kind): the observer + SMC uses the bound of the nominal exosystem
                       (``baselines.observer_smc.disturbance_bound_of``) instead of cancelling w_i
@@ -52,6 +56,12 @@ PAPER_GUST = {"std": 0.2, "time_constant_s": 0.5}
 CHAIN3_GUST = {"std": 0.5, "time_constant_s": 0.5}
 PAPER_MISMATCH = {"mode": "drawn", "dA_norm": 0.3, "db_max": 0.2}
 CHAIN3_MISMATCH = {"mode": "drawn", "dA_norm": 0.2, "db_max": 0.2}
+PAPER_BANDGUST = {"mode": "band_limited", "std": 0.2, "band_hz": [0.1, 2.0], "components": 8}
+CHAIN3_BANDGUST = {"mode": "band_limited", "std": 0.5, "band_hz": [0.1, 2.0], "components": 8}
+PAPER_PULSE = {"shape": "pulse", "agents": [1, 3], "onset_s": {"uniform": [2.0, 6.0]}, "duration_s": 0.5,
+               "amplitude": {"uniform": [-1.0, 1.0]}}
+CHAIN3_PULSE = {"shape": "pulse", "onset_s": {"uniform": [2.0, 15.0]}, "duration_s": 1.0,
+                "amplitude": {"uniform": [-0.5, 0.5]}}
 PAPER_EXO_SCALE = 1.5
 CHAIN3_EXO_SCALE = 2.0
 
@@ -184,3 +194,30 @@ def chain3_directed_v0() -> Scenario:
     one_way = graphs.from_edges(N, [[i, i + 1] for i in range(N - 1)], pinned=(0,), positions=base.topology.positions,
                                 directed=True)
     return base.replace(id="chain3-directed-v0", description=chain3_directed_v0.__doc__, topology=one_way)
+
+
+@register_scenario("paper-bandgust-v0")
+def paper_bandgust_v0() -> Scenario:
+    """Section 4, follower 1 pinned, dt = 0.01 s, 10 s, with band-limited gusts (std 0.2, 8 sinusoids in 0.1-2 Hz)."""
+    return _paper("paper-bandgust-v0", "gust", PAPER_BANDGUST, paper_bandgust_v0.__doc__)
+
+
+@register_scenario("chain3-bandgust-v0")
+def chain3_bandgust_v0() -> Scenario:
+    """chain3-v0 with band-limited gusts through F (std 0.5 per component, 8 sinusoids in 0.1-2 Hz)."""
+    return chain3_v0().replace(id="chain3-bandgust-v0", description=chain3_bandgust_v0.__doc__,
+                               perturbations=[{"kind": "gust", "params": CHAIN3_BANDGUST}])
+
+
+@register_scenario("paper-pulse-v0")
+def paper_pulse_v0() -> Scenario:
+    """Section 4, follower 1 pinned, dt = 0.01 s, 10 s, a gust pulse on followers 2 and 4 (onset U(2, 6) s, 0.5 s,
+    amplitude U(-1, 1) per component)."""
+    return _paper("paper-pulse-v0", "gust_event", PAPER_PULSE, paper_pulse_v0.__doc__)
+
+
+@register_scenario("chain3-pulse-v0")
+def chain3_pulse_v0() -> Scenario:
+    """chain3-v0 with a gust pulse on every follower (onset U(2, 15) s, 1 s long, amplitude U(-0.5, 0.5))."""
+    return chain3_v0().replace(id="chain3-pulse-v0", description=chain3_pulse_v0.__doc__,
+                               perturbations=[{"kind": "gust_event", "params": CHAIN3_PULSE}])

@@ -13,8 +13,11 @@ Built-in kinds (parameters and units in each class's docstring):
   exosystem_mismatch  dynamics  the true exosystem of the disturbances differs from the nominal Phi that every
                                 policy keeps (its frequencies scaled, or another matrix); set when the engine is
                                 built, no step hook
-  gust                dynamics  an Ornstein-Uhlenbeck gust through F beside the exosystem's w_i (stationary
-                                covariance, correlation time), discretized exactly (Van Loan)
+  gust                dynamics  a stochastic gust through F beside the exosystem's w_i: an Ornstein-Uhlenbeck
+                                process (stationary covariance, correlation time) or band-limited noise (random-
+                                phase sinusoids in a band), discretized exactly
+  gust_event          dynamics  a step or a pulse of disturbance through F on some followers, with onset, duration
+                                and amplitude given or drawn per episode; exact on the step grid
   model_mismatch      dynamics  heterogeneous followers: A_i = A + dA_i, B_i = B (1 + db_i), drawn per episode
                                 within a norm bound or given; each follower discretized exactly on its own, every
                                 policy keeps the nominal model
@@ -35,6 +38,7 @@ from ftmas_env.engine.perturbations import (  # noqa: E402,F401  (register the k
     exosystem,
     fault,
     gust,
+    gust_event,
     loss,
     mismatch,
     noise,

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from types import MappingProxyType
 from typing import ClassVar
@@ -11,7 +11,7 @@ from typing import ClassVar
 from ftmas_env.engine.link_draws import run_draw
 from ftmas_env.engine.pipeline import STAGES
 from ftmas_env.errors import ScenarioError, suggest
-from ftmas_env.validation import check_finite_tree, check_keys
+from ftmas_env.validation import check_finite_tree, check_keys, integer
 
 _KINDS: dict[str, type[Perturbation]] = {}
 
@@ -32,6 +32,50 @@ def plain(value):
     if isinstance(value, tuple):
         return [plain(v) for v in value]
     return value
+
+
+def drawn_spec(value, field: str, number, each: str) -> tuple:
+    """A parameter given as one number, a list of them (one per ``each``), or ``{"uniform": [low, high]}`` drawn per
+    episode: ("same", x), ("given", (x, ...)) or ("uniform", low, high), every number checked by ``number`` (a
+    callable of one value that returns it as a float)."""
+    if isinstance(value, Mapping):
+        if set(value) != {"uniform"}:
+            raise ScenarioError(f"{field} as a mapping must be {{\"uniform\": [low, high]}}, got {plain(value)!r}")
+        bounds = value["uniform"]
+        if isinstance(bounds, (str, bytes)) or not isinstance(bounds, Sequence) or len(bounds) != 2:
+            raise ScenarioError(f"{field}.uniform must be [low, high], got {plain(bounds)!r}")
+        low, high = (number(b) for b in bounds)
+        if low > high:
+            raise ScenarioError(f"{field}.uniform = [{low:g}, {high:g}] has low > high: swap them")
+        return ("uniform", low, high)
+    if isinstance(value, Sequence) and not isinstance(value, (str, bytes)):
+        if not value:
+            raise ScenarioError(f"{field} is an empty list: give one number per {each}")
+        return ("given", tuple(number(v) for v in value))
+    return ("same", number(value))
+
+
+def follower_indices(agents, field: str) -> tuple | None:
+    """A kind's ``agents`` parameter: None (every follower) or a non-empty list of distinct follower indices."""
+    if agents is None:
+        return None
+    if isinstance(agents, (str, bytes)) or not isinstance(agents, Sequence) or not agents:
+        raise ScenarioError(f"{field} must be a non-empty list of follower indices (or absent: every follower), got "
+                            f"{plain(agents)!r}")
+    out = tuple(integer(a, f"{field}[{i}]", minimum=0) for i, a in enumerate(agents))
+    if len(set(out)) != len(out):
+        raise ScenarioError(f"{field} lists a follower twice: {list(out)}")
+    return out
+
+
+def followers_of(agents: tuple | None, N: int, where: str, field: str) -> tuple:
+    """The followers a kind acts on (``follower_indices``' value; None: every follower), each one of the N."""
+    agents = tuple(range(N)) if agents is None else agents
+    beyond = [a for a in agents if a >= N]
+    if beyond:
+        raise ScenarioError(f"{where}: {field} {beyond} are not followers of this scenario (N = {N}: indices "
+                            f"0 .. {N - 1})")
+    return agents
 
 
 @dataclass(frozen=True, eq=False)

@@ -18,16 +18,21 @@ the policies are not told. The reward's effort term and the info's ``control`` a
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from types import MappingProxyType
 
 import numpy as np
 
 from ftmas_env.engine.compiled import kernel
-from ftmas_env.engine.perturbations.base import Perturbation, plain, register_perturbation
+from ftmas_env.engine.perturbations.base import (
+    Perturbation,
+    drawn_spec,
+    follower_indices,
+    followers_of,
+    register_perturbation,
+)
 from ftmas_env.errors import ScenarioError
-from ftmas_env.validation import integer, real_number
+from ftmas_env.validation import real_number
 
 MODES = ("loss_of_effectiveness", "bias", "stuck")
 #: the parameter that gives each mode's magnitude, and the interval it must lie in (closed, but rho > 0)
@@ -47,22 +52,7 @@ def _number(value, field: str) -> float:
 
 def magnitude_spec(value, field: str) -> tuple:
     """A magnitude spec as ("same", x), ("given", (x, ...)) or ("uniform", low, high), checked."""
-    if isinstance(value, Mapping):
-        if set(value) != {"uniform"}:
-            raise ScenarioError(f"actuator_fault.{field} as a mapping must be {{\"uniform\": [low, high]}}, got "
-                                f"{plain(value)!r}")
-        bounds = value["uniform"]
-        if isinstance(bounds, (str, bytes)) or not isinstance(bounds, Sequence) or len(bounds) != 2:
-            raise ScenarioError(f"actuator_fault.{field}.uniform must be [low, high], got {plain(bounds)!r}")
-        low, high = (_number(b, field) for b in bounds)
-        if low > high:
-            raise ScenarioError(f"actuator_fault.{field}.uniform = [{low:g}, {high:g}] has low > high: swap them")
-        return ("uniform", low, high)
-    if isinstance(value, Sequence) and not isinstance(value, (str, bytes)):
-        if not value:
-            raise ScenarioError(f"actuator_fault.{field} is an empty list: give one number per faulty follower")
-        return ("given", tuple(_number(v, field) for v in value))
-    return ("same", _number(value, field))
+    return drawn_spec(value, f"actuator_fault.{field}", lambda v: _number(v, field), "faulty follower")
 
 
 @dataclass(frozen=True)
@@ -77,14 +67,7 @@ class FaultParams:
     def __post_init__(self):
         if self.mode not in MODES:
             raise ScenarioError(f"actuator_fault.mode must be one of {MODES}, got {self.mode!r}")
-        if self.agents is not None:
-            if isinstance(self.agents, (str, bytes)) or not isinstance(self.agents, Sequence) or not self.agents:
-                raise ScenarioError(f"actuator_fault.agents must be a non-empty list of follower indices (or "
-                                    f"absent: every follower), got {plain(self.agents)!r}")
-            agents = tuple(integer(a, f"actuator_fault.agents[{i}]", minimum=0) for i, a in enumerate(self.agents))
-            if len(set(agents)) != len(agents):
-                raise ScenarioError(f"actuator_fault.agents lists a follower twice: {list(agents)}")
-            object.__setattr__(self, "agents", agents)
+        object.__setattr__(self, "agents", follower_indices(self.agents, "actuator_fault.agents"))
         object.__setattr__(self, "onset_s", real_number(self.onset_s, "actuator_fault.onset_s", minimum=0.0))
         field = MAGNITUDE[self.mode]
         object.__setattr__(self, field, magnitude_spec(getattr(self, field), field))
@@ -104,11 +87,7 @@ class ActuatorFault(Perturbation):
         onset must come before the horizon."""
         super().__init__(params, scenario, stream, where)
         N = scenario.n_agents
-        agents = tuple(range(N)) if params.agents is None else params.agents
-        beyond = [a for a in agents if a >= N]
-        if beyond:
-            raise ScenarioError(f"{where}: actuator_fault.agents {beyond} are not followers of this scenario "
-                                f"(N = {N}: indices 0 .. {N - 1})")
+        agents = followers_of(params.agents, N, where, "actuator_fault.agents")
         field = MAGNITUDE[params.mode]
         spec = getattr(params, field)
         if spec[0] == "given" and len(spec[1]) != len(agents):

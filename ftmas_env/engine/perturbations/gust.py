@@ -1,11 +1,20 @@
-"""``gust``: a stochastic gust on every follower, an Ornstein-Uhlenbeck process outside the exosystem (dynamics stage).
+"""``gust``: a stochastic gust on every follower outside the exosystem, an Ornstein-Uhlenbeck process or band-limited
+noise (dynamics stage).
 
 Params:
+  mode             "ou" (default): an Ornstein-Uhlenbeck process; "band_limited": a sum of random-phase sinusoids
   std              the stationary standard deviation of each gust component (>= 0), or
-  covariance       the stationary covariance Sigma of the gust (r x r, symmetric positive semidefinite; instead
+  covariance       ou: the stationary covariance Sigma of the gust (r x r, symmetric positive semidefinite; instead
                    of std, which is then Sigma = std^2 I)
-  time_constant_s  the gust's correlation time tau (s, > 0): its autocorrelation is e^{-|s| / tau}
-Follower i's disturbance input becomes F (w_i + g_i): g_i' = -g_i / tau + xi_i with white noise xi_i of intensity
+  time_constant_s  ou: the gust's correlation time tau (s, > 0): its autocorrelation is e^{-|s| / tau}
+  band_hz          band_limited: [low, high], the band in Hz (0 <= low < high)
+  components       band_limited: the number K of sinusoids per gust component (>= 1, default 8)
+Band-limited: each component c of g_i is std sqrt(2 / K) sum_k sin(2 pi f_k t + phi_ick), the f_k the midpoints of K
+equal parts of the band, the phases phi uniform in [0, 2 pi) per episode, follower, component and sinusoid: a
+stationary process (over the phases) of variance std^2 whose power lies in the band. It is the output of a bank of
+harmonic oscillators z_i (2 r K states), so its effect over a step is exact too: the block exponential of
+[[A, F C_g], [0, S]] gives d_i = Gamma_z z_i(t) and z_i(t + dt) = e^{S dt} z_i(t).
+OU: follower i's disturbance input becomes F (w_i + g_i): g_i' = -g_i / tau + xi_i with white noise xi_i of intensity
 2 Sigma / tau, so that g_i is stationary with covariance Sigma; every episode starts from a stationary draw
 g_i(0) ~ N(0, Sigma). The step is exact: over a step of dt the effect on x_i, d_i = int_0^dt e^{A (dt - s)} F g_i(s)
 ds, and g_i(t + dt) are jointly Gaussian given g_i(t), with the mean and covariance of the joint system
@@ -18,6 +27,7 @@ w), and no policy's model contains it.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from types import MappingProxyType
 
 import numpy as np
 from scipy.linalg import expm
@@ -25,22 +35,59 @@ from scipy.linalg import expm
 from ftmas_env.engine.perturbations.base import Perturbation, plain, register_perturbation
 from ftmas_env.errors import ScenarioError
 from ftmas_env.linalg import rowwise_matmul
-from ftmas_env.validation import real_matrix, real_number
+from ftmas_env.validation import integer, real_matrix, real_number
 
 #: how far below 0 an eigenvalue of a covariance may lie (relative to its largest) and still count as 0
 PSD_TOLERANCE = 1e-12
 
 
+MODES = ("ou", "band_limited")
+
+
 @dataclass(frozen=True)
 class GustParams:
+    mode: str = "ou"
     std: float = 0.0
     covariance: tuple = ()
     time_constant_s: float = 1.0
+    band_hz: tuple = (0.0, 1.0)
+    components: int = 8
 
     def __post_init__(self):
+        if self.mode not in MODES:
+            raise ScenarioError(f"gust.mode must be one of {MODES}, got {self.mode!r}")
         object.__setattr__(self, "std", real_number(self.std, "gust.std", minimum=0.0))
         object.__setattr__(self, "time_constant_s", real_number(self.time_constant_s, "gust.time_constant_s",
                                                                 positive=True))
+        band = self.band_hz
+        if isinstance(band, (str, bytes)) or not isinstance(band, (list, tuple)) or len(band) != 2:
+            raise ScenarioError(f"gust.band_hz must be [low, high] in Hz, got {plain(band)!r}")
+        low, high = (real_number(f, "gust.band_hz", minimum=0.0) for f in band)
+        if not low < high:
+            raise ScenarioError(f"gust.band_hz = [{low:g}, {high:g}] must have low < high")
+        object.__setattr__(self, "band_hz", (low, high))
+        object.__setattr__(self, "components", integer(self.components, "gust.components", minimum=1))
+
+
+def band_limited_step(A: np.ndarray, F: np.ndarray, std: float, band_hz: tuple, K: int, dt: float):
+    """The exact step of band-limited gusts over dt: (Gamma_z (n, 2 r K), rotation (2 r K, 2 r K)) with the effect
+    on x_i d_i = Gamma_z z_i(t) and z_i(t + dt) = rotation z_i(t), for the oscillator states z_i = [sin theta, cos
+    theta] of every (component c, sinusoid k) in that order, theta = 2 pi f_k t + phi (the module docstring)."""
+    n, r = F.shape
+    low, high = band_hz
+    omega = 2.0 * np.pi * (low + (np.arange(K) + 0.5) * (high - low) / K)  # rad/s, (K,)
+    size = 2 * r * K
+    S = np.zeros((size, size))
+    Cg = np.zeros((r, size))
+    for c in range(r):
+        for k in range(K):
+            at = 2 * (c * K + k)
+            S[at, at + 1], S[at + 1, at] = omega[k], -omega[k]  # (sin)' = omega cos, (cos)' = -omega sin
+            Cg[c, at] = std * np.sqrt(2.0 / K)
+    M = np.zeros((n + size, n + size))
+    M[:n, :n], M[:n, n:], M[n:, n:] = A, F @ Cg, S
+    E = expm(M * dt)
+    return E[:n, n:], E[n:, n:]
 
 
 def gust_step(A: np.ndarray, F: np.ndarray, covariance: np.ndarray, tau: float, dt: float):
@@ -71,12 +118,22 @@ class Gust(Perturbation):
     stage = "dynamics"
     Params = GustParams
     needs_nominal_plant = True  # Gamma and the noise's covariance come from the nominal A
+    mode_field = "mode"
+    mode_params = MappingProxyType({"covariance": ("ou",), "time_constant_s": ("ou",), "band_hz": ("band_limited",),
+                                    "components": ("band_limited",)})
 
     def __init__(self, params, scenario, stream: int, where: str):
         """Sigma: r x r, symmetric, positive semidefinite; the exact step at the scenario's dt."""
         super().__init__(params, scenario, stream, where)
         a = scenario.agent
         r = a.r
+        self._n, self._r = a.n, r
+        if params.mode == "band_limited":
+            self.sigma = params.std**2 * np.eye(r)
+            #: the oscillators' effect on x (n, 2 r K) and their rotation over a step (2 r K, 2 r K)
+            self.Gamma_z, self.rotation = band_limited_step(a.A, a.F, params.std, params.band_hz, params.components,
+                                                            scenario.dt)
+            return
         if params.covariance:
             if params.std:
                 raise ScenarioError(f"{where}: give gust.std or gust.covariance, not both")
@@ -96,7 +153,6 @@ class Gust(Perturbation):
         self.Gamma, self.a, Q = gust_step(a.A, a.F, sigma, params.time_constant_s, scenario.dt)
         #: S (n + r, n + r) with S S^T = Q, and the stationary S0 (r, r) with S0 S0^T = Sigma
         self.S, self.S0 = _psd_sqrt(Q), _psd_sqrt(sigma)
-        self._n, self._r = a.n, r
 
     @property
     def per_step(self) -> bool:
@@ -104,17 +160,30 @@ class Gust(Perturbation):
         return bool(np.any(self.sigma))
 
     def allocate(self, ctx) -> None:
-        self.g = np.zeros((ctx.batch, ctx.agents, self._r))  # each follower's gust (B, N, r)
+        if self.params.mode == "band_limited":  # each follower's oscillator states (B, N, 2 r K)
+            self.z = np.zeros((ctx.batch, ctx.agents, self.rotation.shape[0]))
+        else:
+            self.g = np.zeros((ctx.batch, ctx.agents, self._r))  # each follower's gust (B, N, r)
 
     def reset(self, ctx) -> None:
-        """A stationary draw g_i(0) ~ N(0, Sigma), from entries of the stream that no step uses."""
+        """OU: a stationary draw g_i(0) ~ N(0, Sigma), from entries of the stream that no step uses; band-limited:
+        the phases, z_i(0) = [sin phi, cos phi] per sinusoid."""
         N, n, r = ctx.agents, self._n, self._r
+        if self.params.mode == "band_limited":
+            size = self.rotation.shape[0]
+            phases = 2.0 * np.pi * ctx.uniform(self.stream, (N, size // 2))
+            self.z[ctx.env_ids, ..., 0::2], self.z[ctx.env_ids, ..., 1::2] = np.sin(phases), np.cos(phases)
+            return
         z = ctx.normal(self.stream, (N * (n + r) + N * r,))[:, N * (n + r):].reshape(-1, N, r)
         self.g[ctx.env_ids] = rowwise_matmul(z, self.S0.T)
 
     def dynamics(self, ctx) -> None:
-        """x_i += Gamma g_i + (the x part of S z); g_i = a g_i + (its g part), z standard normal of the step (each
-        row's product on its own: the same in any batch)."""
+        """OU: x_i += Gamma g_i + (the x part of S z); g_i = a g_i + (its g part), z standard normal of the step.
+        Band-limited: x_i += Gamma_z z_i; z_i = rotation z_i. Each row's product on its own: the same in any batch."""
+        if self.params.mode == "band_limited":
+            ctx.x += rowwise_matmul(self.z, self.Gamma_z.T)
+            self.z[...] = rowwise_matmul(self.z, self.rotation.T)
+            return
         N, n, r = ctx.agents, self._n, self._r
         noise = rowwise_matmul(ctx.normal(self.stream, (N, n + r)), self.S.T)  # (B, N, n + r)
         ctx.x += rowwise_matmul(self.g, self.Gamma.T) + noise[..., :n]
