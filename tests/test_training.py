@@ -1,5 +1,6 @@
 """The native SB3 VecEnv, PPO training, and the SB3Policy adapter."""
 
+import csv
 import json
 import re
 import shutil
@@ -227,3 +228,36 @@ def test_suite_seeds_are_refused_as_eval_seeds_before_anything_is_written(tmp_pa
     assert "eval_seeds" in capsys.readouterr().err
     assert not out.exists()
     assert check_common(dict(DEFAULTS, eval_seeds=[0, 19999]), ("timesteps",))["eval_seeds"] == [0, 19999]
+
+
+@pytest.mark.filterwarnings("ignore:loading .* unpickles it")
+def test_keep_best_makes_the_runs_model_its_best_evaluated_one_and_a_resume_compares_with_it(tmp_path):
+    """Every evaluation that beats the best so far (``selection_key``) is kept in OUT/checkpoints; the run's model
+    is the kept one, acting exactly as it did when it was evaluated; a resumed run starts from the recorded best."""
+    from training.rl import BEST_METRICS, BestModel
+    from training.runs import selection_key
+
+    cfg = _quick_cfg(timesteps=6144, num_envs=2, eval_every=2048, keep_best=True, lr_schedule="linear",
+                     checkpoint_every=4096, ppo=dict(DEFAULTS["ppo"], n_steps=64, batch_size=128, n_epochs=1))
+    train(cfg, tmp_path)
+    rows = list(csv.DictReader((tmp_path / "eval.csv").open()))
+    keys = [selection_key({k: float(v) for k, v in row.items()}) for row in rows]
+    best = json.loads((tmp_path / "checkpoints" / BEST_METRICS).read_text())
+    kept = max(range(len(rows)), key=lambda i: (keys[i], -i))  # the first of the best
+    assert best["timesteps"] == int(rows[kept]["timesteps"])
+    final = json.loads((tmp_path / "final_eval.json").read_text())
+    assert final["kept_timesteps"] == best["timesteps"]
+    assert final["return"] == pytest.approx(float(rows[kept]["return"]))
+    again = evaluate_model(PPO.load(tmp_path / "model.zip", device="cpu"), PolicyInterface(
+        ftmas_env.get_scenario("paper-rl-v0")), SB3Policy(tmp_path).normalizer, cfg["eval_seeds"])
+    assert again["return"] == final["return"]
+    assert PPO.load(tmp_path / "model.zip", device="cpu").lr_schedule(0.25) == pytest.approx(0.25 * 3e-4)  # linear
+    assert BestModel(tmp_path / "checkpoints").record == best  # what a resumed run compares with
+
+
+@pytest.mark.parametrize("changes, match", [({"keep_best": "yes"}, "keep_best"), ({"lr_schedule": "cosine"},
+                                                                                  "'lr_schedule' must be one of")])
+def test_bad_keep_best_and_schedule_settings_are_refused_before_anything_is_written(tmp_path, changes, match):
+    with pytest.raises(OptionError, match=match):
+        train(_quick_cfg(**changes), tmp_path / "run")
+    assert not (tmp_path / "run").exists()

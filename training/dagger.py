@@ -34,6 +34,7 @@ from training.runs import (
     load_config,
     policy_kwargs,
     run_from_args,
+    selection_key,
     start_run,
     trainer_parser,
 )
@@ -84,13 +85,6 @@ def check_config(cfg: dict) -> dict:
         raise OptionError(f"net_arch must be a list of layer widths, got {cfg['net_arch']!r}")
     cfg["net_arch"] = [integer(w, "net_arch", minimum=1, error=OptionError) for w in cfg["net_arch"]]
     return cfg
-
-
-def selection_key(metrics: dict) -> tuple[float, float]:
-    """Which iteration's student is kept: the highest FTB success rate on the held-out seeds, then the
-    lowest tail RMS."""
-    rms = metrics["tail_rms"]
-    return metrics["ftb_success_rate"], -rms if np.isfinite(rms) else -np.inf
 
 
 def actor_parameters(model) -> list:

@@ -10,9 +10,11 @@ the weights and normalization of another run of the same algorithm and interface
 imitation run). ``shaping`` > 0 adds potential-based reward shaping in training
 (``training.learning_env``). Also written: TensorBoard logs (``OUT/tb``), checkpoints (``OUT/checkpoints``, with the
 VecNormalize statistics), the periodic evaluation on held-out seeds with the leaderboard's metrics
-(``OUT/eval.csv``), and ``OUT/learning_curve.png``. ``--resume OUT/checkpoints/CHECKPOINT.zip --out OUT``
-continues the run in OUT (or, into a new folder, the run of that checkpoint) with the settings it was
-started with (``_resume_files``). Timesteps count agent-steps (slots).
+(``OUT/eval.csv``), and ``OUT/learning_curve.png``. ``keep_best: true`` makes the run's model the best of its
+periodic evaluations on the held-out seeds (``selection_key``; the last model's evaluation is one of them), kept in
+``OUT/checkpoints`` as it goes; ``lr_schedule: linear`` lowers the learning rate linearly to 0 over the run.
+``--resume OUT/checkpoints/CHECKPOINT.zip --out OUT`` continues the run in OUT (or, into a new folder, the run of
+that checkpoint) with the settings it was started with (``_resume_files``). Timesteps count agent-steps (slots).
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ from training.runs import (
     load_config,
     policy_kwargs,
     run_from_args,
+    selection_key,
     start_run,
     trainer_parser,
 )
@@ -48,7 +51,11 @@ ALGORITHM_DEFAULTS = {
             "policy_kwargs": {"net_arch": [64, 64]}},
 }
 DEFAULTS = {**COMMON, "algorithm": "ppo", "timesteps": 200_000, "normalize": True, "normalize_reward": True,
-            "checkpoint_every": 50_000, "init_from": None, "shaping": 0.0, **ALGORITHM_DEFAULTS}
+            "checkpoint_every": 50_000, "init_from": None, "shaping": 0.0, "keep_best": False,
+            "lr_schedule": "constant", **ALGORITHM_DEFAULTS}
+LR_SCHEDULES = ("constant", "linear")
+#: the files of the best evaluated model of a ``keep_best`` run, in OUT/checkpoints
+BEST_MODEL, BEST_STATS, BEST_METRICS = "best.zip", "best_vecnormalize.pkl", "best.json"
 
 
 def config_for(algorithm: str, path: str | Path | None = None) -> dict:
@@ -79,6 +86,10 @@ def check_config(cfg: dict) -> dict:
     if not isinstance(cfg.get(algorithm), dict):
         raise OptionError(f"config key {algorithm!r} must be a mapping of {algorithm.upper()} arguments")
     cfg[algorithm] = check_section(cfg[algorithm], algorithm)
+    if not isinstance(cfg["keep_best"], bool):
+        raise OptionError(f"config key 'keep_best' must be true or false, got {cfg['keep_best']!r}")
+    if cfg["lr_schedule"] not in LR_SCHEDULES:
+        raise OptionError(f"config key 'lr_schedule' must be one of {LR_SCHEDULES}, got {cfg['lr_schedule']!r}")
     return cfg
 
 
@@ -164,19 +175,44 @@ def algorithm_kwargs(section: dict, action_dim: int) -> dict:
     return kwargs
 
 
-def _callbacks(cfg: dict, run, venv):
+class BestModel:
+    """The best evaluated model of a ``keep_best`` run (``selection_key``), kept in OUT/checkpoints (BEST_MODEL, its
+    VecNormalize statistics BEST_STATS, its metrics and timesteps BEST_METRICS), so that a resumed run goes on
+    comparing with it."""
+
+    def __init__(self, checkpoints: Path):
+        self.folder = checkpoints
+        path = checkpoints / BEST_METRICS
+        self.record = json.loads(path.read_text()) if path.is_file() else None
+
+    def offer(self, metrics: dict, timesteps: int, model, normalizer) -> None:
+        """Keep ``model`` (and ``normalizer``) if its ``metrics`` beat the best so far (a tie keeps the earlier)."""
+        if self.record is not None and selection_key(metrics) <= selection_key(self.record["metrics"]):
+            return
+        self.folder.mkdir(parents=True, exist_ok=True)
+        model.save(self.folder / BEST_MODEL)
+        if normalizer is not None:
+            normalizer.save(str(self.folder / BEST_STATS))
+        self.record = {"metrics": metrics, "timesteps": timesteps}
+        (self.folder / BEST_METRICS).write_text(json.dumps(self.record, indent=2))
+
+
+def _callbacks(cfg: dict, run, venv, best: BestModel | None):
     from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
 
     class PeriodicEvaluation(BaseCallback):
-        """On the run's schedule (every ``eval_every`` timesteps): held-out metrics -> TensorBoard, eval.csv."""
+        """On the run's schedule (every ``eval_every`` timesteps): held-out metrics -> TensorBoard, eval.csv (and
+        the best model so far, with ``keep_best``)."""
 
         def _on_step(self) -> bool:
             if run.evaluation_due(self.num_timesteps):
-                metrics = evaluate_model(self.model, venv.get_attr("interface")[0],
-                                         venv if cfg["normalize"] else None, cfg["eval_seeds"])
+                normalizer = venv if cfg["normalize"] else None
+                metrics = evaluate_model(self.model, venv.get_attr("interface")[0], normalizer, cfg["eval_seeds"])
                 for k, v in metrics.items():
                     self.logger.record(f"eval/{k}", v)
                 run.record(self.num_timesteps, metrics)
+                if best is not None:
+                    best.offer(metrics, self.num_timesteps, self.model, normalizer)
             return True
 
     every = max(cfg["checkpoint_every"] // venv.num_envs, 1)
@@ -291,9 +327,13 @@ def train(cfg: dict, out: str | Path, resume: str | Path | None = None, force: b
         if resume is None:
             model.set_random_seed(cfg["seed"])
     else:
+        kwargs = algorithm_kwargs(cfg[cfg["algorithm"]], venv.action_space.shape[0])
+        if cfg["lr_schedule"] == "linear":  # from the configured rate to 0 over the run
+            from stable_baselines3.common.utils import LinearSchedule
+
+            kwargs["learning_rate"] = LinearSchedule(kwargs.get("learning_rate", 3e-4), 0.0, 1.0)
         try:
-            model = cls("MlpPolicy", venv, seed=cfg["seed"], device="cpu", tensorboard_log=tb,
-                        verbose=0, **algorithm_kwargs(cfg[cfg["algorithm"]], venv.action_space.shape[0]))
+            model = cls("MlpPolicy", venv, seed=cfg["seed"], device="cpu", tensorboard_log=tb, verbose=0, **kwargs)
         except TypeError as exc:
             raise OptionError(f"config section {cfg['algorithm']!r} holds an argument "
                               f"{cfg['algorithm'].upper()} does not take: {exc}") from None
@@ -301,13 +341,21 @@ def train(cfg: dict, out: str | Path, resume: str | Path | None = None, force: b
         if resume is not None:
             run.forget_evaluations_after(model.num_timesteps)
         remaining = cfg["timesteps"] - (model.num_timesteps if resume is not None else 0)
-        model.learn(total_timesteps=max(remaining, 0), callback=_callbacks(cfg, run, venv),
+        best = BestModel(run.checkpoints) if cfg["keep_best"] else None
+        model.learn(total_timesteps=max(remaining, 0), callback=_callbacks(cfg, run, venv, best),
                     progress_bar=cfg["progress_bar"], reset_num_timesteps=resume is None,
                     tb_log_name=cfg["algorithm"])
         normalizer = venv if cfg["normalize"] else None
         final = evaluate_model(model, venv.get_attr("interface")[0], normalizer, cfg["eval_seeds"])
-        run.finish(final, model, normalizer, model.num_timesteps)
-    return model
+        if best is None:
+            run.finish(final, model, normalizer, model.num_timesteps)
+            return model
+        best.offer(final, model.num_timesteps, model, normalizer)
+        run.record(model.num_timesteps, final)  # the last model's evaluation; the run's model is the best one
+        kept = cls.load(run.checkpoints / BEST_MODEL, device="cpu")
+        stats = VecNormalize.load(str(run.checkpoints / BEST_STATS), venv.venv) if cfg["normalize"] else None
+        run.finish(dict(best.record["metrics"], kept_timesteps=best.record["timesteps"]), kept, stats)
+    return kept
 
 
 def build_parser(algorithm: str):

@@ -458,6 +458,15 @@ def _cpu_seconds() -> float:
                for f in ("ru_utime", "ru_stime"))
 
 
+def selection_key(metrics: dict) -> tuple[float, float]:
+    """Which evaluated model a trainer keeps (DAgger's iterations, an SB3 run with ``keep_best``): the highest FTB
+    success rate on the held-out seeds, then the lowest tail RMS."""
+    import numpy as np
+
+    rms = metrics["tail_rms"]
+    return metrics["ftb_success_rate"], -rms if np.isfinite(rms) else -np.inf
+
+
 def evaluate_policy(policy, seeds) -> dict:
     """Mean leaderboard metrics of a Policy (with a ``scenario``) over episode ``seeds``."""
     from ftmas_env.metrics import mean_metrics

@@ -1,9 +1,10 @@
-# PPO from scratch on chain3-rl-v0: chain3-rl-ppo-raw-reward-v0.yaml with one factor changed, a linear policy
-# (no hidden layer in the actor: the mean action is a linear map of the normalized features, as in ARS; the critic
-# keeps its two layers of 64; docs/LEARNING.md, the control period).
+# PPO from scratch on chain3-rl-v0: chain3-rl-ppo-raw-reward-v0.yaml with a linear policy (no hidden layer in the
+# actor: the mean action is a linear map of the normalized features, as in ARS; the critic keeps its two layers of
+# 64), the learning rate lowered linearly to 0, and the best of the evaluations on 16 held-out seeds kept
+# (docs/LEARNING.md, the control period).
 #   ftmas train ppo --config training/configs/chain3-rl-ppo-linear-v0.yaml --out runs/chain3-rl-ppo-linear
 scenario: chain3-rl-v0
-timesteps: 20000000
+timesteps: 12000000
 num_envs: 16
 seed: 0
 features: relative
@@ -11,8 +12,11 @@ messages: offset
 message_scale: 2.0
 shaping: 1.0
 normalize_reward: false
-eval_every: 1000000
-eval_seeds: [10000, 10001, 10002, 10003, 10004, 10005, 10006, 10007]
+keep_best: true
+lr_schedule: linear
+eval_every: 500000
+eval_seeds: [10000, 10001, 10002, 10003, 10004, 10005, 10006, 10007, 10008, 10009, 10010, 10011, 10012, 10013,
+  10014, 10015]
 checkpoint_every: 4000000
 ppo:
   n_steps: 256

@@ -2,7 +2,7 @@
 # critic with two layers of 64, a decision every 0.1 s; docs/LEARNING.md, the control period).
 #   ftmas train ppo --config training/configs/chain4-rl-ppo-linear-v0.yaml --out runs/chain4-rl-ppo-linear
 scenario: chain4-rl-v0
-timesteps: 20000000
+timesteps: 12000000
 num_envs: 16
 seed: 0
 features: relative
@@ -10,8 +10,11 @@ messages: offset
 message_scale: 2.0
 shaping: 1.0
 normalize_reward: false
-eval_every: 1000000
-eval_seeds: [10000, 10001, 10002, 10003, 10004, 10005, 10006, 10007]
+keep_best: true
+lr_schedule: linear
+eval_every: 500000
+eval_seeds: [10000, 10001, 10002, 10003, 10004, 10005, 10006, 10007, 10008, 10009, 10010, 10011, 10012, 10013,
+  10014, 10015]
 checkpoint_every: 4000000
 ppo:
   n_steps: 256
