@@ -9,7 +9,8 @@ topology) against the same scenario without perturbations, side by side in one r
 2. the batched engine step at batch x agents = 1e5 (paper-rl-v0, 25,000 envs), and with all four at 1e3 and
    1e4 agents (where the state fits the processor's cache);
 each also with one family at a time, and alone each kind of the second map: an actuator fault (every follower at
-effectiveness U(0.3, 0.7)), an exosystem mismatch (1.5 times the frequency) and a gust (std 0.2, tau = 0.5 s)
+effectiveness U(0.3, 0.7)), an exosystem mismatch (1.5 times the frequency), a gust (std 0.2, tau = 0.5 s), a
+gust pulse and heterogeneous followers (a model mismatch drawn per episode, the per-follower discretization)
 (cost ratio = unperturbed steps/s over perturbed steps/s). The configurations
 are timed in turn, round after round (best round of each), so that the machine's slow spells hit all alike.
 
@@ -41,11 +42,15 @@ MODERATE = [
 
 
 #: the kinds of the second robustness map, each timed alone (not in "all_four"): an actuator fault, an exosystem
-#: mismatch (no step hook) and a gust (a dynamics kind: the step walks the stages)
+#: mismatch (no step hook), a gust (a dynamics kind: the step walks the stages), a gust pulse and heterogeneous
+#: followers
 SECOND_MAP = [
     {"kind": "actuator_fault", "params": {"mode": "loss_of_effectiveness", "rho": {"uniform": [0.3, 0.7]}}},
     {"kind": "exosystem_mismatch", "params": {"mode": "frequency", "frequency_scale": 1.5}},
     {"kind": "gust", "params": {"std": 0.2, "time_constant_s": 0.5}},
+    {"kind": "gust_event", "params": {"shape": "pulse", "onset_s": {"uniform": [2.0, 6.0]}, "duration_s": 0.5,
+                                      "amplitude": {"uniform": [-1.0, 1.0]}}},
+    {"kind": "model_mismatch", "params": {"mode": "drawn", "dA_norm": 0.3, "db_max": 0.2}},
 ]
 
 

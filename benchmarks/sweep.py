@@ -66,6 +66,14 @@ SHIPPED = (
               ("models/chain3-loss-ars-v0",)),
     SweepSpec("switching", "paper-switching-v0", "switching_topology", "period_s", (0.05, 0.2, 0.5, 1.0, 2.0, 5.0),
               "seconds per graph"),
+    SweepSpec("fault", "chain3-fault-v0", "actuator_fault", "rho", (1.0, 0.8, 0.6, 0.4, 0.2, 0.1),
+              "effectiveness of every actuator from t = 1 s", ("models/chain3-ars-v0",)),
+    SweepSpec("exosystem", "chain3-exo-v0", "exosystem_mismatch", "frequency_scale", (1.0, 1.5, 2.0, 3.0, 5.0, 8.0),
+              "true / nominal frequency", ("models/chain3-ars-v0",)),
+    SweepSpec("gust", "chain3-gust-v0", "gust", "std", (0.0, 0.25, 0.5, 1.0, 2.0, 4.0),
+              "stationary std of the OU gust", ("models/chain3-ars-v0",)),
+    SweepSpec("mismatch", "chain3-mismatch-v0", "model_mismatch", "dA_norm", (0.0, 0.05, 0.1, 0.2, 0.3, 0.4),
+              "bound on the spectral norm of dA_i", ("models/chain3-ars-v0",)),
 )
 
 
