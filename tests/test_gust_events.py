@@ -9,6 +9,7 @@ from scipy.integrate import solve_ivp
 import ftmas_env
 from ftmas_env.engine.core import BatchedFTMAS
 from ftmas_env.errors import ScenarioError
+from tests.batch_checks import assert_alone_as_in_a_batch
 
 PULSE = {"shape": "pulse", "agents": [1, 3], "onset_s": {"uniform": [0.5, 1.0]}, "duration_s": 0.3,
          "amplitude": [0.5, -0.2]}
@@ -61,17 +62,9 @@ def test_a_step_event_stays_on_and_its_draws_lie_within_their_bounds():
 
 
 def test_an_env_is_the_same_alone_and_in_a_batch_and_zero_amplitude_changes_nothing():
-    from ftmas_env.seeding import episode_rng
-
-    sc = ftmas_env.get_scenario("chain3-v0", perturbations=[{"kind": "gust_event", "params": PULSE}])
-    alone, batch = BatchedFTMAS(sc, 1), BatchedFTMAS(sc, 16)
-    alone.reset(episode_rng(3))
-    for b in range(16):
-        batch.reset(episode_rng(3 if b == 5 else 50 + b), env_ids=[b])
-    act = np.random.default_rng(0).uniform(-1, 1, (16, sc.n_agents, sc.action_dim))
-    for _ in range(120):
-        one, many = alone.step(act[5:6]), batch.step(act)
-        assert np.array_equal(one[0][0], many[0][5]) and np.array_equal(one[1][0], many[1][5])
+    assert_alone_as_in_a_batch(ftmas_env.get_scenario("chain3-v0", perturbations=[
+        {"kind": "gust_event", "params": PULSE}]), batch=16, at=5, steps=120)
+    act = np.random.default_rng(0).uniform(-1, 1, (2, 6, 4))
     _, engines = _engines({"shape": "pulse", "onset_s": 0.1, "amplitude": 0.0})
     assert engines[1]._fused is not None  # nothing to do at a step
     for _ in range(50):

@@ -11,6 +11,7 @@ import ftmas_env
 from ftmas_env.engine.core import BatchedFTMAS
 from ftmas_env.engine.perturbations.gust import gust_step
 from ftmas_env.errors import ScenarioError
+from tests.batch_checks import assert_alone_as_in_a_batch
 
 TAU = 0.4
 SIGMA = np.array([[0.25, 0.05], [0.05, 0.16]])
@@ -77,18 +78,9 @@ def test_the_statistics_do_not_depend_on_dt(dt):
 
 
 def test_a_gust_is_the_same_alone_and_in_a_batch_and_zero_gust_changes_nothing():
-    from ftmas_env.seeding import episode_rng
-
     spec = [{"kind": "gust", "params": {"covariance": SIGMA.tolist(), "time_constant_s": TAU}}]
-    sc = ftmas_env.get_scenario("chain3-v0", perturbations=spec)
-    alone, batch = BatchedFTMAS(sc, 1), BatchedFTMAS(sc, 64)
-    alone.reset(episode_rng(7))
-    for b in range(64):
-        batch.reset(episode_rng(7 if b == 21 else 100 + b), env_ids=[b])
-    a = np.random.default_rng(0).uniform(-0.5, 0.5, (64, sc.n_agents, sc.action_dim))
-    for _ in range(30):
-        one, many = alone.step(a[21:22]), batch.step(a)
-        assert np.array_equal(one[0][0], many[0][21]) and np.array_equal(one[1][0], many[1][21])
+    assert_alone_as_in_a_batch(ftmas_env.get_scenario("chain3-v0", perturbations=spec), steps=30)
+    a = np.random.default_rng(0).uniform(-0.5, 0.5, (2, 6, 4))
     zero = ftmas_env.get_scenario("chain3-v0", perturbations=[{"kind": "gust", "params": {"std": 0.0}}])
     clean = ftmas_env.get_scenario("chain3-v0")
     engines = [BatchedFTMAS(s, 2) for s in (zero, clean)]

@@ -12,6 +12,7 @@ import ftmas_env
 from ftmas_env.engine.core import BatchedFTMAS
 from ftmas_env.errors import ScenarioError
 from ftmas_env.systems import stabilizability_radius
+from tests.batch_checks import assert_alone_as_in_a_batch
 
 DRAWN = {"mode": "drawn", "dA_norm": 0.4, "db_max": 0.3}
 
@@ -62,18 +63,8 @@ def test_the_draws_lie_within_their_bounds_and_differ_per_env_and_follower():
 
 
 def test_an_env_is_the_same_alone_and_in_a_batch():
-    from ftmas_env.seeding import episode_rng
-
-    sc = _mismatched()
-    alone, batch = BatchedFTMAS(sc, 1), BatchedFTMAS(sc, 64)
-    alone.reset(episode_rng(7))
-    for b in range(64):
-        batch.reset(episode_rng(7 if b == 21 else 100 + b), env_ids=[b])
+    alone, batch = assert_alone_as_in_a_batch(_mismatched())
     assert np.array_equal(alone.perturbations[0].A[0], batch.perturbations[0].A[21])
-    act = np.random.default_rng(2).uniform(-1, 1, (64, sc.n_agents, sc.action_dim))
-    for _ in range(100):
-        one, many = alone.step(act[21:22]), batch.step(act)
-        assert np.array_equal(one[0][0], many[0][21]) and np.array_equal(one[1][0], many[1][21])
 
 
 @pytest.mark.parametrize("base", ["paper-v0", "chain3-v0"])
