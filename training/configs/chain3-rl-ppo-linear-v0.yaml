@@ -1,7 +1,7 @@
 # PPO from scratch on chain3-rl-v0: chain3-rl-ppo-raw-reward-v0.yaml with a linear policy (no hidden layer in the
 # actor: the mean action is a linear map of the normalized features, as in ARS; the critic keeps its two layers of
-# 64), the learning rate lowered linearly to 0, and the best of the evaluations on 16 held-out seeds kept
-# (docs/LEARNING.md, the control period).
+# 64), an initial action std of 0.135 (log_std_init -2), and the best of the evaluations on 16 held-out seeds kept
+# (docs/LEARNING.md, the control period). Every seed: --seed 0, 1, 2.
 #   ftmas train ppo --config training/configs/chain3-rl-ppo-linear-v0.yaml --out runs/chain3-rl-ppo-linear
 scenario: chain3-rl-v0
 timesteps: 12000000
@@ -13,7 +13,7 @@ message_scale: 2.0
 shaping: 1.0
 normalize_reward: false
 keep_best: true
-lr_schedule: linear
+lr_schedule: constant
 eval_every: 500000
 eval_seeds: [10000, 10001, 10002, 10003, 10004, 10005, 10006, 10007, 10008, 10009, 10010, 10011, 10012, 10013,
   10014, 10015]
@@ -24,4 +24,4 @@ ppo:
   learning_rate: 0.0003
   gamma: 0.99
   n_epochs: 5
-  policy_kwargs: {net_arch: {pi: [], vf: [64, 64]}, log_std_init: -3.0}
+  policy_kwargs: {net_arch: {pi: [], vf: [64, 64]}, log_std_init: -2.0}

@@ -1,0 +1,25 @@
+# PPO from scratch on chain3-rl-v0: the std 0.05 linear policy with 64 parallel copies instead of 16 and the best of
+# 16 held-out evaluations kept (docs/LEARNING.md, the control period).
+#   ftmas train ppo --config training/configs/chain3-rl-ppo-linear-envs64-v0.yaml --seed 1 --out runs/envs64-s1
+scenario: chain3-rl-v0
+timesteps: 12000000
+num_envs: 64
+seed: 0
+features: relative
+messages: offset
+message_scale: 2.0
+shaping: 1.0
+normalize_reward: false
+keep_best: true
+lr_schedule: constant
+eval_every: 500000
+eval_seeds: [10000, 10001, 10002, 10003, 10004, 10005, 10006, 10007, 10008, 10009, 10010, 10011, 10012, 10013,
+  10014, 10015]
+checkpoint_every: 4000000
+ppo:
+  n_steps: 256
+  batch_size: 4096
+  learning_rate: 0.0003
+  gamma: 0.99
+  n_epochs: 5
+  policy_kwargs: {net_arch: {pi: [], vf: [64, 64]}, log_std_init: -3.0}
