@@ -145,3 +145,30 @@ def test_every_face_steps_a_decision():
     vec.reset()
     vec.step(np.zeros((vec.num_envs, sc.action_dim), np.float32))
     assert np.allclose(vec.core.time, sc.decision_dt)
+
+
+@pytest.mark.slow
+def test_ppo_with_the_shipped_control_period_config_improves_clearly_in_a_short_run(tmp_path):
+    """The config of models/chain3-rl-ppo-v0 for 5e5 agent-steps (about 30 s here): the held-out return of its last
+    evaluation beats the untrained start's by a clear margin, and the run's model round-trips through the Policy
+    protocol with the actions it was evaluated with."""
+    pytest.importorskip("stable_baselines3")
+    from training.rl import config_for, train
+    from training.sb3_policy import SB3Policy
+
+    cfg = config_for("ppo", "chain3-rl-ppo-linear-v0")
+    cfg.update(timesteps=500_000, eval_every=250_000, eval_seeds=[10_000, 10_001, 10_002, 10_003],
+               progress_bar=False, keep_best=False)
+    train(cfg, tmp_path)
+    rows = [line.split(",") for line in (tmp_path / "eval.csv").read_text().splitlines()]
+    column = rows[0].index("return")
+    start, end = float(rows[1][column]), float(rows[-1][column])
+    assert end > start + 0.2 * abs(start), (start, end)
+    sc = ftmas_env.get_scenario("chain3-rl-v0")
+    policy = SB3Policy(tmp_path, sc)
+    engine = BatchedFTMAS(sc, 2)
+    engine.reset(np.random.default_rng(0))
+    obs = engine.observe()
+    first = policy.act(obs, np.ones(2, dtype=bool))
+    again = SB3Policy(tmp_path, sc).act(obs, np.ones(2, dtype=bool))
+    assert np.array_equal(first, again) and first.shape == (2, sc.n_agents, sc.action_dim)
