@@ -8,7 +8,7 @@ Params:
                    of std, which is then Sigma = std^2 I)
   time_constant_s  ou: the gust's correlation time tau (s, > 0): its autocorrelation is e^{-|s| / tau}
   band_hz          band_limited: [low, high], the band in Hz (0 <= low < high)
-  components       band_limited: the number K of sinusoids per gust component (>= 1, default 8)
+  components       band_limited: the number K of sinusoids per gust component (1 to 256, default 8)
 Band-limited: each component c of g_i is std sqrt(2 / K) sum_k sin(2 pi f_k t + phi_ick), the f_k the midpoints of K
 equal parts of the band, the phases phi uniform in [0, 2 pi) per episode, follower, component and sinusoid: a
 stationary process (over the phases) of variance std^2 whose power lies in the band. It is the output of a bank of
@@ -42,6 +42,8 @@ PSD_TOLERANCE = 1e-12
 
 
 MODES = ("ou", "band_limited")
+#: the most sinusoids per component of a band-limited gust
+MAX_COMPONENTS = 256
 
 
 @dataclass(frozen=True)
@@ -66,7 +68,11 @@ class GustParams:
         if not low < high:
             raise ScenarioError(f"gust.band_hz = [{low:g}, {high:g}] must have low < high")
         object.__setattr__(self, "band_hz", (low, high))
-        object.__setattr__(self, "components", integer(self.components, "gust.components", minimum=1))
+        components = integer(self.components, "gust.components", minimum=1)
+        if components > MAX_COMPONENTS:
+            raise ScenarioError(f"gust.components = {components} is more than {MAX_COMPONENTS}: every follower steps "
+                                "a bank of 2 r K oscillators; give fewer sinusoids")
+        object.__setattr__(self, "components", components)
 
 
 def band_limited_step(A: np.ndarray, F: np.ndarray, std: float, band_hz: tuple, K: int, dt: float):

@@ -69,7 +69,7 @@ def _per_follower(value, shape: tuple[int, ...], N: int, field: str) -> np.ndarr
         except ValueError:  # ragged lists
             arr = None
     if arr is None or arr.shape not in (shape, (N, *shape)) or not np.all(np.isfinite(arr)):
-        what = "a number" if not shape else "an " + " x ".join(map(str, shape)) + " matrix"
+        what = "a number" if not shape else "a " + " x ".join(map(str, shape)) + " matrix"
         raise ScenarioError(f"model_mismatch.{field} must be {what} of finite real numbers for every follower, or a "
                             f"list of N = {N} of them, got {value!r}")
     return np.array(np.broadcast_to(arr, (N, *shape)))
