@@ -66,14 +66,14 @@ SHIPPED = (
               ("models/chain3-loss-ars-v0",)),
     SweepSpec("switching", "paper-switching-v0", "switching_topology", "period_s", (0.05, 0.2, 0.5, 1.0, 2.0, 5.0),
               "seconds per graph"),
-    SweepSpec("fault", "chain3-fault-v0", "actuator_fault", "rho", (1.0, 0.8, 0.6, 0.4, 0.2, 0.1),
-              "effectiveness of every actuator from t = 1 s", ("models/chain3-ars-v0",)),
-    SweepSpec("exosystem", "chain3-exo-v0", "exosystem_mismatch", "frequency_scale", (1.0, 1.5, 2.0, 3.0, 5.0, 8.0),
+    SweepSpec("fault", "chain3-v0", "actuator_fault", "rho", (1.0, 0.8, 0.6, 0.4, 0.2, 0.1),
+              "effectiveness of every actuator from t = 0", ("models/chain3-ars-v0",)),
+    SweepSpec("exosystem", "chain3-v0", "exosystem_mismatch", "frequency_scale", (1.0, 1.5, 2.0, 3.0, 5.0, 8.0),
               "true / nominal frequency", ("models/chain3-ars-v0",)),
-    SweepSpec("gust", "chain3-gust-v0", "gust", "std", (0.0, 0.25, 0.5, 1.0, 2.0, 4.0),
-              "stationary std of the OU gust", ("models/chain3-ars-v0",)),
-    SweepSpec("mismatch", "chain3-mismatch-v0", "model_mismatch", "dA_norm", (0.0, 0.05, 0.1, 0.2, 0.3, 0.4),
-              "bound on the spectral norm of dA_i", ("models/chain3-ars-v0",)),
+    SweepSpec("gust", "chain3-v0", "gust", "std", (0.0, 0.25, 0.5, 1.0, 2.0, 4.0),
+              "stationary std of the OU gust, tau = 1 s", ("models/chain3-ars-v0",)),
+    SweepSpec("mismatch", "chain3-v0", "model_mismatch", "dA_norm", (0.0, 0.05, 0.1, 0.2, 0.3, 0.4, 0.6),
+              "bound on the spectral norm of dA_i, db_i = 0", ("models/chain3-ars-v0",)),
 )
 
 
@@ -147,14 +147,22 @@ def _index(values: list, value) -> int:
     return next(i for i, v in enumerate(values) if v is value)
 
 
+#: a policy's breaking point when none of its episodes was counted (each cell n/a or failed to run)
+NOT_RUN = "n/a"
+
+
 def breaking_points(table: list[dict]) -> dict[str, object]:
-    """Per policy, the first value at which it loses FTB in some episode (None: never in the grid)."""
-    out = {}
+    """Per policy, the first value at which it loses FTB in some episode counted (None: never in the grid; NOT_RUN:
+    no episode of the policy was counted, as for a model trained on another scenario)."""
+    out, ran = {}, set()
     for a in table:
         out.setdefault(a["policy"], None)
+        if not a["counted"]:
+            continue
+        ran.add(a["policy"])
         if out[a["policy"]] is None and not a["ftb_success_rate"] >= 1.0:
             out[a["policy"]] = a["value"]
-    return out
+    return {policy: value if policy in ran else NOT_RUN for policy, value in out.items()}
 
 
 def write_sweep(out: Path, rows: list[dict], table: list[dict], meta: dict) -> None:
@@ -181,8 +189,8 @@ def write_sweep(out: Path, rows: list[dict], table: list[dict], meta: dict) -> N
              "stratified bootstrap 95 % interval (rliable); peak V/c2: the worst episode's / the mean.", ""]
     if meta["problems"]:
         lines += ["Notes of this run:", ""] + [f"- {p}" for p in meta["problems"]] + [""]
-    first = [f"{p}: {'never in this grid' if v is None else str(meta['param']) + ' = ' + str(v)}"
-             for p, v in breaks.items()]
+    first = [f"{p}: " + ("never in this grid" if v is None else "not run (no episode counted)" if v == NOT_RUN else
+                         f"{meta['param']} = {v}") for p, v in breaks.items()]
     lines += ["Where each controller first loses FTB: " + "; ".join(first), "",
               f"| {meta['param']}{unit} | policy | FTB kept [95 % CI] (failed) | tail RMS [CI] | "
               "peak V/c2 worst / mean |",

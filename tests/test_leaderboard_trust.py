@@ -349,3 +349,15 @@ def test_a_sweep_says_why_its_episodes_failed(tmp_path, capsys):
     said = capsys.readouterr().out
     assert "failed: tests.lb_entries:broken at std_own = 0.0: 1 episode(s) failed:" in said
     assert "tests.lb_entries:broken at std_own = 0.0: 1 episode(s) failed:" in (tmp_path / "s" / "SWEEP.md").read_text()
+
+
+def test_a_model_of_another_scenario_is_not_run_in_a_sweep_and_has_no_breaking_point(tmp_path):
+    """Its cells are n/a (0 episodes counted): that is no loss of FTB at the first value."""
+    from benchmarks.sweep import NOT_RUN, breaking_points, run_sweep
+
+    rows, table = run_sweep("paper-noise-v0", "measurement_noise", "std_own", [0.0, 0.1],
+                            policies=["models/paper-rl-v0", "zero"], seeds=[20_000], out=tmp_path, workers=1,
+                            progress=False)
+    assert {r["status"] for r in rows if r["policy"] == "models/paper-rl-v0"} == {"n/a"}
+    assert breaking_points(table) == {"models/paper-rl-v0": NOT_RUN, "zero": None}
+    assert "models/paper-rl-v0: not run (no episode counted)" in (tmp_path / "SWEEP.md").read_text()
