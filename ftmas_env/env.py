@@ -56,10 +56,11 @@ class FTMASParallelEnv(ParallelEnv):
     Follower i obeys x_i' = A x_i + B u_i + F w_i, y_i = C x_i, with a disturbance w_i' = Phi w_i;
     the leader obeys x_0' = A x_0 + B u_0 with u_0 = Gamma0(t)^T theta0, theta0 unknown to the
     followers (Xu et al., Symmetry 2025, 17, 2061, eqs. 1-3). Followers communicate on an undirected
-    graph (weights w_ij) and only pinned followers (g_i > 0) see the leader. The plant is integrated
-    exactly (zero-order hold, matrix exponential) at the scenario's dt. A step is one decision: the action is
-    held over ``scenario.control_period`` engine steps of dt (default 1), and the step's observation is the one
-    at the decision time t + control_period * dt. Agents are ``follower_0`` ...
+    graph (weights w_ij; or, declared so, a directed one: i hears j over an edge j -> i) and only pinned
+    followers (g_i > 0) see the leader. The plant is integrated exactly (zero-order hold, matrix
+    exponential) at the scenario's dt. A step is one decision: the action is held over
+    ``scenario.control_period`` engine steps of dt (default 1), and the step's observation is the one at the decision
+    time t + control_period * dt. Agents are ``follower_0`` ...
     ``follower_{N-1}``.
 
     ## Action space

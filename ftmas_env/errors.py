@@ -14,7 +14,8 @@ class ModelError(FTMASError):
 
 
 class TopologyError(FTMASError):
-    """A graph violates the paper's Assumption 2 (undirected, non-negative, leader-reachable)."""
+    """A graph violates the paper's Assumption 2 (undirected, non-negative, leader-reachable) or, for a directed graph,
+    has no spanning tree rooted at the leader."""
 
 
 class ScenarioError(FTMASError):

@@ -16,7 +16,7 @@ from functools import cached_property
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import breadth_first_order, connected_components
-from scipy.sparse.linalg import eigs, eigsh
+from scipy.sparse.linalg import ArpackNoConvergence, eigs, eigsh
 
 from ftmas_env.errors import TopologyError
 
@@ -159,7 +159,13 @@ class Topology:
             if self.n_agents <= _DENSE_EIG_LIMIT:
                 eig = np.linalg.eigvals(H.toarray())
             else:
-                eig = np.concatenate([eigs(H, k=1, which=which, return_eigenvectors=False) for which in ("SR", "LM")])
+                try:
+                    eig = np.concatenate([eigs(H, k=1, which=which, return_eigenvectors=False)
+                                          for which in ("SR", "LM")])
+                except ArpackNoConvergence:
+                    raise TopologyError(f"the eigenvalues of H of this directed graph of {self.n_agents} followers did "
+                                        f"not converge (ARPACK); they are computed exactly up to N = "
+                                        f"{_DENSE_EIG_LIMIT}: use fewer followers or an undirected graph") from None
             return float(eig.real.min()), float(np.abs(eig).max())
         if self.n_agents <= _DENSE_EIG_LIMIT:
             eig = np.linalg.eigvalsh(H.toarray())

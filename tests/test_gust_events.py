@@ -56,7 +56,7 @@ def test_a_step_event_stays_on_and_its_draws_lie_within_their_bounds():
     kind = hit.perturbations[0]
     onsets = kind.window[..., 0]
     assert onsets.min() >= 100 and onsets.max() <= 200 and np.unique(onsets).size > 30
-    assert np.all(kind.window[..., 1] == np.iinfo(np.int64).max)
+    assert np.all(kind.window[..., 1] == sc.n_steps + 1)  # beyond the horizon
     amplitude = kind.effect @ np.linalg.pinv(kind.Gamma_d).T  # back from Gamma_d d
     assert np.abs(amplitude).max() <= 0.5 + 1e-9 and np.abs(amplitude).max() > 0.45
 
@@ -77,7 +77,8 @@ def test_an_env_is_the_same_alone_and_in_a_batch_and_zero_amplitude_changes_noth
     ({"shape": "step", "duration_s": 1.0}, "duration_s is a parameter of shape 'pulse'"),
     ({"shape": "pulse", "duration_s": 0.0, "amplitude": 1.0}, "duration_s must be positive"),
     ({"onset_s": -1.0, "amplitude": 1.0}, "onset_s must be"),
-    ({"onset_s": 50.0, "amplitude": 1.0}, "after the horizon"),
+    ({"onset_s": 50.0, "amplitude": 1.0}, "not before the horizon"),
+    ({"onset_s": 20.0, "amplitude": 1.0}, "not before the horizon"),
     ({"onset_s": [1.0, 2.0], "amplitude": 1.0}, "onset_s must be one number"),
     ({"onset_s": {"uniform": [2.0, 1.0]}, "amplitude": 1.0}, "low > high"),
     ({"amplitude": [1.0, 2.0, 3.0]}, "3 numbers for r = 2"),
@@ -95,3 +96,15 @@ def test_an_event_with_a_model_mismatch_is_refused():
         ftmas_env.get_scenario("chain3-v0", perturbations=[
             {"kind": "gust_event", "params": {"amplitude": 1.0}},
             {"kind": "model_mismatch", "params": {"mode": "drawn", "dA_norm": 0.1}}])
+
+
+def test_an_onset_or_a_duration_far_beyond_the_horizon_is_never_reached():
+    """Onsets and ends are clipped beyond the horizon before they become step counts (1e17 s overflowed int64)."""
+    late = {"shape": "pulse", "onset_s": {"uniform": [19.0, 1e17]}, "duration_s": 1e300, "amplitude": 1.0}
+    sc, (nominal, hit) = _engines(late, batch=8)
+    window = hit.perturbations[0].window
+    assert np.all(window >= 1900) and np.all(window <= sc.n_steps + 1) and np.all(window[..., 1] >= window[..., 0])
+    a = np.zeros((8, sc.n_agents, sc.action_dim))
+    for _ in range(100):
+        nominal.step(a), hit.step(a)
+    assert np.array_equal(nominal.x, hit.x)  # nothing before 19 s

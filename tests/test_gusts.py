@@ -150,6 +150,8 @@ def test_band_limited_gusts_have_the_variance_asked_for_and_zero_std_changes_not
 @pytest.mark.parametrize("params, match", [
     (dict(BAND, band_hz=[2.0, 1.0]), "low < high"), (dict(BAND, band_hz=[1.0]), r"\[low, high\]"),
     (dict(BAND, components=0), "components"), (dict(BAND, components=10**7), "more than 256"),
+    (dict(BAND, band_hz=[0.0, 1e300]), "Nyquist"), (dict(BAND, std=1e200), "beyond float64"),
+    ({"std": 1e200}, "beyond float64"),
     (dict(BAND, covariance=[[1.0, 0.0], [0.0, 1.0]]), "of mode 'ou'"),
     (dict(BAND, time_constant_s=0.5), "of mode 'ou'"), ({"std": 0.1, "band_hz": [0.1, 1.0]}, "of mode 'band_limited'"),
     (dict(BAND, mode="pink"), "gust.mode must be one of")])

@@ -130,7 +130,9 @@ UNSTABILIZABLE = [[1.0, -1.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]]  # A + dA 
 
 @pytest.mark.parametrize("params,match", [
     ({"mode": "drawn", "dA_norm": 0.75}, "stabilizability radius"),
-    ({"mode": "drawn", "dA_norm": 0.5, "db_max": 0.5}, "stabilizability radius"),
+    ({"mode": "drawn", "dA_norm": 0.71, "db_max": 0.5}, "stabilizability radius"),
+    ({"mode": "given", "dA": []}, "3 x 3 matrix"),
+    ({"mode": "given", "dA": (1e5 * np.eye(3)).tolist()}, "grows beyond float64"),
     ({"mode": "drawn", "db_max": 1.0}, "below 1"),
     ({"mode": "drawn", "dA_norm": -0.1}, "dA_norm"),
     ({"mode": "given", "db": -1.0}, "each must be > -1"),
@@ -138,7 +140,7 @@ UNSTABILIZABLE = [[1.0, -1.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]]  # A + dA 
     ({"mode": "given", "dA": [[0.0, 0.0], [0.0, 0.0]]}, "3 x 3 matrix"),
     ({"mode": "given", "dA": [[0.0, "1", 0.0], [0.0] * 3, [0.0] * 3]}, "3 x 3 matrix"),
     ({"mode": "given", "db": [0.1, 0.2]}, "list of N = 6"),
-    ({"mode": "given", "db": True}, "a number"),
+    ({"mode": "given", "db": True}, "a finite real number"),
     ({"mode": "given", "dA_norm": 0.1}, "dA_norm is a parameter of mode 'drawn'"),
     ({"mode": "sampled"}, "mode must be one of"),
 ])
@@ -165,3 +167,12 @@ def test_the_exponential_of_a_stack_is_scipys_to_rounding_and_each_matrixs_own()
         got = expm_stack(X)
         assert np.abs(got - want).max() <= 1e-12 * np.abs(want).max()
         assert np.array_equal(expm_stack(X[9:10])[0], got[9])
+
+
+def test_a_drawn_mismatch_up_to_the_radius_is_stabilizable_whatever_db_max_and_an_array_is_a_matrix():
+    """B (1 + db_i) spans what B spans: only dA_norm is bounded by the stabilizability radius (0.707 for chain3)."""
+    assert _mismatched(params={"mode": "drawn", "dA_norm": 0.7, "db_max": 0.9}).perturbations
+    sc = _mismatched(params={"mode": "given", "dA": 0.01 * np.eye(3)})
+    engine = BatchedFTMAS(sc, 1)
+    engine.reset(np.random.default_rng(0))
+    assert np.array_equal(engine.perturbations[0].A[0, 2], sc.agent.A + 0.01 * np.eye(3))

@@ -255,9 +255,27 @@ def test_keep_best_makes_the_runs_model_its_best_evaluated_one_and_a_resume_comp
     assert BestModel(tmp_path / "checkpoints").record == best  # what a resumed run compares with
 
 
-@pytest.mark.parametrize("changes, match", [({"keep_best": "yes"}, "keep_best"), ({"lr_schedule": "cosine"},
-                                                                                  "'lr_schedule' must be one of")])
+@pytest.mark.parametrize("changes, match", [
+    ({"keep_best": "yes"}, "keep_best"), ({"lr_schedule": "cosine"}, "'lr_schedule' must be one of"),
+    ({"lr_schedule": "linear", "init_from": "models/paper-rl-v0"}, "does not apply to an init_from run")])
 def test_bad_keep_best_and_schedule_settings_are_refused_before_anything_is_written(tmp_path, changes, match):
     with pytest.raises(OptionError, match=match):
         train(_quick_cfg(**changes), tmp_path / "run")
     assert not (tmp_path / "run").exists()
+
+
+def test_a_resume_forgets_a_best_model_kept_after_its_checkpoint_and_cannot_start_from_best_zip(tmp_path):
+    from training.rl import BEST_METRICS, BEST_MODEL, BestModel
+
+    folder = tmp_path / "checkpoints"
+    folder.mkdir()
+    (folder / BEST_METRICS).write_text(json.dumps({"metrics": {"ftb_success_rate": 1.0, "tail_rms": 0.1},
+                                                   "timesteps": 6144}))
+    assert BestModel(folder).record["timesteps"] == 6144  # a fresh look (or a resume from a later checkpoint)
+    assert BestModel(folder, resumed_at=8192).record["timesteps"] == 6144
+    assert BestModel(folder, resumed_at=2048).record is None  # kept by the continuation the resume abandons
+    (folder / BEST_MODEL).write_bytes(b"not a checkpoint")
+    (tmp_path / "config.json").write_text("{}")
+    (tmp_path / ".ftmas-run").write_text(json.dumps({"trainer": "ppo", "status": "complete"}))
+    with pytest.raises(OptionError, match="not a checkpoint to go on from"):
+        train(_quick_cfg(), tmp_path, resume=folder / BEST_MODEL)

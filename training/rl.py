@@ -90,6 +90,9 @@ def check_config(cfg: dict) -> dict:
         raise OptionError(f"config key 'keep_best' must be true or false, got {cfg['keep_best']!r}")
     if cfg["lr_schedule"] not in LR_SCHEDULES:
         raise OptionError(f"config key 'lr_schedule' must be one of {LR_SCHEDULES}, got {cfg['lr_schedule']!r}")
+    if cfg["init_from"] and cfg["lr_schedule"] != "constant":
+        raise OptionError(f"lr_schedule: {cfg['lr_schedule']} does not apply to an init_from run, which goes on with "
+                          "its source model's learning rate: remove one of them")
     return cfg
 
 
@@ -180,10 +183,14 @@ class BestModel:
     VecNormalize statistics BEST_STATS, its metrics and timesteps BEST_METRICS), so that a resumed run goes on
     comparing with it."""
 
-    def __init__(self, checkpoints: Path):
+    def __init__(self, checkpoints: Path, resumed_at: int | None = None):
+        """``resumed_at``: the timesteps of the checkpoint a resumed run goes on from; a best model kept after it
+        belongs to the continuation that the resume abandons, and is forgotten."""
         self.folder = checkpoints
         path = checkpoints / BEST_METRICS
         self.record = json.loads(path.read_text()) if path.is_file() else None
+        if self.record is not None and resumed_at is not None and self.record["timesteps"] > resumed_at:
+            self.record = None
 
     def offer(self, metrics: dict, timesteps: int, model, normalizer) -> None:
         """Keep ``model`` (and ``normalizer``) if its ``metrics`` beat the best so far (a tie keeps the earlier)."""
@@ -231,6 +238,9 @@ def _resume_files(resume: Path, cfg: dict, out: Path) -> Path | None:
     new run from another run's model."""
     if not resume.is_file():
         raise OptionError(f"--resume {resume}: no such checkpoint; give a .zip from OUT/checkpoints")
+    if resume.name == BEST_MODEL:
+        raise OptionError(f"--resume {resume}: that is the best model a keep_best run kept, not a checkpoint to go on "
+                          f"from; give one of OUT/checkpoints/{cfg['algorithm']}_<steps>_steps.zip")
     run = resume.resolve().parent.parent
     if resume.resolve().parent.name != CHECKPOINTS or not (run / CONFIG_FILE).is_file():
         raise OptionError(f"--resume {resume}: not a checkpoint of a run (a .zip in OUT/checkpoints, beside "
@@ -341,7 +351,8 @@ def train(cfg: dict, out: str | Path, resume: str | Path | None = None, force: b
         if resume is not None:
             run.forget_evaluations_after(model.num_timesteps)
         remaining = cfg["timesteps"] - (model.num_timesteps if resume is not None else 0)
-        best = BestModel(run.checkpoints) if cfg["keep_best"] else None
+        best = BestModel(run.checkpoints, model.num_timesteps if resume is not None else None) if cfg["keep_best"] \
+            else None
         model.learn(total_timesteps=max(remaining, 0), callback=_callbacks(cfg, run, venv, best),
                     progress_bar=cfg["progress_bar"], reset_num_timesteps=resume is None,
                     tb_log_name=cfg["algorithm"])

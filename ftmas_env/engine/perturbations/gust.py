@@ -7,7 +7,8 @@ Params:
   covariance       ou: the stationary covariance Sigma of the gust (r x r, symmetric positive semidefinite; instead
                    of std, which is then Sigma = std^2 I)
   time_constant_s  ou: the gust's correlation time tau (s, > 0): its autocorrelation is e^{-|s| / tau}
-  band_hz          band_limited: [low, high], the band in Hz (0 <= low < high)
+  band_hz          band_limited: [low, high], the band in Hz (0 <= low < high <= 1 / (2 dt), the step's Nyquist
+                   frequency)
   components       band_limited: the number K of sinusoids per gust component (1 to 256, default 8)
 Band-limited: each component c of g_i is std sqrt(2 / K) sum_k sin(2 pi f_k t + phi_ick), the f_k the midpoints of K
 equal parts of the band, the phases phi uniform in [0, 2 pi) per episode, follower, component and sinusoid: a
@@ -26,6 +27,7 @@ w), and no policy's model contains it.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from types import MappingProxyType
 
@@ -58,7 +60,10 @@ class GustParams:
     def __post_init__(self):
         if self.mode not in MODES:
             raise ScenarioError(f"gust.mode must be one of {MODES}, got {self.mode!r}")
-        object.__setattr__(self, "std", real_number(self.std, "gust.std", minimum=0.0))
+        std = real_number(self.std, "gust.std", minimum=0.0)
+        if math.isinf(std * std):
+            raise ScenarioError(f"gust.std = {std:g}: its square (the variance) is beyond float64; give a smaller std")
+        object.__setattr__(self, "std", std)
         object.__setattr__(self, "time_constant_s", real_number(self.time_constant_s, "gust.time_constant_s",
                                                                 positive=True))
         band = self.band_hz
@@ -135,6 +140,10 @@ class Gust(Perturbation):
         r = a.r
         self._n, self._r = a.n, r
         if params.mode == "band_limited":
+            nyquist = 0.5 / scenario.dt
+            if params.band_hz[1] > nyquist:
+                raise ScenarioError(f"{where}: gust.band_hz reaches {params.band_hz[1]:g} Hz, beyond the Nyquist "
+                                    f"frequency of the step (1 / (2 dt) = {nyquist:g} Hz): give a band below it")
             self.sigma = params.std**2 * np.eye(r)
             #: the oscillators' effect on x (n, 2 r K) and their rotation over a step (2 r K, 2 r K)
             self.Gamma_z, self.rotation = band_limited_step(a.A, a.F, params.std, params.band_hz, params.components,

@@ -9,7 +9,8 @@ Params:
                {"uniform": [low, high]} drawn per episode, follower and component
 Follower i's disturbance input becomes F (w_i + d_i(t)), with d_i(t) = amplitude on the steps k with
 onset_step <= k < end_step (onset_step the first step at or after the onset, to 1e-9 of a step; end_step =
-onset_step + the duration's steps rounded up; a step's end_step is beyond the horizon) and 0 elsewhere: the event
+onset_step + the duration's steps rounded up, both at most one step beyond the horizon; a step's end_step is beyond
+the horizon) and 0 elsewhere: the event
 switches on and off on the step grid, where it is held, so its effect over a step, Gamma_d d_i with
 Gamma_d = int_0^dt e^{A s} ds F, is exact. The event is not part of w_i: it is not measured, not bounded by delta,
 and no policy's model contains it. The step uses the nominal A, so it cannot be combined with ``model_mismatch``.
@@ -84,10 +85,11 @@ class GustEvent(Perturbation):
             raise ScenarioError(f"{where}: gust_event.amplitude lists {len(params.amplitude[1])} numbers for r = {a.r} "
                                 "disturbance components: give one per component (or one number for all)")
         earliest = params.onset_s[1]
-        if earliest > scenario.horizon:
-            raise ScenarioError(f"{where}: gust_event.onset_s = {earliest:g} s is after the horizon "
+        if earliest >= scenario.horizon:
+            raise ScenarioError(f"{where}: gust_event.onset_s = {earliest:g} s is not before the horizon "
                                 f"({scenario.horizon:g} s): the event would never act")
-        self._dt, self._r = scenario.dt, a.r
+        #: a step count beyond the horizon: an onset or an end there is never reached
+        self._dt, self._r, self._never = scenario.dt, a.r, scenario.n_steps + 1
         #: the effect on x of a disturbance held over a step, (n, r)
         self.Gamma_d = discretize(a.A, a.F, scenario.dt)[1]
 
@@ -106,13 +108,13 @@ class GustEvent(Perturbation):
         """The onsets, durations and amplitudes of the envs ``ctx.env_ids``: given, or drawn from the stream."""
         M, r, p = len(self._agents), self._r, self.params
         u = ctx.uniform(self.stream, (M, 2 + r))
-        onset = _value(p.onset_s, u[..., 0])
-        start = np.ceil(onset / self._dt - 1e-9).astype(np.int64)
+        # in steps, as floats clipped beyond the horizon (self._never) before the cast: a draw of 1e17 s is never
+        start = np.minimum(np.ceil(_value(p.onset_s, u[..., 0]) / self._dt - 1e-9), self._never)
         if p.shape == "pulse":
-            end = start + np.ceil(_value(p.duration_s, u[..., 1]) / self._dt - 1e-9).astype(np.int64)
+            end = np.minimum(start + np.ceil(_value(p.duration_s, u[..., 1]) / self._dt - 1e-9), self._never)
         else:
-            end = np.full_like(start, np.iinfo(np.int64).max)
-        self.window[ctx.env_ids] = np.stack([start, end], axis=-1)
+            end = np.full_like(start, self._never)
+        self.window[ctx.env_ids] = np.stack([start, end], axis=-1).astype(np.int64)
         amplitude = _value(p.amplitude, u[..., 2:])
         self.effect[ctx.env_ids] = rowwise_matmul(amplitude, self.Gamma_d.T)
 

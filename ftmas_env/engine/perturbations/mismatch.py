@@ -4,9 +4,9 @@ hook: each follower's true plant, drawn per episode or given, discretized exactl
 Params:
   mode     "drawn": per episode and follower, A_i = A + dA_i with ||dA_i||_2 uniform in [0, dA_norm] (the direction a
            Gaussian matrix's) and B_i = B (1 + db_i) with db_i uniform in [-db_max, db_max]; "given": dA and db
-  dA_norm  drawn: the bound on the spectral norm of dA_i (>= 0); it must lie below (1 - db_max) times the
-           stabilizability radius of (A, B) (``ftmas_env.systems.stabilizability_radius``), so that every draw is
-           stabilizable
+  dA_norm  drawn: the bound on the spectral norm of dA_i (>= 0); it must lie below the stabilizability radius of
+           (A, B) (``ftmas_env.systems.stabilizability_radius``), so that every draw is stabilizable (B (1 + db_i)
+           with 1 + db_i > 0 spans what B spans, so db_i does not change it)
   db_max   drawn: the bound on |db_i|, in [0, 1)
   dA       given: one n x n matrix for every follower, or a list of N of them (default: 0)
   db       given: one number for every follower, or a list of N of them, each > -1 (default: 0)
@@ -27,6 +27,7 @@ import numpy as np
 
 from ftmas_env.engine.perturbations.base import Perturbation, plain, register_perturbation
 from ftmas_env.errors import ScenarioError
+from ftmas_env.linalg import discretize
 from ftmas_env.systems import is_stabilizable, stabilizability_radius
 from ftmas_env.validation import real_number
 
@@ -38,7 +39,7 @@ class MismatchParams:
     mode: str = "drawn"
     dA_norm: float = 0.0
     db_max: float = 0.0
-    dA: tuple = ()
+    dA: object = None
     db: object = 0.0
 
     def __post_init__(self):
@@ -61,7 +62,7 @@ def _real_tree(value) -> bool:
 
 def _per_follower(value, shape: tuple[int, ...], N: int, field: str) -> np.ndarray:
     """A given value for every follower (``shape``) or a list of N of them, as an (N, *shape) float array."""
-    value = plain(value)
+    value = value.tolist() if isinstance(value, np.ndarray) else plain(value)
     arr = None
     if _real_tree(value):
         try:
@@ -69,9 +70,10 @@ def _per_follower(value, shape: tuple[int, ...], N: int, field: str) -> np.ndarr
         except ValueError:  # ragged lists
             arr = None
     if arr is None or arr.shape not in (shape, (N, *shape)) or not np.all(np.isfinite(arr)):
-        what = "a number" if not shape else "a " + " x ".join(map(str, shape)) + " matrix"
-        raise ScenarioError(f"model_mismatch.{field} must be {what} of finite real numbers for every follower, or a "
-                            f"list of N = {N} of them, got {value!r}")
+        size = " x ".join(map(str, shape))
+        what = f"a {size} matrix of finite real numbers" if shape else "a finite real number"
+        raise ScenarioError(f"model_mismatch.{field} must be {what} for every follower, or a list of N = {N} of them, "
+                            f"got {value!r}")
     return np.array(np.broadcast_to(arr, (N, *shape)))
 
 
@@ -92,7 +94,7 @@ class ModelMismatch(Perturbation):
         a, N = scenario.agent, scenario.n_agents
         self._n, self._N = a.n, N
         if params.mode == "given":
-            dA = _per_follower(params.dA if params.dA != () else np.zeros((a.n, a.n)).tolist(), (a.n, a.n), N, "dA")
+            dA = _per_follower(np.zeros((a.n, a.n)) if params.dA is None else params.dA, (a.n, a.n), N, "dA")
             db = _per_follower(params.db, (), N, "db")
             if np.any(db <= -1.0):
                 i = int(np.argmax(db <= -1.0))
@@ -104,13 +106,18 @@ class ModelMismatch(Perturbation):
                 if not is_stabilizable(self.given[0][i], self.given[1][i]):
                     raise ScenarioError(f"{where}: the given model of follower {i} (A + dA_{i}, B (1 + db_{i})) is not "
                                         "stabilizable: no controller can keep it bounded; give a smaller dA")
+            with np.errstate(over="ignore", invalid="ignore"):  # an overflow is the finding, refused below
+                step = discretize(self.given[0], self.given[1], scenario.dt)
+            if not all(np.all(np.isfinite(m)) for m in step):
+                i = int(np.flatnonzero(~np.all(np.isfinite(step[0]), axis=(-2, -1)))[0])
+                raise ScenarioError(f"{where}: the given model of follower {i} grows beyond float64 within one step "
+                                    f"of dt = {scenario.dt:g} s (e^{{A_i dt}} overflows); give a smaller dA")
         else:
             radius = stabilizability_radius(a.A, a.B)
-            limit = (1.0 - params.db_max) * radius
-            if params.dA_norm >= limit:
-                raise ScenarioError(f"{where}: dA_norm = {params.dA_norm:g} is not below (1 - db_max) x the "
-                                    f"stabilizability radius of (A, B) = {limit:.4g} (radius {radius:.4g}): a draw "
-                                    f"could make a follower's (A_i, B_i) unstabilizable; give dA_norm < {limit:.4g}")
+            if params.dA_norm >= radius:
+                raise ScenarioError(f"{where}: dA_norm = {params.dA_norm:g} is not below the stabilizability radius of "
+                                    f"(A, B), {radius:.4g}: a draw could make a follower's (A_i, B_i) unstabilizable; "
+                                    f"give dA_norm < {radius:.4g}")
 
     @property
     def per_step(self) -> bool:
