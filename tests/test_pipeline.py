@@ -164,8 +164,8 @@ EVERY_STEP = [
                                                          {"edges": [[0, 2], [1, 3]], "pinning": [0, 1, 0, 0]}]}},
 ]
 #: the registered scenarios without a kind acting in the dynamics stage at each step (the step of the others walks
-#: the stages: a gust), and the kinds above with an actuator fault
-STEPPED_DYNAMICS = ("gust",)
+#: the stages: a gust, a gust event), and the kinds above with an actuator fault
+STEPPED_DYNAMICS = ("gust", "gust_event")
 VARIANTS = [(name, None) for name in ftmas_env.list_scenarios()
             if not any(spec.kind in STEPPED_DYNAMICS for spec in ftmas_env.get_scenario(name).perturbations)] + [
     ("paper-rl-v0", EVERY_STEP), ("paper-rl-v0", EVERY_STEP[1:2]),
