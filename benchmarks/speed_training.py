@@ -1,4 +1,5 @@
-"""Training throughput of every learning method on chain3-v0, side by side (README, speed table).
+"""Training throughput of every learning method on chain3-v0 (and of the control-period PPO route on chain3-rl-v0),
+side by side (README, speed table).
 
 Each method runs its own trainer (``training.rl``, ``training.ars``, ``training.dagger``,
 ``training.rllib``) for a short fixed budget with one thread; agent-steps of experience per second of
@@ -87,13 +88,16 @@ def main(argv=None) -> None:
     warnings.filterwarnings("ignore")
     import torch
 
-    from training.rl import ALGORITHM_DEFAULTS
+    from training.rl import ALGORITHM_DEFAULTS, config_for
 
     torch.set_num_threads(1)
     sac = dict(ALGORITHM_DEFAULTS["sac"], learning_starts=2_000)
     td3 = dict(ALGORITHM_DEFAULTS["td3"], learning_starts=2_000)
     results = {"scenario": SCENARIO, "threads": 1, "methods": {
         "ppo (16 copies)": sb3_rate("ppo", 200_000, 16),
+        "ppo linear actor on chain3-rl-v0, a decision every 10 engine steps (16 copies)": sb3_rate(
+            "ppo", 200_000, 16, scenario="chain3-rl-v0", normalize_reward=False, shaping=1.0,
+            ppo=config_for("ppo", "chain3-rl-ppo-linear-v0")["ppo"]),
         "ppo residual on static-consensus (16 copies)": sb3_rate("ppo", 100_000, 16, residual="static-consensus",
                                                                 messages="free", message_scale=1.0),
         "sac (4 copies)": sb3_rate("sac", 20_000, 4, sac=sac),
