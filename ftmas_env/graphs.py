@@ -62,7 +62,7 @@ class Topology:
             raise TopologyError("adjacency has self-loops (non-zero diagonal); set w_ii = 0")
         if not isinstance(self.directed, (bool, np.bool_)):
             raise TopologyError(f"directed must be true or false, got {self.directed!r}")
-        if not self.directed and W.nnz and abs(W - W.T).max() > 1e-12 * max(1.0, abs(W).max()):
+        if not self.directed and not _symmetric(W):
             raise TopologyError("adjacency is not symmetric: an undirected graph (Assumption 2) needs w_ij = w_ji; "
                                 "use (W + W.T) / 2, add the reverse edges, or declare the graph directed")
         g = np.array(self.pinning, dtype=np.float64).reshape(-1)
@@ -72,7 +72,7 @@ class Topology:
             raise TopologyError("pinning weights g_i must be finite and >= 0")
         W.eliminate_zeros()
         if self.check_reachable:
-            unreached = _unreached(W, g) if self.directed else _unpinned_components(W, g)
+            unreached = _unreached(W, g) if self.directed else unpinned_followers(W, g)
             if unreached.size:
                 fix = ("pin one of them (g_i > 0) or add an edge into them from a reached follower" if self.directed
                        else "pin one of them (g_i > 0) or connect them to a pinned follower")
@@ -93,11 +93,10 @@ class Topology:
     def n_agents(self) -> int:
         return self.adjacency.shape[0]
 
-    @property
+    @cached_property
     def is_undirected(self) -> bool:
         """Whether W is symmetric (Assumption 2): an undirected graph, or a directed one with every edge both ways."""
-        W = self.adjacency
-        return not self.directed or not W.nnz or abs(W - W.T).max() <= 1e-12 * max(1.0, abs(W).max())
+        return not self.directed or _symmetric(self.adjacency)
 
     @cached_property
     def degree(self) -> np.ndarray:
@@ -188,8 +187,14 @@ class Topology:
         return out
 
 
-def _unpinned_components(W: sp.csr_array, g: np.ndarray) -> np.ndarray:
-    """The followers of the first connected component (of the undirected graph W) without a pinned follower."""
+def _symmetric(W: sp.csr_array) -> bool:
+    """Whether w_ij = w_ji, to 1e-12 of the largest weight."""
+    return not W.nnz or abs(W - W.T).max() <= 1e-12 * max(1.0, abs(W).max())
+
+
+def unpinned_followers(W: sp.csr_array, g: np.ndarray) -> np.ndarray:
+    """The followers of the first connected component (of the undirected graph W) without a pinned follower (g_i > 0),
+    empty when every component has one."""
     n_comp, labels = connected_components(W, directed=False)
     pinned = np.zeros(n_comp, dtype=bool)  # component c holds a pinned follower
     pinned[labels[g > 0]] = True

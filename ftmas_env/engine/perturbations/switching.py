@@ -27,7 +27,6 @@ from types import MappingProxyType
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.sparse.csgraph import connected_components
 
 from ftmas_env import graphs as graph_lib
 from ftmas_env.engine.compiled import kernel
@@ -113,10 +112,8 @@ class SwitchingTopology(Perturbation):
         self._graphs = tops = _topologies(params, scenario.n_agents, where)
         union = sum((t.adjacency for t in tops), sp.csr_array((scenario.n_agents,) * 2))
         pinned = np.any([t.pinning > 0 for t in tops], axis=0)
-        n_comp, labels = connected_components(union, directed=False)
-        orphans = np.setdiff1d(np.arange(n_comp), np.unique(labels[pinned]))
-        if orphans.size:
-            members = np.flatnonzero(labels == orphans[0])
+        members = graph_lib.unpinned_followers(union, pinned)
+        if members.size:
             raise ScenarioError(f"{where}: followers {members[:10].tolist()} cannot be reached from the leader in "
                                 "the union of the switching graphs: pin one of them in some graph or connect it")
         self._period_steps, self._whole_steps = _period_steps(params.period_s, scenario.dt)
