@@ -1,7 +1,7 @@
 """``ftmas leaderboard``: policies x a versioned suite x seeds, locally or on a Ray cluster.
 
-    ftmas leaderboard                                  # suite-v1, every default entry -> ./leaderboard/
-    ftmas leaderboard --suite suite-v0 --out lb-v0     # the earlier suite (5 seeds per cell), as it was
+    ftmas leaderboard                                  # suite-v2, every default entry -> ./leaderboard/
+    ftmas leaderboard --suite suite-v1 --out lb-v1     # an earlier suite (suite-v0: 5 seeds per cell), as it was
     ftmas leaderboard --quick                          # a smoke run on the suite's quick subset
     ftmas leaderboard --policy mypkg.agents:make_policy --policy runs/ppo/model.zip
     ftmas leaderboard --executor ray --address auto    # on a running Ray cluster
@@ -50,7 +50,7 @@ def regenerate_command(suite_id: str, entries: list[str] | None, out: Path, quic
     return shlex.join(parts)
 
 
-def run_leaderboard(suite_id: str = "suite-v1", policies: list[str] | None = None, out: str | Path = "leaderboard",
+def run_leaderboard(suite_id: str = "suite-v2", policies: list[str] | None = None, out: str | Path = "leaderboard",
                     quick: bool = False, workers: int = 2, executor: str = "local", address: str | None = None,
                     time_limit_s: float | None = None, progress: bool = True):
     """Run (or take from the cache) every cell and write the leaderboard files; returns (rows, aggregates).
@@ -81,7 +81,7 @@ def run_leaderboard(suite_id: str = "suite-v1", policies: list[str] | None = Non
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="ftmas leaderboard", description=__doc__.splitlines()[0])
-    p.add_argument("--suite", default="suite-v1")
+    p.add_argument("--suite", default="suite-v2", help="suite-v2 (default), suite-v1 or suite-v0")
     p.add_argument("--policy", action="append", help="an entry (repeatable): a baseline name, a model path, or "
                    "module:factory; default: the suite's entries")
     p.add_argument("--out", default="leaderboard", help="output folder (default ./leaderboard)")

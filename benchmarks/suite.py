@@ -4,15 +4,21 @@ Episode seeds are disjoint from training by construction (``ftmas_env.seeding``)
 keyed streams that no episode seed produces, evaluation during training uses the held-out episode seeds
 10,000 .. 19,999 (a training config that names a suite seed is refused), and the suites use 20,000 and up.
 
-``suite-v0`` (5 seeds per cell) is kept as it was, so that its table can be made again. ``suite-v1`` is
-the benchmark: 100 seeds per cell, the perturbed scenarios, out-of-distribution variants of the hard
-scenarios, and every learned method trained from three seeds.
+``suite-v0`` (5 seeds per cell) and ``suite-v1`` are kept as they were, so that their tables can be made again.
+``suite-v1``: 100 seeds per cell, the perturbed scenarios, out-of-distribution variants of the hard scenarios, and
+every learned method trained from three seeds. ``suite-v2``, the benchmark, keeps suite-v1's scenarios, seeds and
+statistics and adds one scenario per family of the second robustness map (an exosystem mismatch, an
+Ornstein-Uhlenbeck gust, band-limited gusts, a gust pulse, an unmeasured disturbance, an actuator fault,
+heterogeneous followers, a directed graph), the control-period variants of the chains (``chain3-rl-v0``,
+``chain4-rl-v0``, chain3-rl-v0 with the initial box 2 and 4 times wider) and the models learned there and with a
+randomized initial box.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+from ftmas_env import get_scenario
 from ftmas_env.errors import OptionError, suggest
 
 
@@ -75,6 +81,9 @@ class Suite:
 SHIPPED_MODELS = ("models/paper-rl-v0", "models/chain3-ars-v0", "models/chain4-ars-v0", "models/chain3-residual-v0",
                   "models/chain4-residual-v0", "models/chain3-dagger-v0", "models/chain4-dagger-v0",
                   "models/chain3-large-ars-v0")
+#: the models of suite-v2 beside suite-v1's: PPO on chain3-rl-v0, ARS on chain3-v0 with the initial box drawn from 1-4
+#: times the nominal
+SUITE_V2_MODELS = ("models/chain3-rl-ppo-v0", "models/chain3-robust-ars-v0")
 BASELINE_ENTRIES = ("oracle", "observer-smc", "static-consensus", "zero", "random")
 TRAINING_SEEDS = (1, 2)  # beside seed 0, the shipped model: models/seeds/<name>/seed-S
 
@@ -86,6 +95,14 @@ def _ood(scenario: str, n_agents: int, graph: str) -> tuple[Variant, ...]:
             Variant(scenario, (("init_scale", 4.0),), f"{scenario}+init-x4", "initial box x4"),
             Variant(scenario, (("n_agents", n_agents),), f"{scenario}+n{n_agents}", f"N = {n_agents}"),
             Variant(scenario, (("graph", graph),), f"{scenario}+{graph}", f"a {graph} of the same max degree"))
+
+
+def _family(scenario: str, name: str, about: str) -> Variant:
+    """A family of the second robustness map on chain3-v0: the perturbations of the registered ``scenario`` (a
+    chain3-v0 with one kind added) as an override of chain3-v0, so that the models learned on chain3-v0 run on it
+    beside the baselines (an out-of-distribution variant for them)."""
+    specs = [spec.to_dict() for spec in get_scenario(scenario).perturbations]
+    return Variant("chain3-v0", (("perturbations", specs),), f"chain3-v0+{name}", about)
 
 
 SUITE_V0_SCENARIOS = (Variant("paper-v0"), Variant("paper-distributed-v0"), Variant("paper-matched-v0"),
@@ -116,6 +133,27 @@ SUITES = {
                             for model in SHIPPED_MODELS),
     ),
 }
+SUITES["suite-v2"] = Suite(
+    id="suite-v2",
+    variants=SUITES["suite-v1"].variants
+    + (_family("chain3-exo-v0", "exo", "the exosystem twice as fast"),
+       _family("chain3-gust-v0", "gust", "an Ornstein-Uhlenbeck gust"),
+       _family("chain3-bandgust-v0", "bandgust", "band-limited gusts"),
+       _family("chain3-pulse-v0", "pulse", "a gust pulse"),
+       _family("chain3-fault-v0", "fault", "actuator loss of effectiveness"),
+       _family("chain3-mismatch-v0", "mismatch", "heterogeneous followers"),
+       Variant("chain3-unmeasured-v0"), Variant("chain3-directed-v0"),
+       Variant("chain3-rl-v0"), Variant("chain4-rl-v0"),
+       Variant("chain3-rl-v0", (("init_scale", 2.0),), "chain3-rl-v0+init-x2", "initial box x2"),
+       Variant("chain3-rl-v0", (("init_scale", 4.0),), "chain3-rl-v0+init-x4", "initial box x4")),
+    seeds=SUITES["suite-v1"].seeds,
+    quick_scenarios=("paper-rl-v0", "chain3-v0", "chain3-v0+gust", "chain3-rl-v0"),
+    quick_seeds=(20_100, 20_101),
+    policies=BASELINE_ENTRIES + SHIPPED_MODELS + SUITE_V2_MODELS,
+    time_limit_s=1800.0,
+    training_runs=tuple((model, tuple(f"models/seeds/{model.split('/')[-1]}/seed-{s}" for s in TRAINING_SEEDS))
+                        for model in SHIPPED_MODELS + SUITE_V2_MODELS),
+)
 
 
 def get_suite(suite_id: str) -> Suite:

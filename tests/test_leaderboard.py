@@ -16,7 +16,8 @@ from training import sb3_policy
 from training.entries import Entry
 
 ROOT = Path(__file__).resolve().parents[1]
-CHECKED_IN = {"suite-v1": ROOT / "leaderboard" / "results.json",
+CHECKED_IN = {"suite-v2": ROOT / "leaderboard" / "results.json",
+              "suite-v1": ROOT / "leaderboard" / "suite-v1" / "results.json",
               "suite-v0": ROOT / "leaderboard" / "suite-v0" / "results.json"}
 VOLATILE = {"seconds", "traceback", "trace"}
 
@@ -32,7 +33,7 @@ def _same(a: dict, b: dict) -> bool:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("suite_id", ["suite-v1", "suite-v0"])
+@pytest.mark.parametrize("suite_id", ["suite-v2", "suite-v1", "suite-v0"])
 def test_quick_run_reproduces_the_checked_in_leaderboard(tmp_path, suite_id):
     """The scripted entries' episodes of the checked-in tables (suite-v0's were run one episode per
     process, so this also checks the batched cells against them). Float64 closed loops reproduce bit for
@@ -186,7 +187,7 @@ def test_ray_executor_gives_the_local_table(tmp_path):
     assert _same(_episodes(remote), _episodes(local))
 
 
-@pytest.mark.parametrize("suite_id", ["suite-v0", "suite-v1"])
+@pytest.mark.parametrize("suite_id", ["suite-v0", "suite-v1", "suite-v2"])
 def test_suite_seeds_are_test_data_only(suite_id):
     from ftmas_env import get_scenario
     from ftmas_env.seeding import HELD_OUT_SEEDS, SUITE_SEED_START
@@ -199,9 +200,31 @@ def test_suite_seeds_are_test_data_only(suite_id):
         check_eval_seeds(list(suite.seeds[:3]))
     for variant in suite.variants:
         get_scenario(variant.scenario, **dict(variant.overrides))  # every variant builds
-    if suite_id == "suite-v1":
+    if suite_id != "suite-v0":
         assert len(suite.seeds) >= 100 and all((ROOT / run).parent.parent.name == "seeds"
                                                for _, runs in suite.training_runs for run in runs)
+
+
+def test_suite_v2_keeps_suite_v1_and_adds_each_family_as_its_registered_scenario():
+    """suite-v2 keeps suite-v1's scenarios, seeds and entries; a family variant is chain3-v0 with the perturbations
+    of the registered scenario of that family, the same scenario but for its id and description."""
+    from ftmas_env import get_scenario
+
+    v1, v2 = get_suite("suite-v1"), get_suite("suite-v2")
+    assert v2.variants[:len(v1.variants)] == v1.variants and v2.seeds == v1.seeds
+    assert set(v1.entries()) < set(v2.entries())
+    labels = [v.label for v in v2.variants]
+    assert len(set(labels)) == len(labels)
+    for family in ("exo", "gust", "bandgust", "pulse", "fault", "mismatch"):
+        variant = v2.variant(f"chain3-v0+{family}")
+        assert variant.out_of_distribution and variant.scenario == "chain3-v0"
+        mine = get_scenario(variant.scenario, **dict(variant.overrides)).to_dict()
+        registered = get_scenario(f"chain3-{family}-v0").to_dict()
+        for field in ("id", "description"):
+            mine.pop(field), registered.pop(field)
+        assert mine == registered, family
+    for scenario in ("chain3-unmeasured-v0", "chain3-directed-v0", "chain3-rl-v0", "chain4-rl-v0"):
+        assert v2.variant(scenario).overrides == ()
 
 
 def test_a_model_on_a_variant_of_another_layout_is_not_applicable():

@@ -11,7 +11,7 @@ pytest.importorskip("stable_baselines3")
 import ftmas_env  # noqa: E402
 from baselines.oracle import OraclePolicy  # noqa: E402
 from baselines.static_consensus import StaticConsensusPolicy  # noqa: E402
-from ftmas_env.errors import OptionError  # noqa: E402
+from ftmas_env.errors import OptionError, ScenarioError  # noqa: E402
 from ftmas_env.policy import rollout, uses_global_state  # noqa: E402
 from training import SB3Policy  # noqa: E402
 from training.dagger import DEFAULTS as DAGGER_DEFAULTS  # noqa: E402
@@ -415,6 +415,14 @@ def test_trainers_refuse_bad_configurations(tmp_path):
         train_ars(ars(directions=4, top=8), tmp_path)
     with pytest.raises(OptionError, match="randomize must be"):
         train_ars(ars(randomize={"kind": "delay"}), tmp_path)
+    with pytest.raises(OptionError, match="randomize must be"):
+        train_ars(ars(randomize={"override": "init_scale", "values": []}), tmp_path)
+    with pytest.raises(OptionError, match="randomize must be"):
+        train_ars(ars(randomize={"override": "init_scale", "values": 2.0}), tmp_path)
+    with pytest.raises(ScenarioError, match="unknown scenario override 'init_scal'"):
+        train_ars(ars(scenario="chain3-v0", randomize={"override": "init_scal", "values": [2.0]}), tmp_path)
+    with pytest.raises(ScenarioError, match="init_scale must be positive"):
+        train_ars(ars(scenario="chain3-v0", randomize={"override": "init_scale", "values": [1.0, -2.0]}), tmp_path)
     with pytest.raises(OptionError, match="objective must be one of"):
         train_ars(ars(objective="speed"), tmp_path)
     with pytest.raises(OptionError, match="unknown perturbation kind"):
@@ -468,3 +476,21 @@ def test_trainer_command_line_runs_and_refuses_a_second_run_into_the_same_folder
     assert ftmas(["train", "ars", "--config", str(cfg), "--no-progress", "--force", "--out", str(out)]) == 0
     assert ftmas(["train", "dagger", "--config", str(tmp_path / "missing.yaml"), "--out", str(out)]) == 2
     assert "cannot be read" in capsys.readouterr().err
+
+
+def test_ars_randomizes_a_scenario_override_such_as_the_initial_box(tmp_path):
+    """``randomize: {override, values}``: one scenario per value (the box x s, c1 and c2 x s^2), and a short run over
+    them trains and writes its model."""
+    from training.ars import DEFAULTS as ARS_DEFAULTS
+    from training.ars import train as train_ars
+    from training.ars import training_scenarios
+
+    base = ftmas_env.get_scenario("chain3-v0")
+    scenarios = training_scenarios(base, {"override": "init_scale", "values": [1.0, 4.0]})
+    assert [sc.ftb.c2 for sc in scenarios] == [base.ftb.c2, 16 * base.ftb.c2]
+    assert scenarios[1].init.follower_halfwidth == 4 * base.init.follower_halfwidth
+    cfg = dict(json.loads(json.dumps(ARS_DEFAULTS)), scenario="chain3-v0", iterations=2, directions=2, top=1,
+               progress_bar=False, eval_seeds=[10000], randomize={"override": "init_scale", "values": [1.0, 4.0]})
+    train_ars(cfg, tmp_path / "run")
+    assert (tmp_path / "run" / "model.zip").exists()
+    assert json.loads((tmp_path / "run" / "config.json").read_text())["randomize"]["override"] == "init_scale"

@@ -163,14 +163,19 @@ EVERY_STEP = [
                                               "graphs": [{"edges": [[0, 1], [2, 3]], "pinning": [1, 0, 0, 0]},
                                                          {"edges": [[0, 2], [1, 3]], "pinning": [0, 1, 0, 0]}]}},
 ]
-#: the registered scenarios without a kind acting in the dynamics stage at each step (the step of the others walks
-#: the stages: a gust, a gust event), and the kinds above with an actuator fault
-STEPPED_DYNAMICS = ("gust", "gust_event")
-VARIANTS = [(name, None) for name in ftmas_env.list_scenarios()
-            if not any(spec.kind in STEPPED_DYNAMICS for spec in ftmas_env.get_scenario(name).perturbations)] + [
+#: the kinds of the dynamics stage that act at each step (their draws run in the fused kernel)
+STEPPED_DYNAMICS = [{"kind": "gust", "params": {"std": 0.3, "time_constant_s": 0.2}},
+                    {"kind": "gust_event", "params": {"shape": "pulse", "onset_s": {"uniform": [0.0, 0.3]},
+                                                      "duration_s": 0.2, "amplitude": {"uniform": [-1.0, 1.0]}}},
+                    {"kind": "gust", "params": {"mode": "band_limited", "std": 0.2, "band_hz": [0.5, 3.0]}}]
+#: every registered scenario, the kinds above with an actuator fault, and the dynamics kinds together and with
+#: every channel kind
+VARIANTS = [(name, None) for name in ftmas_env.list_scenarios()] + [
     ("paper-rl-v0", EVERY_STEP), ("paper-rl-v0", EVERY_STEP[1:2]),
     ("paper-rl-v0", EVERY_STEP + [{"kind": "actuator_fault", "params": {"mode": "bias", "agents": [1, 2],
-                                                                        "bias": {"uniform": [-0.5, 0.5]}}}])]
+                                                                        "bias": {"uniform": [-0.5, 0.5]}}}]),
+    ("paper-rl-v0", STEPPED_DYNAMICS[:2]), ("chain3-v0", STEPPED_DYNAMICS[1:]),
+    ("paper-rl-v0", STEPPED_DYNAMICS[:2] + EVERY_STEP)]
 
 
 @pytest.mark.parametrize("name, perturbations", VARIANTS)
@@ -292,11 +297,11 @@ def test_the_built_in_channel_kinds_run_in_the_kernel_and_a_python_hook_before_i
 
 
 def test_a_draw_type_is_registered_once_and_an_unregistered_one_is_refused(kinds, monkeypatch):
-    from ftmas_env.engine import link_draws
+    from ftmas_env.engine import draws
     from ftmas_env.errors import OptionError
 
     with pytest.raises(TypeError, match="already registered"):
-        link_draws.register_draw((0, 0, 0, False), lambda draw, step_hashes, link, start, stop: None)
+        draws.register_draw((0, 0, 0, False), lambda draw, step_hashes, link, start, stop: None)
     monkeypatch.setattr(_Drop, "draw", (0.5, 0.5, 0.5, 0.5, 0.5), raising=False)  # a type nobody registered
     with pytest.raises(OptionError, match="'test_drop' has a draw of numba type .* no registered function"):
         _engine([{"kind": "test_drop", "params": {"kick": 0.6}}])
@@ -311,8 +316,10 @@ def test_a_kind_with_nothing_to_do_at_a_step_is_not_called():
     assert [p.kind for p in varying._stages["channel"]] == ["delay"]
 
 
-def test_a_kind_of_the_dynamics_stage_walks_the_stages(kinds):
+def test_a_kind_of_the_dynamics_stage_without_a_draw_walks_the_stages(kinds):
+    """A Python dynamics hook (the test kind) makes the step walk the stages; the built-in dynamics kinds have
+    compiled draws and fuse, alone and with the test kind they walk with it."""
     assert _engine([{"kind": "test_kick", "params": {"kick": 0.0}}])[1]._fused is None
-    gusty = [name for name in ftmas_env.list_scenarios()
-             if any(spec.kind in STEPPED_DYNAMICS for spec in ftmas_env.get_scenario(name).perturbations)]
-    assert gusty and all(BatchedFTMAS(ftmas_env.get_scenario(name), 1)._fused is None for name in gusty)
+    for spec in STEPPED_DYNAMICS:
+        assert _engine([spec])[1]._fused is not None, spec
+        assert _engine([spec, {"kind": "test_kick", "params": {"kick": 0.0}}])[1]._fused is None

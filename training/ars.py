@@ -10,11 +10,11 @@ optimizes the env's own episode return, violation penalty included, so that keep
 horizon is rewarded however late a violation would come (a policy gradient with discount gamma sees a
 violation seconds ahead only faintly). Iteration k draws ``directions`` perturbations delta_j (Gaussian,
 the shape of M) and runs the 2 ``directions`` policies M +- ``noise`` delta_j as the env copies of one
-batched rollout, each +- pair from the same initial state. With ``randomize`` ({kind, param, values}),
-each iteration draws one value of a perturbation parameter for all its copies: training over a range of
-intensities. With r_j^+-, the episode returns (mean per follower; with ``objective: tail``, minus the
-squared tail RMS, for a correction meant to improve the steady state), and the ``top`` directions by
-max(r_j^+, r_j^-),
+batched rollout, each +- pair from the same initial state. With ``randomize`` ({kind, param, values}, a
+perturbation parameter, or {override, values}, a scenario override such as ``init_scale``), each iteration
+draws one of the values for all its copies: training over a range of intensities or initial boxes. With
+r_j^+-, the episode returns (mean per follower; with ``objective: tail``, minus the squared tail RMS, for a
+correction meant to improve the steady state), and the ``top`` directions by max(r_j^+, r_j^-),
 
     M <- M + step_size / (top * sigma_r) * sum_j (r_j^+ - r_j^-) delta_j        (ARS V2-t)
 
@@ -59,9 +59,11 @@ def check_config(cfg: dict) -> dict:
         raise OptionError(f"top must be at most directions ({cfg['directions']}), got {cfg['top']}")
     if cfg["randomize"] is not None:
         spec = cfg["randomize"]
-        if not isinstance(spec, dict) or set(spec) != {"kind", "param", "values"} or not spec["values"]:
+        if (not isinstance(spec, dict) or set(spec) not in ({"kind", "param", "values"}, {"override", "values"})
+                or not isinstance(spec["values"], list) or not spec["values"]):
             raise OptionError(f"randomize must be {{kind, param, values: [...]}} (a perturbation parameter and the "
-                              f"values to draw it from), got {spec!r}")
+                              f"values to draw it from) or {{override, values: [...]}} (a scenario override such as "
+                              f"init_scale), got {spec!r}")
     if cfg["objective"] not in OBJECTIVES:
         raise OptionError(f"objective must be one of {OBJECTIVES}, got {cfg['objective']!r}")
     for key in ("step_size", "noise"):
@@ -110,12 +112,14 @@ def episode_returns(core, interface, normalizer, policies: np.ndarray, rngs, see
 
 def training_scenarios(scenario, randomize: dict | None) -> list:
     """The scenarios a run trains on: ``scenario``, or one per value of ``randomize`` (the parameter
-    ``param`` of the perturbation ``kind`` set to each of ``values``)."""
+    ``param`` of the perturbation ``kind``, or the scenario override ``override``, set to each of ``values``)."""
     from ftmas_env import get_scenario
     from ftmas_env.registry import perturbed_overrides
 
     if randomize is None:
         return [scenario]
+    if "override" in randomize:
+        return [get_scenario(scenario, **{randomize["override"]: value}) for value in randomize["values"]]
     return [get_scenario(scenario, **perturbed_overrides(scenario, randomize["kind"], randomize["param"], value))
             for value in randomize["values"]]
 

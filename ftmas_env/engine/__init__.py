@@ -21,13 +21,13 @@ Engine-private (may change without notice): the buffer layout's offsets and inde
 (``layout.BufferLayout``), the channel state (``channel``), the observation gather (``observations.
 ObservationBuilder``), the compiled kernels and their options (``compiled``), numpy's BLAS calls of the kernels
 (``blas``), the counter-based streams (``streams``), the simulator's row maps, the fused step
-(``fused``). ``link_draws.register_draw`` is API for a new channel kind (``docs/PERTURBATIONS.md``).
+(``fused``). ``draws.register_draw`` is API for a new channel or dynamics kind (``docs/PERTURBATIONS.md``).
 
 Modules, each with one job: ``layout`` (every offset and byte count), ``simulator`` (exact ZOH of the rows),
 ``channel`` (history ring and receiver slots), ``observations`` (the observation blocks and their gather),
 ``streams`` (counter-based random numbers of the perturbations), ``compiled`` (numba options and cache),
 ``blas`` (numpy's own row and dot products, for the kernels), ``pipeline`` (the stages and the hooks'
-context), ``perturbations`` (the kinds), ``link_draws`` (the channel kinds' hooks as compiled draws that the
+context), ``perturbations`` (the kinds), ``draws`` (the channel kinds' hooks as compiled draws that the
 fused kernel runs), ``fused`` (the step as one kernel), ``core`` (the step that walks the stages). This package
 imports nothing at import time, so that ``ftmas_env.scenario`` can import ``perturbations`` without importing the
 engine.

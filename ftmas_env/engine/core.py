@@ -8,8 +8,8 @@ One step, from time t_k = k dt to t_{k+1}, walks the stages of ``ftmas_env.engin
                              messages = a[..., m:] (delivered in the observation at t_{k+1});
     exact ZOH step of followers and leader; channel; observations; e_i = x_i - x_0 at t_{k+1};
     reward (B, N) and termination (B,) per ``ftmas_env.rewards``; truncation at the horizon.
-With no kind in the dynamics stage and at small batch x agents, the same step runs as one compiled kernel
-(``ftmas_env.engine.fused``) with the hooks of the kinds around it, with the same numbers bit for bit.
+At small batch x agents, with a compiled draw of every kind acting in the dynamics stage, the same step runs as one
+compiled kernel (``ftmas_env.engine.fused``) with the hooks of the kinds around it, with the same numbers bit for bit.
 """
 
 from __future__ import annotations
@@ -20,11 +20,13 @@ import numba
 import numpy as np
 
 from ftmas_env.engine.channel import ChannelState
+from ftmas_env.engine.draws import is_registered
 from ftmas_env.engine.fused import (
     Outputs,
     Streams,
     advance_and_gather,
     checked_next_step,
+    dynamics_of,
     fused_actions,
     fused_step,
     fused_step_with_channel,
@@ -32,7 +34,6 @@ from ftmas_env.engine.fused import (
     row_maps,
 )
 from ftmas_env.engine.layout import BufferLayout, engine_bytes
-from ftmas_env.engine.link_draws import is_registered
 from ftmas_env.engine.observations import ObservationBuilder
 from ftmas_env.engine.pipeline import STAGES, Link, StepContext
 from ftmas_env.engine.simulator import LinearSimulator
@@ -154,23 +155,26 @@ class BatchedFTMAS:
         #: the arguments of the observation gather, over the channel's receivers where there is a channel state
         self._gather = gather_of(self.observer, self._no_receivers if self.channel is None else self.channel.receivers,
                                  self.link.graph)
-        #: with nothing in the dynamics stage and at most FUSED_MAX_ROWS follower rows, the step is one kernel
-        #: (``ftmas_env.engine.fused``) with the hooks of the kinds around it, bit-identical to the stage walk
-        fused = not self._stages["dynamics"] and B * N <= FUSED_MAX_ROWS
+        #: with a compiled draw of every kind acting in the dynamics stage (``ftmas_env.engine.draws``) and at most
+        #: FUSED_MAX_ROWS follower rows, the step is one kernel (``ftmas_env.engine.fused``) with the hooks of the
+        #: kinds around it, bit-identical to the stage walk
+        fused = all(p.draw is not None for p in self._stages["dynamics"]) and B * N <= FUSED_MAX_ROWS
         self._fused = row_maps(self.sim, self.layout) if fused else None
+        #: the fused kernel's arguments of the dynamics kinds (None: none acts at a step)
+        self._dynamics = dynamics_of(self._stages["dynamics"], self.sim, N) if fused else None
         channel_kinds = self._stages["channel"]
         #: whether the fused step runs the channel stage before its dynamics, none of its kinds reading the state:
         #: the kernel then also runs the channel state's step and the gather
         self._channel_first = all(not p.reads_state for p in channel_kinds)
-        #: the channel kinds' compiled draws when every one has one (``ftmas_env.engine.link_draws``): the fused
+        #: the channel kinds' compiled draws when every one has one (``ftmas_env.engine.draws``): the fused
         #: kernel runs them; else None, and the fused step calls their hooks before its kernel
         self._draws = tuple(p.draw for p in channel_kinds) if channel_kinds and all(
             p.draw is not None for p in channel_kinds) else None
-        for kind in channel_kinds:
+        for kind in channel_kinds + self._stages["dynamics"]:
             if kind.draw is not None and not is_registered(kind.draw):
                 raise OptionError(f"perturbation kind {kind.kind!r} has a draw of numba type "
                                   f"{numba.typeof(kind.draw)} with no registered function: register one with "
-                                  "ftmas_env.engine.link_draws.register_draw")
+                                  "ftmas_env.engine.draws.register_draw")
         #: the Gather's arrays that the kernel of a channel stage takes (the receivers and graph it has)
         self._gather_tables = self._gather[0], self._gather[2], self._gather[3]
         #: the channel state's arguments of the fused kernel (None: no channel state)
@@ -448,7 +452,7 @@ class BatchedFTMAS:
         return obs, reward, terminated, truncated, info
 
     def _fused_step(self, actions) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
-        """``step`` with nothing in the dynamics stage at small batch: one compiled kernel for the action,
+        """``step`` at small batch, every dynamics kind with a compiled draw: one compiled kernel for the action,
         dynamics and score stages, the channel state's step and the gather, then the sensing hooks. Action hooks
         run on the inputs that ``fused_actions`` wrote before the kernel; channel hooks run before the kernel too,
         on the step's number and streams, when none of them reads the state (``Perturbation.reads_state``), else
@@ -478,10 +482,10 @@ class BatchedFTMAS:
         if self._channel_in_kernel:
             bad = fused_step_with_channel(a, bound, act, self.buffer, self._fused, weights, ending, self._keys,
                                           self.step_hashes, self._gather_tables, tuple(out), self._link_ints,
-                                          self.link.delivered, self._draws, self._channel_args)
+                                          self.link.delivered, self._draws, self._channel_args, self._dynamics)
         else:
             bad = fused_step(a, bound, act, self.buffer, self._fused, weights, ending, self._streams,
-                             bool(self.perturbations), self._gather, self._channel_first, tuple(out))
+                             bool(self.perturbations), self._gather, self._channel_first, tuple(out), self._dynamics)
         if bad >= 0:
             raise self._action_error(a, np.unravel_index(bad, a.shape))
         if not self._channel_first:  # the channel hooks, the channel state's step, the gather, the sensing hooks

@@ -2,9 +2,10 @@
 score (each follower's, then each env's V, termination, penalty and truncation), the info arrays, the channel state
 and the observation gather, env by env.
 
-It is the stage walk of ``ftmas_env.engine.pipeline`` with nothing in the dynamics stage (the action kinds' hooks
-run between ``fused_actions`` and the kernel, the channel kinds' compiled draws (``link_draws``) inside it or their
-Python hooks before it, the sensing kinds' after it), and gives the same numbers bit for bit: the row products are
+It is the stage walk of ``ftmas_env.engine.pipeline`` (the action kinds' hooks run between ``fused_actions`` and the
+kernel; the dynamics kinds' compiled draws (``ftmas_env.engine.draws``) inside it, after each env's exact rows, with
+y = C x of the followers they changed; the channel kinds' compiled draws inside it or their Python hooks before it;
+the sensing kinds' hooks after it), and gives the same numbers bit for bit: the row products are
 the same BLAS calls as ``linalg.rowwise_matmul`` (``blas.row_times``), the score is ``rewards.agent_score`` and
 ``rewards.env_score`` (V as numpy's sum adds a row), the gather is the observation builder's kernel. A channel kind
 that reads the state (``Perturbation.reads_state``) makes the engine walk the channel and sensing stages after the
@@ -16,11 +17,13 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
+from numba import types
+from numba.extending import overload
 
 from ftmas_env.engine.blas import row_times
 from ftmas_env.engine.channel import _advance
 from ftmas_env.engine.compiled import inline, kernel
-from ftmas_env.engine.link_draws import draw_links
+from ftmas_env.engine.draws import draw_links, dynamics_of_env
 from ftmas_env.engine.observations import _gather
 from ftmas_env.engine.pipeline import link_of
 from ftmas_env.engine.streams import hash_of_step
@@ -42,6 +45,19 @@ class RowMaps(NamedTuple):
     m: int
     n: int
     u_max: float
+
+
+class Dynamics(NamedTuple):
+    """What the fused step needs to run the dynamics kinds: their draws (``ftmas_env.engine.draws``, in stage order),
+    scratch arrays (the states before the draws (N, n), which followers changed (N,) bool, an output row (p,)), and
+    C^T (n, p) and the offset of y in a follower row, to recompute y = C x of the followers whose state changed."""
+
+    draws: tuple
+    before: np.ndarray
+    changed: np.ndarray
+    y_row: np.ndarray
+    C_T: np.ndarray
+    y: int
 
 
 class Gather(NamedTuple):
@@ -86,6 +102,44 @@ def row_maps(sim, layout) -> tuple:
     follower = follower if follower.ndim == 4 else follower[None, None]  # shared by every follower
     return tuple(RowMaps(follower, sim.leader_map_T, layout.slices["rows"].start, sim.follower_fields["u"],
                          layout.slices["leader"].start, ld["k"], ld["t"], layout.msg0, sim.m, sim.n, sim.u_scale))
+
+
+def dynamics_of(kinds, sim, N: int) -> tuple | None:
+    """The fields of the ``Dynamics`` of these dynamics kinds (each with a draw) of a ``LinearSimulator`` with N
+    followers, as a plain tuple, or None without kinds."""
+    if not kinds:
+        return None
+    C = sim.leader_outputs[0]
+    return tuple(Dynamics(tuple(kind.draw for kind in kinds), np.empty((N, sim.n)), np.zeros(N, dtype=bool),
+                          np.empty(C.shape[0]), C.T, sim.follower_fields["y"]))
+
+
+def apply_dynamics(dynamics, b, keys, source, maps):
+    """The dynamics draws of env b on its follower rows just stepped (the leader row not yet: its step count is the
+    steps before this one), and y = C x of the followers they changed (``dynamics`` the fields of a Dynamics, or
+    None: nothing). Compiled code only."""
+    raise NotImplementedError("apply_dynamics runs in compiled code only")
+
+
+@overload(apply_dynamics)
+def _apply_dynamics(dynamics, b, keys, source, maps):
+    if isinstance(dynamics, types.NoneType):
+        return lambda dynamics, b, keys, source, maps: None
+
+    def run(dynamics, b, keys, source, maps):
+        draws, before, changed, y_row, C_T, y_at = dynamics  # Dynamics
+        follower, _, rows0, _, l0, k_at, _, _, _, n, _ = maps  # RowMaps
+        fw, N, p = follower.shape[3], changed.shape[0], y_row.shape[0]
+        k = np.int64(source[b, l0 + k_at])
+        x = source[b, rows0:rows0 + N * fw].reshape((N, fw))[:, :n]
+        dynamics_of_env(draws, b, k, hash_of_step(keys[b], k), x, before, changed)
+        for i in range(N):
+            if changed[i]:
+                r0 = rows0 + i * fw
+                row_times(source[b, r0:r0 + n], C_T, y_row)
+                for c in range(p):
+                    source[b, r0 + y_at + c] = y_row[c]
+    return run
 
 
 def gather_of(observer, receivers: np.ndarray, graph: np.ndarray) -> tuple:
@@ -158,25 +212,27 @@ def fused_actions(actions, bound, source, maps):
 
 
 @kernel
-def fused_step(actions, bound, act, source, maps, weights, ending, streams, hashing, gather, observe, outputs):
+def fused_step(actions, bound, act, source, maps, weights, ending, streams, hashing, gather, observe, outputs,
+               dynamics):
     """One step of every env: if ``act``, the action stage (actions (B, N, m + k) checked against ``bound`` first,
     ``first_bad_action``: when one fails, its index is returned and nothing is changed; then ``_write_actions``),
     else the inputs and messages ``fused_actions`` and the action hooks wrote; the source rows (B, source_dim)
     advanced in place, ``outputs`` (the fields of an ``Outputs``) written, the step and its stream hash only if
     ``hashing``, the observations only if ``observe``. ``maps``, ``streams``, ``gather``, ``weights``, ``ending``:
-    the fields of a RowMaps, a Streams, a Gather, ``Score.weights`` and ``Score.ending``. Returns -1."""
+    the fields of a RowMaps, a Streams, a Gather, ``Score.weights`` and ``Score.ending``; ``dynamics`` those of a
+    Dynamics, or None. Returns -1."""
     if act:
         bad = first_bad_action(actions, bound)
         if bad >= 0:
             return bad
-    _step_envs(actions, act, source, maps, weights, ending, streams, hashing, gather, observe, outputs)
+    _step_envs(actions, act, source, maps, weights, ending, streams, hashing, gather, observe, outputs, dynamics)
     return -1
 
 
 @inline
-def _step_envs(actions, act, source, maps, weights, ending, streams, hashing, gather, observe, outputs):
-    """``fused_step`` after its action check: the actions written if ``act``, every env stepped and scored, the
-    hashes if ``hashing``, the gather if ``observe``."""
+def _step_envs(actions, act, source, maps, weights, ending, streams, hashing, gather, observe, outputs, dynamics):
+    """``fused_step`` after its action check: the actions written if ``act``, every env stepped (with the dynamics
+    draws, ``apply_dynamics``) and scored, the hashes if ``hashing``, the gather if ``observe``."""
     B, N = actions.shape[:2]
     follower, leader, rows0, u0, l0, k_at, t_at, msg0, m, n, u_max = maps  # RowMaps
     shared_envs, shared_agents, inputs, fw = follower.shape
@@ -191,6 +247,7 @@ def _step_envs(actions, act, source, maps, weights, ending, streams, hashing, ga
             r0 = rows0 + i * fw
             row_times(source[b, r0:r0 + inputs], follower[min(b, shared_envs - 1), min(i, shared_agents - 1)], row)
             source[b, r0:r0 + fw] = row
+        apply_dynamics(dynamics, b, streams[0], source, maps)  # Streams.keys
         row_times(source[b, l0:l0 + leader_inputs], leader, leader_row)
         source[b, l0:l0 + leader_width] = leader_row
         for i in range(N):
@@ -223,16 +280,16 @@ def advance_and_gather(source, tables, slots, link, gather, obs, start, stop):
 
 @kernel
 def fused_step_with_channel(actions, bound, act, source, maps, weights, ending, keys, hashes, tables, outputs,
-                            link_ints, delivered, draws, channel):
+                            link_ints, delivered, draws, channel, dynamics):
     """The step of an engine whose channel kinds read no state: the action check (if ``act``: when an entry fails, its
     index is returned and nothing is changed), the step's number and stream hashes, the channel kinds' draws
-    (``draws``: a tuple of ``ftmas_env.engine.link_draws`` draws, or None when the channel hooks ran before this
+    (``draws``: a tuple of ``ftmas_env.engine.draws`` draws, or None when the channel hooks ran before this
     kernel or there are none) on the step's Link (``link_of`` its ``link_ints`` and ``delivered``), ``fused_step``,
     then the channel state's step and the gather (``advance_and_gather``; ``channel`` = (tables, slots) of the
     ChannelState) or, without a channel state (``channel`` None), the gather alone. ``keys`` and ``hashes`` are the
     Streams' besides the step (``Link.step``), ``tables`` the Gather's besides the receivers and the graph (the
     channel's and the Link's): each array taken once, as each costs the call about 0.2 us. The actions are checked
-    once. Returns what ``fused_step`` returns."""
+    once. ``dynamics``: the fields of a Dynamics, or None. Returns what ``fused_step`` returns."""
     if act:
         bad = first_bad_action(actions, bound)
         if bad >= 0:
@@ -247,10 +304,10 @@ def fused_step_with_channel(actions, bound, act, source, maps, weights, ending, 
     index, receiver_index, receiver_columns = tables
     if channel is None:
         gather = (index, np.zeros((B, 0)), receiver_index, receiver_columns, graph)  # Gather
-        _step_envs(actions, act, source, maps, weights, ending, streams, False, gather, True, outputs)
+        _step_envs(actions, act, source, maps, weights, ending, streams, False, gather, True, outputs, dynamics)
         return -1
     channel_tables, slots = channel
     gather = (index, slots[1], receiver_index, receiver_columns, graph)  # Gather, with ChannelSlots.receivers
-    _step_envs(actions, act, source, maps, weights, ending, streams, False, gather, False, outputs)
+    _step_envs(actions, act, source, maps, weights, ending, streams, False, gather, False, outputs, dynamics)
     advance_and_gather(source, channel_tables, slots, link, gather, outputs[0], 0, B)
     return -1

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 from types import MappingProxyType
 from typing import ClassVar
 
-from ftmas_env.engine.link_draws import run_draw
+from ftmas_env.engine.draws import run_draw, run_dynamics_draw
 from ftmas_env.engine.pipeline import STAGES
 from ftmas_env.errors import ScenarioError, suggest
 from ftmas_env.validation import check_finite_tree, check_keys, integer
@@ -208,9 +208,10 @@ class Perturbation:
     #: depends on the step, the streams and its own state only, as with every built-in kind) may be called before
     #: the dynamics, so that the engine's fused step runs the channel state and the gather in its kernel.
     reads_state: ClassVar[bool] = True
-    #: For a channel kind that reads no state: its hook as a compiled link draw (``ftmas_env.engine.link_draws``),
-    #: a plain tuple set by ``allocate``, or None (the default: ``channel`` is a Python hook). The fused step runs the
-    #: draws of the channel kinds inside its kernel when every one of them has one.
+    #: For a channel kind that reads no state, or a dynamics kind: its hook as a compiled draw
+    #: (``ftmas_env.engine.draws``), a plain tuple set by ``allocate``, or None (the default: ``channel`` or
+    #: ``dynamics`` is a Python hook). The fused step runs the draws of the channel kinds inside its kernel when every
+    #: one of them has one; it runs at all only when every dynamics kind that acts at a step has one.
     draw: tuple | None = None
     #: Whether the kind gives each follower of each env its own true model (``models``, read when an env is reset):
     #: the engine then discretizes every follower on its own. At most one kind of a scenario does.
@@ -272,5 +273,12 @@ class Perturbation:
         """The channel hook of a kind with a ``draw``: its registered function for the envs ``ctx.envs``."""
         if self.draw is None:
             raise NotImplementedError(f"perturbation kind {self.kind!r} of the channel stage needs a channel(ctx) "
-                                      "hook or a registered draw (ftmas_env.engine.link_draws)")
+                                      "hook or a registered draw (ftmas_env.engine.draws)")
         run_draw(self.draw, ctx.step_hashes, tuple(ctx.link), ctx.envs.start, ctx.envs.stop)
+
+    def dynamics(self, ctx) -> None:
+        """The dynamics hook of a kind with a ``draw``: its registered function for every env."""
+        if self.draw is None:
+            raise NotImplementedError(f"perturbation kind {self.kind!r} of the dynamics stage needs a dynamics(ctx) "
+                                      "hook or a registered draw (ftmas_env.engine.draws)")
+        run_dynamics_draw(self.draw, ctx.link.step, ctx.step_hashes, ctx.x)

@@ -22,7 +22,7 @@ from types import MappingProxyType
 import numpy as np
 
 from ftmas_env.engine.compiled import inline, kernel
-from ftmas_env.engine.link_draws import register_draw
+from ftmas_env.engine.draws import register_draw
 from ftmas_env.engine.perturbations.base import Perturbation, register_perturbation
 from ftmas_env.engine.streams import entry_offsets, uniform_at
 from ftmas_env.errors import ScenarioError
@@ -95,7 +95,7 @@ class Delay(Perturbation):
             link.delay[env_ids], link.leader_delay[env_ids] = drawn, leader
 
     def allocate(self, ctx) -> None:
-        """A time-varying delay is drawn at every step: its draw (``ftmas_env.engine.link_draws``)."""
+        """A time-varying delay is drawn at every step: its draw (``ftmas_env.engine.draws``)."""
         p = self.params
         if p.mode == "time_varying":
             self.draw = (int(self.stream), int(p.min_steps), int(p.max_steps), bool(p.leader))

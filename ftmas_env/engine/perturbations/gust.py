@@ -34,7 +34,10 @@ from types import MappingProxyType
 import numpy as np
 from scipy.linalg import expm
 
+from ftmas_env.engine.blas import row_times
+from ftmas_env.engine.draws import register_draw
 from ftmas_env.engine.perturbations.base import Perturbation, plain, register_perturbation
+from ftmas_env.engine.streams import entry_offsets, normal_at
 from ftmas_env.errors import ScenarioError
 from ftmas_env.linalg import rowwise_matmul
 from ftmas_env.validation import integer, real_matrix, real_number
@@ -175,10 +178,19 @@ class Gust(Perturbation):
         return bool(np.any(self.sigma))
 
     def allocate(self, ctx) -> None:
+        """The per-env state and the draw (``ftmas_env.engine.draws``): the matrices as the step multiplies by them
+        (``row_times``, numpy's own products) and scratch rows."""
+        N, n, r = ctx.agents, self._n, self._r
         if self.params.mode == "band_limited":  # each follower's oscillator states (B, N, 2 r K)
-            self.z = np.zeros((ctx.batch, ctx.agents, self.rotation.shape[0]))
-        else:
-            self.g = np.zeros((ctx.batch, ctx.agents, self._r))  # each follower's gust (B, N, r)
+            self.z = np.zeros((ctx.batch, N, self.rotation.shape[0]))
+            self.draw = (self.Gamma_z.T, self.rotation.T, self.z, np.empty(n), np.empty(self.rotation.shape[0]))
+            register_draw(self.draw, _band_limited_step)
+            return
+        self.g = np.zeros((ctx.batch, N, r))  # each follower's gust (B, N, r)
+        offsets = entry_offsets(self.stream, N * (n + r))  # the stream's entries of a step
+        self.draw = (offsets, self.S.T, self.Gamma.T, self.a.T, self.g, np.empty(n + r), np.empty(n + r),
+                     np.empty(n), np.empty(r))
+        register_draw(self.draw, _ou_step)
 
     def reset(self, ctx) -> None:
         """OU: a stationary draw g_i(0) ~ N(0, Sigma), from entries of the stream that no step uses; band-limited:
@@ -192,14 +204,34 @@ class Gust(Perturbation):
         z = ctx.normal(self.stream, (N * (n + r) + N * r,))[:, N * (n + r):].reshape(-1, N, r)
         self.g[ctx.env_ids] = rowwise_matmul(z, self.S0.T)
 
-    def dynamics(self, ctx) -> None:
-        """OU: x_i += Gamma g_i + (the x part of S z); g_i = a g_i + (its g part), z standard normal of the step.
-        Band-limited: x_i += Gamma_z z_i; z_i = rotation z_i. Each row's product on its own: the same in any batch."""
-        if self.params.mode == "band_limited":
-            ctx.x += rowwise_matmul(self.z, self.Gamma_z.T)
-            self.z[...] = rowwise_matmul(self.z, self.rotation.T)
-            return
-        N, n, r = ctx.agents, self._n, self._r
-        noise = rowwise_matmul(ctx.normal(self.stream, (N, n + r)), self.S.T)  # (B, N, n + r)
-        ctx.x += rowwise_matmul(self.g, self.Gamma.T) + noise[..., :n]
-        self.g[...] = rowwise_matmul(self.g, self.a.T) + noise[..., n:]
+
+
+def _ou_step(draw, b, step, step_hash, x):
+    """The OU draw of env b: x_i += Gamma g_i + (the x part of S z); g_i = a g_i + (its g part), z (n + r,) standard
+    normal, entries i (n + r) .. (i + 1) (n + r) of the step; each product as numpy's ``rowwise_matmul`` row."""
+    offsets, S_T, Gamma_T, a_T, g, z, noise, drift, decay = draw
+    N, n = x.shape
+    width = z.shape[0]
+    for i in range(N):
+        for e in range(width):
+            z[e] = normal_at(step_hash, offsets[i * width + e])
+        row_times(z, S_T, noise)
+        row_times(g[b, i], Gamma_T, drift)
+        for c in range(n):
+            x[i, c] += drift[c] + noise[c]
+        row_times(g[b, i], a_T, decay)
+        for c in range(decay.shape[0]):
+            g[b, i, c] = decay[c] + noise[n + c]
+
+
+def _band_limited_step(draw, b, step, step_hash, x):
+    """The band-limited draw of env b: x_i += Gamma_z z_i; z_i = rotation z_i."""
+    Gamma_z_T, rotation_T, z, dx, turned = draw
+    N, n = x.shape
+    for i in range(N):
+        row_times(z[b, i], Gamma_z_T, dx)
+        for c in range(n):
+            x[i, c] += dx[c]
+        row_times(z[b, i], rotation_T, turned)
+        for c in range(turned.shape[0]):
+            z[b, i, c] = turned[c]

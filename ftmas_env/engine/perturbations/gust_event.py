@@ -23,6 +23,7 @@ from types import MappingProxyType
 
 import numpy as np
 
+from ftmas_env.engine.draws import register_draw
 from ftmas_env.engine.perturbations.base import (
     Perturbation,
     drawn_spec,
@@ -103,6 +104,8 @@ class GustEvent(Perturbation):
         M = len(self._agents)
         self.window = np.zeros((ctx.batch, M, 2), dtype=np.int64)  # each hit follower's [onset_step, end_step)
         self.effect = np.zeros((ctx.batch, M, ctx.x.shape[-1]))  # Gamma_d d_i of each hit follower (B, M, n)
+        self.draw = (self._agents, self.window, self.effect)  # the draw (``ftmas_env.engine.draws``)
+        register_draw(self.draw, _event_step)
 
     def reset(self, ctx) -> None:
         """The onsets, durations and amplitudes of the envs ``ctx.env_ids``: given, or drawn from the stream."""
@@ -118,14 +121,17 @@ class GustEvent(Perturbation):
         amplitude = _value(p.amplitude, u[..., 2:])
         self.effect[ctx.env_ids] = rowwise_matmul(amplitude, self.Gamma_d.T)
 
-    def dynamics(self, ctx) -> None:
-        """x_i += Gamma_d d_i for the hit followers whose event is on at this step."""
-        k = ctx.link.step[:, None]  # the steps taken before this one (B, 1)
-        on = (self.window[..., 0] <= k) & (k < self.window[..., 1])
-        if on.any():
-            hit = ctx.x[:, self._agents]
-            hit[on] += self.effect[on]
-            ctx.x[:, self._agents] = hit
+
+
+def _event_step(draw, b, step, step_hash, x):
+    """The draw of env b: x_i += Gamma_d d_i for the hit followers whose event is on at this step (onset_step <= step
+    < end_step, ``step`` the steps taken before this one)."""
+    agents, window, effect = draw
+    for h in range(agents.shape[0]):
+        if window[b, h, 0] <= step < window[b, h, 1]:
+            i = agents[h]
+            for c in range(x.shape[1]):
+                x[i, c] += effect[b, h, c]
 
 
 def _value(spec: tuple, uniform: np.ndarray) -> np.ndarray:

@@ -19,7 +19,7 @@ from types import MappingProxyType
 import numpy as np
 
 from ftmas_env.engine.compiled import kernel
-from ftmas_env.engine.link_draws import register_draw
+from ftmas_env.engine.draws import register_draw
 from ftmas_env.engine.perturbations.base import Perturbation, register_perturbation
 from ftmas_env.engine.streams import entry_offsets, uniform_at
 from ftmas_env.errors import ScenarioError
@@ -63,7 +63,7 @@ class PacketLoss(Perturbation):
     mode_params = MappingProxyType({"p": ("bernoulli",), **{name: ("gilbert_elliott",) for name in GE_PARAMS}})
 
     def allocate(self, ctx) -> None:
-        """The Gilbert-Elliott states of the links, and the draw of the model (``ftmas_env.engine.link_draws``)."""
+        """The Gilbert-Elliott states of the links, and the draw of the model (``ftmas_env.engine.draws``)."""
         p = self.params
         self.bad = np.zeros((ctx.batch, ctx.agents, ctx.layout.D), dtype=bool)
         if p.model == "bernoulli":

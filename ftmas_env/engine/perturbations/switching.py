@@ -30,7 +30,7 @@ import scipy.sparse as sp
 
 from ftmas_env import graphs as graph_lib
 from ftmas_env.engine.compiled import kernel
-from ftmas_env.engine.link_draws import register_draw
+from ftmas_env.engine.draws import register_draw
 from ftmas_env.engine.perturbations.base import Perturbation, plain, register_perturbation
 from ftmas_env.engine.streams import entry_offset, uniform_at
 from ftmas_env.errors import FTMASError, ScenarioError
@@ -126,7 +126,7 @@ class SwitchingTopology(Perturbation):
 
     def allocate(self, ctx) -> None:
         """The steps each env has spent in its current graph, and the draw of the mode
-        (``ftmas_env.engine.link_draws``)."""
+        (``ftmas_env.engine.draws``)."""
         self.since = np.zeros(ctx.batch, dtype=np.int64)  # steps in the current graph (link.graph)
         if self._cumulative is None:
             self.draw = (float(self._period_steps), int(self._whole_steps), len(self._graphs))
