@@ -50,8 +50,8 @@ def _design(args) -> int:
         return 0
     o, s = d.observer, d.sliding
     print(f"# Design of {sc.id} (verified by eigenvalues; solver {o.solver})")
-    if not sc.topology.is_undirected:
-        print("\nThe graph is directed: Theorem 1 and every certificate below assume an undirected graph (Assumption "
+    if not all(g.is_undirected for g in (sc.topology, *sc.communication_graphs)):
+        print("\nA graph is directed: Theorem 1 and every certificate below assume an undirected graph (Assumption "
               "2, H symmetric) and do NOT cover it. The gains use the directed-graph reading, min Re lambda(H) and "
               "max |lambda(H)| in place of lambda_min(H) and lambda_max(H); they certify nothing here.")
     print(f"\nObserver, Theorem 1: LMI (12) with kappa = {o.kappa:g}: lambda_max = {o.lmi_max_eig:.3e} (< 0), "
@@ -86,7 +86,8 @@ def _design(args) -> int:
 # Commands implemented in the layers above the core: ``ftmas NAME ARGS`` runs ``module.main(ARGS)``.
 DELEGATED = {
     "reproduce": ("baselines.reproduce", "reproduce the paper's Section 4 with the observer + SMC baseline"),
-    "train": ("training.train", "train a learned policy: ftmas train {ppo,sac,td3,ars,dagger,rllib} ... --out DIR"),
+    "train": ("training.train",
+              "train a learned policy: ftmas train {ppo,sac,td3,ars,dagger,rllib,benchmarl} ... --out DIR"),
     "evaluate": ("training.evaluate", "metrics (and plots) of a trained model or any baseline"),
     "leaderboard": ("benchmarks.leaderboard", "policies x benchmark suite x seeds -> LEADERBOARD.md"),
     "sweep": ("benchmarks.sweep", "policies over a perturbation intensity grid -> SWEEP.md, plot"),

@@ -72,7 +72,7 @@ class Topology:
             raise TopologyError("pinning weights g_i must be finite and >= 0")
         W.eliminate_zeros()
         if self.check_reachable:
-            unreached = _unreached(W, g) if self.directed else unpinned_followers(W, g)
+            unreached = unreached_followers(W, g, self.directed)
             if unreached.size:
                 fix = ("pin one of them (g_i > 0) or add an edge into them from a reached follower" if self.directed
                        else "pin one of them (g_i > 0) or connect them to a pinned follower")
@@ -201,6 +201,12 @@ def unpinned_followers(W: sp.csr_array, g: np.ndarray) -> np.ndarray:
     if pinned.all():
         return np.zeros(0, dtype=np.int64)
     return np.flatnonzero(labels == np.flatnonzero(~pinned)[0])
+
+
+def unreached_followers(W: sp.csr_array, g: np.ndarray, directed: bool) -> np.ndarray:
+    """The followers the leader does not reach: along the edges of a ``directed`` W (no spanning tree rooted at the
+    leader), or those of the first connected component of an undirected W without a pinned follower."""
+    return _unreached(W, g) if directed else unpinned_followers(W, g)
 
 
 def _unreached(W: sp.csr_array, g: np.ndarray) -> np.ndarray:

@@ -98,3 +98,54 @@ def test_a_directed_graph_renders_with_arrows():
     assert frame.ndim == 3 and frame.shape[2] == 3
     assert env.unwrapped._renderer.directed and len(env.unwrapped._renderer.edges) == 4
     env.close()
+
+
+#: the paper's followers switching every 0.5 s between two one-way paths of opposite direction, each pinned at its
+#: first follower
+ONE_WAY_SWITCHING = {"kind": "switching_topology", "params": {"mode": "periodic", "period_s": 0.5, "graphs": [
+    {"directed": True, "edges": [[0, 1], [1, 2], [2, 3]], "pinning": [1.0, 0.0, 0.0, 0.0]},
+    {"directed": True, "edges": [[3, 2], [2, 1], [1, 0]], "pinning": [0.0, 0.0, 0.0, 1.0]}]}}
+
+
+def test_a_switching_list_of_directed_graphs_keeps_directed_locality_in_each_graph(capsys, tmp_path):
+    """Each graph's observation: follower k's state reaches k and the followers k sends to in the current graph."""
+    sc = ftmas_env.get_scenario("paper-rl-v0", perturbations=[ONE_WAY_SWITCHING])
+    assert [g.directed for g in sc.communication_graphs] == [True, True]
+    N, n = sc.n_agents, sc.agent.n
+    for g, topology in enumerate(sc.communication_graphs):
+        W = topology.adjacency.toarray()
+        for k in range(N):
+            engines = [BatchedFTMAS(sc, 1) for _ in range(2)]
+            states = np.zeros((2, N, n))
+            states[1, k] = 0.5
+            for engine, x in zip(engines, states):
+                engine.reset(np.random.default_rng(0), initial={"follower_states": x})
+                engine.link.graph[:] = g
+            changed = np.any(engines[0].observe()[0] != engines[1].observe()[0], axis=-1)
+            assert changed.tolist() == [i == k or W[i, k] > 0 for i in range(N)], (g, k)
+    env = ftmas_env.parallel_env("paper-rl-v0", perturbations=[ONE_WAY_SWITCHING])
+    from pettingzoo.test import parallel_api_test
+
+    parallel_api_test(env, num_cycles=30)
+    (tmp_path / "switching.json").write_text(json.dumps(sc.to_dict()))
+    capsys.readouterr()
+    assert main(["design", str(tmp_path / "switching.json")]) == 0
+    assert "A graph is directed" in capsys.readouterr().out
+
+
+def test_a_switching_list_of_directed_graphs_must_reach_every_follower_along_the_edges():
+    one_way = json.loads(json.dumps(ONE_WAY_SWITCHING))
+    one_way["params"]["graphs"][1]["edges"] = [[0, 1], [1, 2], [2, 3]]  # both 0 -> 1 -> 2 -> 3: 3 sends to nobody
+    one_way["params"]["graphs"][1]["pinning"] = [0.0, 0.0, 0.0, 1.0]
+    assert ftmas_env.get_scenario("paper-rl-v0", perturbations=[one_way]).n_agents == 4
+    one_way["params"]["graphs"][0]["pinning"] = [0.0, 0.0, 0.0, 1.0]  # now only follower 3 sees the leader
+    with pytest.raises(ScenarioError, match=r"followers \[0, 1, 2\] cannot be reached from the leader along the "
+                                            "directed edges in the union"):
+        ftmas_env.get_scenario("paper-rl-v0", perturbations=[one_way])
+    undirected = json.loads(json.dumps(one_way))
+    for graph in undirected["params"]["graphs"]:
+        del graph["directed"]
+    assert ftmas_env.get_scenario("paper-rl-v0", perturbations=[undirected]).n_agents == 4  # reached both ways
+    one_way["params"]["graphs"][0]["directed"] = "yes"
+    with pytest.raises(ScenarioError, match=r"graphs\[0\].directed must be true or false"):
+        ftmas_env.get_scenario("paper-rl-v0", perturbations=[one_way])

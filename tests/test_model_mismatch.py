@@ -102,6 +102,32 @@ def test_given_models_are_each_followers_own():
     assert np.array_equal(same.given[0], np.broadcast_to(nominal.agent.A + np.array(dA[0]), (N, 3, 3)))
 
 
+def test_given_models_are_discretized_once_and_a_drawn_mismatch_at_every_reset(monkeypatch):
+    """A given mismatch's maps are kept from one reset to the next (the same bits as discretizing again); drawn models
+    are discretized at each reset."""
+    from ftmas_env.engine.simulator import LinearSimulator
+
+    calls = []
+    real = LinearSimulator.follower_maps
+    monkeypatch.setattr(LinearSimulator, "follower_maps", lambda self, A, B: calls.append(len(A)) or real(self, A, B))
+    given = _mismatched(params={"mode": "given", "dA": (0.02 * np.eye(3)).tolist(), "db": 0.1})
+    engine = BatchedFTMAS(given, 3)
+    calls.clear()  # the nominal map, when the engine is built
+    engine.reset(np.random.default_rng(0))
+    first = engine.sim.follower_map_T.copy()
+    engine.reset(np.random.default_rng(1))
+    engine.reset(np.random.default_rng(2), env_ids=[1])
+    assert calls == [3 * given.n_agents] and np.array_equal(engine.sim.follower_map_T, first)
+    fresh = BatchedFTMAS(given, 1)
+    fresh.reset(np.random.default_rng(5))
+    assert np.array_equal(fresh.sim.follower_map_T[0], first[1])
+    drawn = BatchedFTMAS(_mismatched(), 2)
+    calls.clear()
+    drawn.reset(np.random.default_rng(0))
+    drawn.reset(np.random.default_rng(1))
+    assert calls == [2 * given.n_agents] * 2
+
+
 def test_a_copy_of_a_heterogeneous_engine_steps_on_as_the_original():
     sc = _mismatched()
     engine = BatchedFTMAS(sc, 3)

@@ -127,15 +127,18 @@ def test_every_config_is_a_valid_config_of_the_trainer_its_header_names(config):
 
     from benchmarks.speed_train_runs import trainer_of
     from training.runs import load_config
+    from training.train import TRAINERS
 
     trainer = trainer_of(config)
     if trainer == "rllib":
         pytest.importorskip("ray")  # the rllib trainer imports Ray (the ray extra; CI's Ray stage has it)
+    if trainer == "benchmarl":
+        pytest.importorskip("benchmarl")  # the marl extra (CI's last stage has it)
     if trainer in ("ppo", "sac", "td3"):
         rl = importlib.import_module("training.rl")
         cfg = rl.check_config(rl.config_for(trainer, config))
     else:
-        module = importlib.import_module(f"training.{trainer}")
-        cfg = module.check_config(load_config(config, module.DEFAULTS, sections=("ppo",) if trainer == "rllib"
-                                              else ()))
+        module = importlib.import_module(TRAINERS[trainer])
+        sections = {"rllib": ("ppo",), "benchmarl": getattr(module, "SECTIONS", ())}.get(trainer, ())
+        cfg = module.check_config(load_config(config, module.DEFAULTS, sections=sections))
     assert ftmas_env.get_scenario(cfg["scenario"], **cfg["overrides"]).id == cfg["scenario"]

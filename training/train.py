@@ -2,16 +2,18 @@
 
 ppo, sac, td3: reinforcement learning with stable-baselines3 (``training.rl``), from scratch or residual;
 ars: random search of a linear policy from scratch (``training.ars``); dagger: imitation of the oracle
-(``training.dagger``); rllib: multi-agent PPO with a centralized critic on Ray (``training.rllib``).
+(``training.dagger``); rllib: multi-agent PPO with a centralized critic on Ray (``training.rllib``); benchmarl:
+BenchMARL's MAPPO, IPPO or MASAC on TorchRL (``training.benchmarl_trainer``).
 """
 
 from __future__ import annotations
 
 import sys
 
-EXTRAS = {"stable_baselines3": "rl", "torch": "rl", "tensorboard": "rl", "tqdm": "rl", "rich": "rl", "ray": "ray"}
+EXTRAS = {"stable_baselines3": "rl", "torch": "rl", "tensorboard": "rl", "tqdm": "rl", "rich": "rl", "ray": "ray",
+          "benchmarl": "marl", "torchrl": "marl", "tensordict": "marl"}
 TRAINERS = {"ppo": "training.rl", "sac": "training.rl", "td3": "training.rl", "ars": "training.ars",
-            "dagger": "training.dagger", "rllib": "training.rllib"}
+            "dagger": "training.dagger", "rllib": "training.rllib", "benchmarl": "training.benchmarl_trainer"}
 
 
 def main(argv: list[str] | None = None) -> int:

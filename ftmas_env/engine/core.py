@@ -32,6 +32,7 @@ from ftmas_env.engine.fused import (
     fused_step_with_channel,
     gather_of,
     row_maps,
+    step_dynamics,
 )
 from ftmas_env.engine.layout import BufferLayout, engine_bytes
 from ftmas_env.engine.observations import ObservationBuilder
@@ -160,8 +161,10 @@ class BatchedFTMAS:
         #: kinds around it, bit-identical to the stage walk
         fused = all(p.draw is not None for p in self._stages["dynamics"]) and B * N <= FUSED_MAX_ROWS
         self._fused = row_maps(self.sim, self.layout) if fused else None
-        #: the fused kernel's arguments of the dynamics kinds (None: none acts at a step)
-        self._dynamics = dynamics_of(self._stages["dynamics"], self.sim, N) if fused else None
+        #: the compiled dynamics stage's arguments (``fused.Dynamics``) when every dynamics kind acting at a step has a
+        #: draw, for the fused kernel and the stage walk alike (None: none acts at a step, or one has a Python hook)
+        self._dynamics = dynamics_of(self._stages["dynamics"], self.sim, N) if all(
+            p.draw is not None for p in self._stages["dynamics"]) else None
         channel_kinds = self._stages["channel"]
         #: whether the fused step runs the channel stage before its dynamics, none of its kinds reading the state:
         #: the kernel then also runs the channel state's step and the gather
@@ -435,7 +438,9 @@ class BatchedFTMAS:
         self.messages[...] = a[..., self.m:]
         # dynamics: the exact step (with the outputs of the new state), then the dynamics kinds
         self.sim.step(self.rows, self.leader_rows)
-        if stages["dynamics"]:
+        if self._dynamics is not None:  # every kind's draw and the changed outputs, in one kernel
+            step_dynamics(self._dynamics, self.link.step, self.step_hashes, self.rows)
+        elif stages["dynamics"]:
             before = self.x.copy()
             for pert in stages["dynamics"]:
                 pert.dynamics(ctx)

@@ -127,19 +127,34 @@ def _apply_dynamics(dynamics, b, keys, source, maps):
         return lambda dynamics, b, keys, source, maps: None
 
     def run(dynamics, b, keys, source, maps):
-        draws, before, changed, y_row, C_T, y_at = dynamics  # Dynamics
-        follower, _, rows0, _, l0, k_at, _, _, _, n, _ = maps  # RowMaps
-        fw, N, p = follower.shape[3], changed.shape[0], y_row.shape[0]
+        follower, _, rows0, _, l0, k_at, _, _, _, _, _ = maps  # RowMaps
+        fw, N = follower.shape[3], dynamics[2].shape[0]  # Dynamics.changed
         k = np.int64(source[b, l0 + k_at])
-        x = source[b, rows0:rows0 + N * fw].reshape((N, fw))[:, :n]
-        dynamics_of_env(draws, b, k, hash_of_step(keys[b], k), x, before, changed)
-        for i in range(N):
-            if changed[i]:
-                r0 = rows0 + i * fw
-                row_times(source[b, r0:r0 + n], C_T, y_row)
-                for c in range(p):
-                    source[b, r0 + y_at + c] = y_row[c]
+        _dynamics_of_rows(dynamics, b, k, hash_of_step(keys[b], k), source[b, rows0:rows0 + N * fw].reshape((N, fw)))
     return run
+
+
+@inline
+def _dynamics_of_rows(dynamics, b, step, step_hash, rows):
+    """The dynamics draws of env b (``dynamics`` the fields of a Dynamics) on its follower rows (N, follower_width)
+    just stepped, and y = C x of the followers whose state they changed."""
+    draws, before, changed, y_row, C_T, y_at = dynamics  # Dynamics
+    N, n, p = changed.shape[0], before.shape[1], y_row.shape[0]
+    dynamics_of_env(draws, b, step, step_hash, rows[:, :n], before, changed)
+    for i in range(N):
+        if changed[i]:
+            row_times(rows[i, :n], C_T, y_row)
+            for c in range(p):
+                rows[i, y_at + c] = y_row[c]
+
+
+@kernel
+def step_dynamics(dynamics, steps, step_hashes, rows):
+    """The dynamics stage of the stage walk when every dynamics kind has a draw: ``_dynamics_of_rows`` of every env,
+    rows (B, N, follower_width) the follower rows just stepped, steps (B,) int64 the steps each env took before this
+    one, step_hashes (B,) uint64 their stream hashes (the numbers of the fused step, by construction)."""
+    for b in range(rows.shape[0]):
+        _dynamics_of_rows(dynamics, b, steps[b], step_hashes[b], rows[b])
 
 
 def gather_of(observer, receivers: np.ndarray, graph: np.ndarray) -> tuple:

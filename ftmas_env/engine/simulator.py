@@ -87,16 +87,27 @@ class LinearSimulator:
         self._nominal_map_T = self.follower_map_T
         self.follower_map_T = np.ascontiguousarray(np.broadcast_to(self.follower_map_T, (
             batch, agents, *self.follower_map_T.shape)))
+        #: the models (N, n, n), (N, n, m) last given to every env of a reset alike, and their maps (N, ...)
+        self._shared_models = None
 
     def set_models(self, env_ids: np.ndarray, A: np.ndarray, B: np.ndarray) -> None:
         """The true models of the followers of envs ``env_ids`` (b,): A (b, N, n, n), B (b, N, n, m), discretized
         exactly (after ``heterogeneous``). A follower whose model is the plant's gets the nominal map, bit for bit;
-        the others are discretized as a stack (``linalg.expm_stack``)."""
+        the others are discretized as a stack (``linalg.expm_stack``). Models given alike to every env of the reset
+        (a given mismatch) are discretized once and kept for the next reset that gives them again."""
+        alike = bool(len(env_ids)) and np.all(A == A[:1]) and np.all(B == B[:1])
+        if alike and self._shared_models is not None:
+            A0, B0, maps0 = self._shared_models
+            if np.array_equal(A[0], A0) and np.array_equal(B[0], B0):
+                self.follower_map_T[env_ids] = maps0
+                return
         maps = np.empty((len(env_ids), *self.follower_map_T.shape[1:]))
         nominal = np.all(A == self.plant.A, axis=(-2, -1)) & np.all(B == self.plant.B, axis=(-2, -1))
         maps[nominal] = self._nominal_map_T
         maps[~nominal] = self.follower_maps(A[~nominal], B[~nominal])
         self.follower_map_T[env_ids] = maps
+        if alike:
+            self._shared_models = A[0].copy(), B[0].copy(), maps[0].copy()
 
     def step(self, rows: np.ndarray, leader_rows: np.ndarray) -> None:
         """Advance in place by dt, the inputs u held constant: rows (B, N, n+r+m+p), leader_rows (B, ...)."""

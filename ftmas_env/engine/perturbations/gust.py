@@ -34,7 +34,7 @@ from types import MappingProxyType
 import numpy as np
 from scipy.linalg import expm
 
-from ftmas_env.engine.blas import row_times
+from ftmas_env.engine.compiled import inline
 from ftmas_env.engine.draws import register_draw
 from ftmas_env.engine.perturbations.base import Perturbation, plain, register_perturbation
 from ftmas_env.engine.streams import entry_offsets, normal_at
@@ -178,8 +178,8 @@ class Gust(Perturbation):
         return bool(np.any(self.sigma))
 
     def allocate(self, ctx) -> None:
-        """The per-env state and the draw (``ftmas_env.engine.draws``): the matrices as the step multiplies by them
-        (``row_times``, numpy's own products) and scratch rows."""
+        """The per-env state and the draw (``ftmas_env.engine.draws``): the matrices the step multiplies by and
+        scratch rows."""
         N, n, r = ctx.agents, self._n, self._r
         if self.params.mode == "band_limited":  # each follower's oscillator states (B, N, 2 r K)
             self.z = np.zeros((ctx.batch, N, self.rotation.shape[0]))
@@ -206,20 +206,31 @@ class Gust(Perturbation):
 
 
 
+@inline
+def _times(x, M, out):
+    """out (k,) = x (j,) @ M (j, k), each entry summed over j in order from 0.0: a loop, not a BLAS call (at these
+    sizes a call costs several times the arithmetic)."""
+    for c in range(M.shape[1]):
+        total = 0.0
+        for j in range(M.shape[0]):
+            total += x[j] * M[j, c]
+        out[c] = total
+
+
 def _ou_step(draw, b, step, step_hash, x):
     """The OU draw of env b: x_i += Gamma g_i + (the x part of S z); g_i = a g_i + (its g part), z (n + r,) standard
-    normal, entries i (n + r) .. (i + 1) (n + r) of the step; each product as numpy's ``rowwise_matmul`` row."""
+    normal, entries i (n + r) .. (i + 1) (n + r) of the step (``_times`` for each product)."""
     offsets, S_T, Gamma_T, a_T, g, z, noise, drift, decay = draw
     N, n = x.shape
     width = z.shape[0]
     for i in range(N):
         for e in range(width):
             z[e] = normal_at(step_hash, offsets[i * width + e])
-        row_times(z, S_T, noise)
-        row_times(g[b, i], Gamma_T, drift)
+        _times(z, S_T, noise)
+        _times(g[b, i], Gamma_T, drift)
         for c in range(n):
             x[i, c] += drift[c] + noise[c]
-        row_times(g[b, i], a_T, decay)
+        _times(g[b, i], a_T, decay)
         for c in range(decay.shape[0]):
             g[b, i, c] = decay[c] + noise[n + c]
 
@@ -229,9 +240,9 @@ def _band_limited_step(draw, b, step, step_hash, x):
     Gamma_z_T, rotation_T, z, dx, turned = draw
     N, n = x.shape
     for i in range(N):
-        row_times(z[b, i], Gamma_z_T, dx)
+        _times(z[b, i], Gamma_z_T, dx)
         for c in range(n):
             x[i, c] += dx[c]
-        row_times(z[b, i], rotation_T, turned)
+        _times(z[b, i], rotation_T, turned)
         for c in range(turned.shape[0]):
             z[b, i, c] = turned[c]

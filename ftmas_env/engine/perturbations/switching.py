@@ -3,9 +3,10 @@
 Params:
   graphs       a list of graphs on the scenario's N followers, each ``{"edges": [[i, j, w_ij], ...],
                "pinning": [g_1, ..., g_N]}`` (an edge [i, j] has weight 1; without "pinning" no follower of
-               that graph sees the leader; the pinning set may switch too). A graph may be disconnected
-               or unpinned alone; the union of all graphs (with the union of the pinnings) must let every
-               follower be reached from the leader.
+               that graph sees the leader; the pinning set may switch too), and ``"directed": true`` for a
+               graph of one-way edges [j, i, w_ij] (j sends to i; beyond Assumption 2). A graph may be
+               disconnected or unpinned alone; the union of all graphs (with the union of the pinnings) must let
+               every follower be reached from the leader: along the directed edges when a graph is directed.
   mode         "periodic": graph floor(t / period_s) mod G, t = k dt the time of the observation after k
                steps; "markov": from the current graph g, after at least dwell_s seconds in it, the next step
                moves to graph h with probability transition[g][h]
@@ -77,13 +78,15 @@ def _check_step_counts(params: SwitchingParams, dt: float, where: str) -> None:
 def _topologies(params: SwitchingParams, n_agents: int, where: str) -> list[graph_lib.Topology]:
     out = []
     for g, item in enumerate(params.graphs):
-        if not isinstance(item, Mapping) or set(item) - {"edges", "pinning"} or "edges" not in item:
+        if not isinstance(item, Mapping) or set(item) - {"edges", "pinning", "directed"} or "edges" not in item:
             raise ScenarioError(f"{where}.params.graphs[{g}] must be {{'edges': [[i, j, w_ij], ...], "
-                                f"'pinning': [g_1, ..., g_N]}}, got {plain(item)!r}")
-        pinning = item.get("pinning", [0.0] * n_agents)
+                                f"'pinning': [g_1, ..., g_N], 'directed': false}}, got {plain(item)!r}")
+        pinning, directed = item.get("pinning", [0.0] * n_agents), item.get("directed", False)
+        if not isinstance(directed, bool):
+            raise ScenarioError(f"{where}.params.graphs[{g}].directed must be true or false, got {plain(directed)!r}")
         try:
-            W = graph_lib.edge_adjacency(n_agents, item["edges"])
-            out.append(graph_lib.Topology(W, pinning, check_reachable=False))
+            W = graph_lib.edge_adjacency(n_agents, item["edges"], directed=directed)
+            out.append(graph_lib.Topology(W, pinning, check_reachable=False, directed=directed))
         except FTMASError as exc:
             raise ScenarioError(f"{where}.params.graphs[{g}] (graphs must have the scenario's N = {n_agents} "
                                 f"followers): {exc}") from None
@@ -112,10 +115,12 @@ class SwitchingTopology(Perturbation):
         self._graphs = tops = _topologies(params, scenario.n_agents, where)
         union = sum((t.adjacency for t in tops), sp.csr_array((scenario.n_agents,) * 2))
         pinned = np.any([t.pinning > 0 for t in tops], axis=0)
-        members = graph_lib.unpinned_followers(union, pinned)
+        directed = any(t.directed for t in tops)
+        members = graph_lib.unreached_followers(union, pinned, directed)
         if members.size:
-            raise ScenarioError(f"{where}: followers {members[:10].tolist()} cannot be reached from the leader in "
-                                "the union of the switching graphs: pin one of them in some graph or connect it")
+            along = " along the directed edges" if directed else ""
+            raise ScenarioError(f"{where}: followers {members[:10].tolist()} cannot be reached from the leader{along} "
+                                "in the union of the switching graphs: pin one of them in some graph or connect it")
         self._period_steps, self._whole_steps = _period_steps(params.period_s, scenario.dt)
         self._dwell_steps = int(np.ceil(params.dwell_s / scenario.dt - 1e-9))
         self._cumulative = np.cumsum(np.asarray(params.transition, dtype=float), axis=1) if params.mode == "markov" \

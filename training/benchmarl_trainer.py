@@ -1,0 +1,216 @@
+"""BenchMARL's MAPPO, IPPO or MASAC on the batched engine: the route of a multi-agent library.
+
+``ftmas train benchmarl --algorithm mappo --config training/configs/chain3-rl-mappo-v0.yaml --out OUT``
+
+BenchMARL (built on TorchRL) trains one actor shared by the followers on their local features
+(``training.torchrl_env.FTMASTorchEnv``: ``num_envs`` copies of the scenario as one batched TorchRL env, the
+``PolicyInterface`` features normalized by running statistics, the reward with potential-based shaping).
+``mappo``'s critic reads every follower's features (centralized training, decentralized execution), ``ippo``'s
+only the follower's own, ``masac`` is the off-policy soft actor-critic with a centralized critic. The actor is
+an MLP of ``actor_cells`` hidden units (``[]``: linear), its Gaussian's scale an output of the same network
+through BenchMARL's ``scale_mapping`` (``biased_softplus_S``: scale S where the output is 0); the critic has
+``critic_cells``. ``timesteps`` and ``eval_every`` count agent-steps (BenchMARL's frames times N).
+``benchmarl`` holds arguments of BenchMARL's ``ExperimentConfig`` (``lr``, ``gamma``,
+``on_policy_collected_frames_per_batch``, ...), ``algorithm_params`` those of the algorithm's config (``lmbda``,
+``entropy_coef``, ...); a name either does not take is an error.
+
+The deterministic actor (the Gaussian's mean, clipped to [-1, 1], with the feature normalization folded in) is
+exported with ``torch.export`` (``OUT/policy.pt2``) beside ``OUT/config.json``; ``ExportedPolicy`` runs it through
+the Policy protocol, so ``ftmas evaluate`` and the leaderboard take the folder like any model. ``OUT/eval.csv``
+holds the held-out metrics every ``eval_every`` agent-steps; with ``keep_best`` the run's model is its best
+evaluation (``selection_key``; kept in OUT/checkpoints/best.pt2), else the last. A run cannot be resumed.
+"""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+from ftmas_env.errors import OptionError
+from ftmas_env.validation import real_number
+from training.runs import (
+    COMMON,
+    EXPORTED_FILE,
+    check_common,
+    evaluate_policy,
+    load_config,
+    run_from_args,
+    selection_key,
+    start_run,
+    trainer_parser,
+)
+
+ALGORITHMS = ("mappo", "ippo", "masac")
+DEFAULTS = {**COMMON, "features": "relative", "messages": "offset", "message_scale": 2.0, "algorithm": "mappo",
+            "timesteps": 1_000_000, "eval_every": 500_000, "shaping": 1.0, "actor_cells": [],
+            "critic_cells": [64, 64], "keep_best": True,
+            "benchmarl": {"lr": 3e-4, "gamma": 0.99, "on_policy_collected_frames_per_batch": 4096,
+                          "on_policy_n_minibatch_iters": 5, "on_policy_minibatch_size": 1024},
+            "algorithm_params": {"scale_mapping": "biased_softplus_0.135", "use_tanh_normal": False, "lmbda": 0.95}}
+SECTIONS = ("benchmarl", "algorithm_params")
+BEST_FILE = "best.pt2"
+
+
+def _algorithm_config(name: str):
+    from benchmarl.algorithms import IppoConfig, MappoConfig, MasacConfig
+
+    return {"mappo": MappoConfig, "ippo": IppoConfig, "masac": MasacConfig}[name]
+
+
+def _cells(value, field: str) -> list[int]:
+    if not isinstance(value, list) or not all(isinstance(c, int) and not isinstance(c, bool) and c > 0
+                                              for c in value):
+        raise OptionError(f"{field} must be a list of positive layer widths ([] for a linear actor), got {value!r}")
+    return value
+
+
+def check_config(cfg: dict) -> dict:
+    cfg = check_common(cfg, ("timesteps", "eval_every"))
+    if cfg["algorithm"] not in ALGORITHMS:
+        raise OptionError(f"algorithm must be one of {ALGORITHMS}, got {cfg['algorithm']!r}")
+    if cfg["residual"] is not None:
+        raise OptionError("the BenchMARL route learns from scratch: set residual to null")
+    cfg["shaping"] = real_number(cfg["shaping"], "shaping", minimum=0.0, error=OptionError)
+    cfg["actor_cells"], cfg["critic_cells"] = (_cells(cfg[k], k) for k in ("actor_cells", "critic_cells"))
+    if not isinstance(cfg["keep_best"], bool):
+        raise OptionError(f"keep_best must be true or false, got {cfg['keep_best']!r}")
+    for section in SECTIONS:
+        if not isinstance(cfg[section], dict):
+            raise OptionError(f"config key {section!r} must be a mapping, got {cfg[section]!r}")
+    from benchmarl.experiment import ExperimentConfig
+
+    for section, fields in (("benchmarl", ExperimentConfig.__dataclass_fields__),
+                            ("algorithm_params", _algorithm_config(cfg["algorithm"]).__dataclass_fields__)):
+        unknown = sorted(set(cfg[section]) - set(fields))
+        if unknown:
+            raise OptionError(f"config section {section!r} holds {unknown}, which BenchMARL's "
+                              f"{'ExperimentConfig' if section == 'benchmarl' else cfg['algorithm']} does not take")
+    return cfg
+
+
+def _linear_stack(mlp):
+    """A plain torch module with the weights of BenchMARL's actor (a MultiAgentMLP shared by the agents): features
+    (B, F) -> the network's outputs (B, 2 A)."""
+    import copy
+
+    single = copy.deepcopy(mlp._empty_net)
+    mlp.params.to_module(single)  # the one parameter set of a shared network
+    return single
+
+
+def export_actor(policy, normalizer, action_dim: int, path: Path) -> None:
+    """``torch.export`` program of the interface's features (B, F) -> clip(mean, -1, 1) (B, A) of the BenchMARL
+    ``policy``, with VecNormalize's feature statistics folded in: f~ = clip((f - mean) / sqrt(var + eps), +-clip)."""
+    import torch
+
+    model = policy.module[0].module[0].module[0]  # ProbabilisticActor > (network, extractor) > network
+    mlp = getattr(model, "mlp", None)
+    if mlp is None:
+        raise OptionError(f"the BenchMARL actor is a {type(model).__name__}: the export knows only MLP actors")
+    stats = normalizer.obs_rms
+
+    class Actor(torch.nn.Module):
+        def __init__(self):
+            super().__init__()
+            self.net = _linear_stack(mlp)
+            self.register_buffer("mean", torch.as_tensor(stats.mean, dtype=torch.float32))
+            self.register_buffer("scale", torch.as_tensor((stats.var + normalizer.epsilon) ** 0.5, dtype=torch.float32))
+            self.clip = float(normalizer.clip_obs)
+
+        def forward(self, features: torch.Tensor) -> torch.Tensor:
+            f = torch.clamp((features - self.mean) / self.scale, -self.clip, self.clip)
+            return torch.clamp(self.net(f)[..., :action_dim], -1.0, 1.0)
+
+    actor = Actor().eval()
+    example = torch.zeros(2, stats.mean.shape[0])
+    program = torch.export.export(actor, (example,), dynamic_shapes={"features": {0: torch.export.Dim("batch")}})
+    torch.export.save(program, str(path))
+
+
+def _task(cfg: dict, settings: dict):
+    """The BenchMARL task of the configured scenario (``training.benchmarl_task``)."""
+    from training.benchmarl_task import FTMASTask
+
+    return FTMASTask(name=str(cfg["scenario"]), config={
+        "scenario": cfg["scenario"], "overrides": cfg["overrides"], "settings": settings, "shaping": cfg["shaping"],
+        "gamma": cfg["benchmarl"].get("gamma", 0.99)})
+
+
+def train(cfg: dict, out: str | Path, force: bool = False):
+    """Train as configured; returns the BenchMARL experiment."""
+    cfg = check_config(cfg)  # before the heavy imports: a bad config is refused on any install
+    import torch
+    from benchmarl.experiment import Experiment, ExperimentConfig
+    from benchmarl.models.mlp import MlpConfig
+
+    from training.benchmarl_task import EveryBatch
+    from training.exported import ExportedPolicy
+
+    run, scenario, settings = start_run(cfg, out, "benchmarl", force=force)
+    N = scenario.n_agents
+    torch.manual_seed(cfg["seed"])
+    frames = -(-cfg["timesteps"] // N)  # BenchMARL counts the batched env's frames: agent-steps / N
+    with run.writing(dict(cfg, normalize=False)) as folder:
+        (folder / "checkpoints").mkdir(exist_ok=True)  # BenchMARL's own run files (its task, config, callbacks)
+        experiment_config = ExperimentConfig.get_from_yaml()
+        for key, value in {"sampling_device": "cpu", "train_device": "cpu", "buffer_device": "cpu",
+                           "max_n_frames": frames, "on_policy_n_envs_per_worker": cfg["num_envs"],
+                           "off_policy_n_envs_per_worker": cfg["num_envs"], "evaluation": False, "render": False,
+                           "loggers": [], "create_json": False, "checkpoint_interval": 0, "checkpoint_at_end": False,
+                           "save_folder": str(folder / "checkpoints"), **cfg["benchmarl"]}.items():
+            setattr(experiment_config, key, value)
+        algorithm_config = _algorithm_config(cfg["algorithm"]).get_from_yaml()
+        for key, value in cfg["algorithm_params"].items():
+            setattr(algorithm_config, key, value)
+        model = MlpConfig(num_cells=cfg["actor_cells"], layer_class=torch.nn.Linear, activation_class=torch.nn.Tanh)
+        critic = MlpConfig(num_cells=cfg["critic_cells"], layer_class=torch.nn.Linear, activation_class=torch.nn.Tanh)
+        state = {"best": None, "normalizer": None}  # the training env's feature statistics, kept at each batch
+        exported, best_file = folder / EXPORTED_FILE, folder / "checkpoints" / BEST_FILE
+
+        def evaluate(experiment, steps: int) -> dict:
+            export_actor(experiment.policy, state["normalizer"], scenario.action_dim, exported)
+            metrics = evaluate_policy(ExportedPolicy(folder), cfg["eval_seeds"])
+            run.record(steps, metrics)
+            if cfg["keep_best"] and (state["best"] is None or selection_key(metrics) > selection_key(state["best"])):
+                best_file.parent.mkdir(parents=True, exist_ok=True)
+                shutil.copyfile(exported, best_file)
+                state["best"] = metrics
+            if cfg["progress_bar"]:
+                print(f"{steps} agent-steps: FTB {metrics['ftb_success_rate']:.2f}, return {metrics['return']:.4g}",
+                      flush=True)
+            return metrics
+
+        def periodic_evaluation(experiment) -> None:
+            state["normalizer"] = experiment.collector.env.base_env.normalizer
+            steps = int(experiment.total_frames) * N
+            if run.evaluation_due(steps):
+                evaluate(experiment, steps)
+
+        experiment = Experiment(task=_task(cfg, settings), algorithm_config=algorithm_config, model_config=model,
+                                critic_model_config=critic, seed=cfg["seed"], config=experiment_config,
+                                callbacks=[EveryBatch(periodic_evaluation)])
+        experiment.run()
+        final = evaluate(experiment, int(experiment.total_frames) * N)
+        if cfg["keep_best"] and selection_key(state["best"]) > selection_key(final):
+            shutil.copyfile(best_file, exported)
+            final = evaluate_policy(ExportedPolicy(folder), cfg["eval_seeds"])
+        run.finish(final)
+    return experiment
+
+
+def build_parser():
+    import sys
+
+    return trainer_parser("ftmas train benchmarl", sys.modules[__name__], [
+        ("--algorithm", {"choices": ALGORITHMS}),
+        ("--timesteps", {"type": int, "help": "agent-steps of experience"})])
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    cfg = load_config(args.config, DEFAULTS, sections=SECTIONS)
+    return run_from_args(cfg, args, ("scenario", "algorithm", "timesteps", "seed"), train)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
