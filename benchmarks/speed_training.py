@@ -1,12 +1,12 @@
-"""Training throughput of every learning method on chain3-v0 (and of the control-period PPO route on chain3-rl-v0),
-side by side (README, speed table).
+"""Training throughput of every learning method on chain3-v0 (and of the control-period routes, SB3 PPO and
+BenchMARL's MAPPO, on chain3-rl-v0), side by side (README, speed table).
 
 Each method runs its own trainer (``training.rl``, ``training.ars``, ``training.dagger``,
-``training.rllib``) for a short fixed budget with one thread; agent-steps of experience per second of
-wall time, setup and one held-out evaluation episode included (as a user would see it). RLlib's row
-also gives the Ray start-up separately. Writes speed_training.json (where: see
+``training.rllib``, ``training.benchmarl_trainer``) for a short fixed budget with one thread; agent-steps of
+experience per second of wall time, setup and one held-out evaluation episode included (as a user would see it).
+RLlib's row also gives the Ray start-up separately. Writes speed_training.json (where: see
 ``benchmarks.speed_results``). Run:
-``python benchmarks/speed_training.py`` (RLlib's row needs the ``ray`` extra).
+``python benchmarks/speed_training.py`` (RLlib's row needs the ``ray`` extra, BenchMARL's the ``marl`` extra).
 """
 
 from __future__ import annotations
@@ -83,6 +83,16 @@ def rllib_rate(iterations: int, runners: int) -> dict:
             "ray_startup_s": startup, "num_env_runners": runners}
 
 
+def benchmarl_rate(timesteps: int) -> dict:
+    from training.benchmarl_trainer import DEFAULTS, SECTIONS, train
+    from training.runs import config_path, load_config
+
+    cfg = load_config(config_path("chain3-rl-mappo-v0"), DEFAULTS, sections=SECTIONS)
+    cfg.update(COMMON, scenario="chain3-rl-v0", timesteps=timesteps, eval_every=10**12)
+    seconds, _ = _timed(train, cfg)
+    return {"agent_steps": timesteps, "seconds": seconds, "agent_steps_per_s": timesteps / seconds}
+
+
 def main(argv=None) -> None:
     args = options(__doc__, argv)
     warnings.filterwarnings("ignore")
@@ -109,6 +119,10 @@ def main(argv=None) -> None:
         results["methods"]["rllib mappo (1 env runner)"] = rllib_rate(3, 1)
     except ImportError:
         results["methods"]["rllib mappo (1 env runner)"] = None
+    try:
+        results["methods"]["benchmarl mappo linear actor on chain3-rl-v0 (16 copies)"] = benchmarl_rate(200_000)
+    except ImportError:
+        results["methods"]["benchmarl mappo linear actor on chain3-rl-v0 (16 copies)"] = None
     write_results("speed_training", results, args.out)
 
 

@@ -105,3 +105,31 @@ def test_a_bad_config_is_refused_before_anything_is_written(tmp_path, change, ma
     with pytest.raises(OptionError, match=match):
         train(cfg, tmp_path / "run")
     assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.parametrize("algorithm", ["ippo", "masac"])
+def test_the_export_gives_the_deterministic_action_of_each_algorithm(tmp_path, algorithm):
+    """IPPO's unsquashed Gaussian (its mean, clipped) and MASAC's TanhNormal (tanh of its mean), untrained, with
+    a normalizer that has seen data: the exported actor's actions are BenchMARL's deterministic ones."""
+    from tensordict import TensorDict
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    from training.benchmarl_trainer import build_experiment, export_actor
+
+    cfg = check_config(dict(json.loads(json.dumps(DEFAULTS)), scenario="chain3-rl-v0", algorithm=algorithm,
+                            num_envs=2, actor_cells=[8]))
+    experiment = build_experiment(cfg, SETTINGS, 6, tmp_path)
+    env = experiment.collector.env.base_env
+    env.rollout(20, break_when_any_done=False)  # the statistics move off their start
+    path = tmp_path / "policy.pt2"
+    export_actor(experiment.policy, env.normalizer, env.action_dim, cfg["algorithm_params"]["use_tanh_normal"], path)
+    actor = torch.export.load(str(path)).module()
+    features = 2 * torch.randn(3, 6, env.feature_dim)
+    with torch.no_grad():
+        exported = actor(features.reshape(18, -1)).reshape(3, 6, -1)
+        normalized = torch.clamp((features - actor.mean) / actor.scale, -10.0, 10.0)
+        with set_exploration_type(ExplorationType.DETERMINISTIC):
+            td = experiment.policy(TensorDict({GROUP: TensorDict({"observation": normalized}, batch_size=(3, 6))},
+                                              batch_size=(3,)))
+    want = td[GROUP, "action"] if cfg["algorithm_params"]["use_tanh_normal"] else td[GROUP, "action"].clamp(-1, 1)
+    assert torch.allclose(exported, want, atol=1e-5)

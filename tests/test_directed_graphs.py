@@ -56,16 +56,21 @@ def test_a_follower_sees_a_neighbour_only_over_an_edge_into_it(name):
     """The observation of every follower, with and without a change of follower k's state: it changes for k and for
     the followers k sends to, and for no one else."""
     sc = ftmas_env.get_scenario(name)
-    N, n = sc.n_agents, sc.agent.n
     W = sc.topology.adjacency.toarray()
-    for k in range(N):
-        engines = [BatchedFTMAS(sc, 1) for _ in range(2)]
-        states = np.zeros((2, N, n))
-        states[1, k] = 0.5
-        for engine, x in zip(engines, states):
-            engine.reset(np.random.default_rng(0), initial={"follower_states": x})
-        changed = np.any(engines[0].observe()[0] != engines[1].observe()[0], axis=-1)
-        assert changed.tolist() == [i == k or W[i, k] > 0 for i in range(N)]
+    for k in range(sc.n_agents):
+        assert _observers_of(sc, k).tolist() == [i == k or W[i, k] > 0 for i in range(sc.n_agents)]
+
+
+def _observers_of(sc, k: int, graph: int = 0) -> np.ndarray:
+    """Whose observation (N,) changes with follower k's state, in communication graph ``graph``."""
+    N, n = sc.n_agents, sc.agent.n
+    engines = [BatchedFTMAS(sc, 1) for _ in range(2)]
+    states = np.zeros((2, N, n))
+    states[1, k] = 0.5
+    for engine, x in zip(engines, states):
+        engine.reset(np.random.default_rng(0), initial={"follower_states": x})
+        engine.link.graph[:] = graph
+    return np.any(engines[0].observe()[0] != engines[1].observe()[0], axis=-1)
 
 
 def test_the_scenario_file_form_of_a_directed_graph():
@@ -111,18 +116,11 @@ def test_a_switching_list_of_directed_graphs_keeps_directed_locality_in_each_gra
     """Each graph's observation: follower k's state reaches k and the followers k sends to in the current graph."""
     sc = ftmas_env.get_scenario("paper-rl-v0", perturbations=[ONE_WAY_SWITCHING])
     assert [g.directed for g in sc.communication_graphs] == [True, True]
-    N, n = sc.n_agents, sc.agent.n
+    N = sc.n_agents
     for g, topology in enumerate(sc.communication_graphs):
         W = topology.adjacency.toarray()
         for k in range(N):
-            engines = [BatchedFTMAS(sc, 1) for _ in range(2)]
-            states = np.zeros((2, N, n))
-            states[1, k] = 0.5
-            for engine, x in zip(engines, states):
-                engine.reset(np.random.default_rng(0), initial={"follower_states": x})
-                engine.link.graph[:] = g
-            changed = np.any(engines[0].observe()[0] != engines[1].observe()[0], axis=-1)
-            assert changed.tolist() == [i == k or W[i, k] > 0 for i in range(N)], (g, k)
+            assert _observers_of(sc, k, g).tolist() == [i == k or W[i, k] > 0 for i in range(N)], (g, k)
     env = ftmas_env.parallel_env("paper-rl-v0", perturbations=[ONE_WAY_SWITCHING])
     from pettingzoo.test import parallel_api_test
 

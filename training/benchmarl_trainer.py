@@ -12,9 +12,10 @@ through BenchMARL's ``scale_mapping`` (``biased_softplus_S``: scale S where the 
 ``critic_cells``. ``timesteps`` and ``eval_every`` count agent-steps (BenchMARL's frames times N).
 ``benchmarl`` holds arguments of BenchMARL's ``ExperimentConfig`` (``lr``, ``gamma``,
 ``on_policy_collected_frames_per_batch``, ...), ``algorithm_params`` those of the algorithm's config (``lmbda``,
-``entropy_coef``, ...); a name either does not take is an error.
+``entropy_coef``, ...; over ``ALGORITHM_PARAMS``); a name either does not take is an error.
 
-The deterministic actor (the Gaussian's mean, clipped to [-1, 1], with the feature normalization folded in) is
+The deterministic actor (the Gaussian's mean clipped to [-1, 1], or its tanh with ``use_tanh_normal``, with the
+feature normalization folded in) is
 exported with ``torch.export`` (``OUT/policy.pt2``) beside ``OUT/config.json``; ``ExportedPolicy`` runs it through
 the Policy protocol, so ``ftmas evaluate`` and the leaderboard take the folder like any model. ``OUT/eval.csv``
 holds the held-out metrics every ``eval_every`` agent-steps; with ``keep_best`` the run's model is its best
@@ -46,7 +47,13 @@ DEFAULTS = {**COMMON, "features": "relative", "messages": "offset", "message_sca
             "critic_cells": [64, 64], "keep_best": True,
             "benchmarl": {"lr": 3e-4, "gamma": 0.99, "on_policy_collected_frames_per_batch": 4096,
                           "on_policy_n_minibatch_iters": 5, "on_policy_minibatch_size": 1024},
-            "algorithm_params": {"scale_mapping": "biased_softplus_0.135", "use_tanh_normal": False, "lmbda": 0.95}}
+            "algorithm_params": {}}
+#: each algorithm's parameters unless the config's ``algorithm_params`` say otherwise: an initial scale of 0.135
+#: (where the network's output is 0); PPO's Gaussian unsquashed (its samples clipped to the box, as SB3 does), SAC's
+#: squashed by tanh
+_PPO_PARAMS = {"scale_mapping": "biased_softplus_0.135", "use_tanh_normal": False, "lmbda": 0.95}
+ALGORITHM_PARAMS = {"mappo": _PPO_PARAMS, "ippo": _PPO_PARAMS,
+                    "masac": {"scale_mapping": "biased_softplus_0.135", "use_tanh_normal": True}}
 SECTIONS = ("benchmarl", "algorithm_params")
 BEST_FILE = "best.pt2"
 
@@ -77,6 +84,7 @@ def check_config(cfg: dict) -> dict:
     for section in SECTIONS:
         if not isinstance(cfg[section], dict):
             raise OptionError(f"config key {section!r} must be a mapping, got {cfg[section]!r}")
+    cfg["algorithm_params"] = {**ALGORITHM_PARAMS[cfg["algorithm"]], **cfg["algorithm_params"]}
     from benchmarl.experiment import ExperimentConfig
 
     for section, fields in (("benchmarl", ExperimentConfig.__dataclass_fields__),
@@ -98,9 +106,10 @@ def _linear_stack(mlp):
     return single
 
 
-def export_actor(policy, normalizer, action_dim: int, path: Path) -> None:
-    """``torch.export`` program of the interface's features (B, F) -> clip(mean, -1, 1) (B, A) of the BenchMARL
-    ``policy``, with VecNormalize's feature statistics folded in: f~ = clip((f - mean) / sqrt(var + eps), +-clip)."""
+def export_actor(policy, normalizer, action_dim: int, squashed: bool, path: Path) -> None:
+    """``torch.export`` program of the interface's features (B, F) -> the deterministic action (B, A) of the BenchMARL
+    ``policy``: clip(mean, -1, 1), or tanh(mean) if ``squashed`` (a TanhNormal on [-1, 1]), with VecNormalize's
+    feature statistics folded in: f~ = clip((f - mean) / sqrt(var + eps), +-clip)."""
     import torch
 
     model = policy.module[0].module[0].module[0]  # ProbabilisticActor > (network, extractor) > network
@@ -119,7 +128,8 @@ def export_actor(policy, normalizer, action_dim: int, path: Path) -> None:
 
         def forward(self, features: torch.Tensor) -> torch.Tensor:
             f = torch.clamp((features - self.mean) / self.scale, -self.clip, self.clip)
-            return torch.clamp(self.net(f)[..., :action_dim], -1.0, 1.0)
+            mean = self.net(f)[..., :action_dim]
+            return torch.tanh(mean) if squashed else torch.clamp(mean, -1.0, 1.0)
 
     actor = Actor().eval()
     example = torch.zeros(2, stats.mean.shape[0])
@@ -136,39 +146,47 @@ def _task(cfg: dict, settings: dict):
         "gamma": cfg["benchmarl"].get("gamma", 0.99)})
 
 
-def train(cfg: dict, out: str | Path, force: bool = False):
-    """Train as configured; returns the BenchMARL experiment."""
-    cfg = check_config(cfg)  # before the heavy imports: a bad config is refused on any install
+def build_experiment(cfg: dict, settings: dict, n_agents: int, folder: Path, callbacks=()):
+    """The BenchMARL ``Experiment`` of a checked config, its own files in ``folder``/checkpoints."""
     import torch
     from benchmarl.experiment import Experiment, ExperimentConfig
     from benchmarl.models.mlp import MlpConfig
 
+    (folder / "checkpoints").mkdir(parents=True, exist_ok=True)  # BenchMARL's run files (its task, config, callbacks)
+    experiment_config = ExperimentConfig.get_from_yaml()
+    frames = -(-cfg["timesteps"] // n_agents)  # BenchMARL counts the batched env's frames: agent-steps / N
+    for key, value in {"sampling_device": "cpu", "train_device": "cpu", "buffer_device": "cpu",
+                       "max_n_frames": frames, "on_policy_n_envs_per_worker": cfg["num_envs"],
+                       "off_policy_n_envs_per_worker": cfg["num_envs"], "evaluation": False, "render": False,
+                       "loggers": [], "create_json": False, "checkpoint_interval": 0, "checkpoint_at_end": False,
+                       "save_folder": str(folder / "checkpoints"), **cfg["benchmarl"]}.items():
+        setattr(experiment_config, key, value)
+    algorithm_config = _algorithm_config(cfg["algorithm"]).get_from_yaml()
+    for key, value in cfg["algorithm_params"].items():
+        setattr(algorithm_config, key, value)
+    model = MlpConfig(num_cells=cfg["actor_cells"], layer_class=torch.nn.Linear, activation_class=torch.nn.Tanh)
+    critic = MlpConfig(num_cells=cfg["critic_cells"], layer_class=torch.nn.Linear, activation_class=torch.nn.Tanh)
+    torch.manual_seed(cfg["seed"])
+    return Experiment(task=_task(cfg, settings), algorithm_config=algorithm_config, model_config=model,
+                      critic_model_config=critic, seed=cfg["seed"], config=experiment_config, callbacks=list(callbacks))
+
+
+def train(cfg: dict, out: str | Path, force: bool = False):
+    """Train as configured; returns the BenchMARL experiment."""
+    cfg = check_config(cfg)  # before the heavy imports: a bad config is refused on any install
     from training.benchmarl_task import EveryBatch
     from training.exported import ExportedPolicy
 
     run, scenario, settings = start_run(cfg, out, "benchmarl", force=force)
     N = scenario.n_agents
-    torch.manual_seed(cfg["seed"])
-    frames = -(-cfg["timesteps"] // N)  # BenchMARL counts the batched env's frames: agent-steps / N
     with run.writing(dict(cfg, normalize=False)) as folder:
-        (folder / "checkpoints").mkdir(exist_ok=True)  # BenchMARL's own run files (its task, config, callbacks)
-        experiment_config = ExperimentConfig.get_from_yaml()
-        for key, value in {"sampling_device": "cpu", "train_device": "cpu", "buffer_device": "cpu",
-                           "max_n_frames": frames, "on_policy_n_envs_per_worker": cfg["num_envs"],
-                           "off_policy_n_envs_per_worker": cfg["num_envs"], "evaluation": False, "render": False,
-                           "loggers": [], "create_json": False, "checkpoint_interval": 0, "checkpoint_at_end": False,
-                           "save_folder": str(folder / "checkpoints"), **cfg["benchmarl"]}.items():
-            setattr(experiment_config, key, value)
-        algorithm_config = _algorithm_config(cfg["algorithm"]).get_from_yaml()
-        for key, value in cfg["algorithm_params"].items():
-            setattr(algorithm_config, key, value)
-        model = MlpConfig(num_cells=cfg["actor_cells"], layer_class=torch.nn.Linear, activation_class=torch.nn.Tanh)
-        critic = MlpConfig(num_cells=cfg["critic_cells"], layer_class=torch.nn.Linear, activation_class=torch.nn.Tanh)
         state = {"best": None, "normalizer": None}  # the training env's feature statistics, kept at each batch
         exported, best_file = folder / EXPORTED_FILE, folder / "checkpoints" / BEST_FILE
 
         def evaluate(experiment, steps: int) -> dict:
-            export_actor(experiment.policy, state["normalizer"], scenario.action_dim, exported)
+            normalizer = state["normalizer"]
+            export_actor(experiment.policy, normalizer, normalizer.venv.interface.action_dim,
+                         cfg["algorithm_params"]["use_tanh_normal"], exported)
             metrics = evaluate_policy(ExportedPolicy(folder), cfg["eval_seeds"])
             run.record(steps, metrics)
             if cfg["keep_best"] and (state["best"] is None or selection_key(metrics) > selection_key(state["best"])):
@@ -186,9 +204,7 @@ def train(cfg: dict, out: str | Path, force: bool = False):
             if run.evaluation_due(steps):
                 evaluate(experiment, steps)
 
-        experiment = Experiment(task=_task(cfg, settings), algorithm_config=algorithm_config, model_config=model,
-                                critic_model_config=critic, seed=cfg["seed"], config=experiment_config,
-                                callbacks=[EveryBatch(periodic_evaluation)])
+        experiment = build_experiment(cfg, settings, N, folder, [EveryBatch(periodic_evaluation)])
         experiment.run()
         final = evaluate(experiment, int(experiment.total_frames) * N)
         if cfg["keep_best"] and selection_key(state["best"]) > selection_key(final):
