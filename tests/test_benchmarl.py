@@ -97,6 +97,8 @@ def test_a_short_mappo_run_improves_on_its_untrained_start_and_exports_the_polic
     ({"algorithm_params": {"n_epochs": 3}}, r"'algorithm_params' holds \['n_epochs'\]"),
     ({"residual": "static-consensus"}, "learns from scratch"),
     ({"keep_best": "yes"}, "keep_best must be true or false"),
+    ({"normalize_advantage": "yes"}, "normalize_advantage must be true or false"),
+    ({"algorithm": "masac", "normalize_advantage": True}, "normalize_advantage is PPO's"),
 ])
 def test_a_bad_config_is_refused_before_anything_is_written(tmp_path, change, match):
     cfg = dict(json.loads(json.dumps(DEFAULTS)), scenario="chain3-rl-v0", **change)

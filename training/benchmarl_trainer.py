@@ -12,7 +12,9 @@ through BenchMARL's ``scale_mapping`` (``biased_softplus_S``: scale S where the 
 ``critic_cells``. ``timesteps`` and ``eval_every`` count agent-steps (BenchMARL's frames times N).
 ``benchmarl`` holds arguments of BenchMARL's ``ExperimentConfig`` (``lr``, ``gamma``,
 ``on_policy_collected_frames_per_batch``, ...), ``algorithm_params`` those of the algorithm's config (``lmbda``,
-``entropy_coef``, ...; over ``ALGORITHM_PARAMS``); a name either does not take is an error.
+``entropy_coef``, ...; over ``ALGORITHM_PARAMS``); a name either does not take is an error. ``normalize_advantage``
+(MAPPO and IPPO; default: true for them) normalizes the advantages of each minibatch, as stable-baselines3's PPO
+does (BenchMARL builds TorchRL's PPO loss without it).
 
 The deterministic actor (the Gaussian's mean clipped to [-1, 1], or its tanh with ``use_tanh_normal``, with the
 feature normalization folded in) is
@@ -44,7 +46,7 @@ from training.runs import (
 ALGORITHMS = ("mappo", "ippo", "masac")
 DEFAULTS = {**COMMON, "features": "relative", "messages": "offset", "message_scale": 2.0, "algorithm": "mappo",
             "timesteps": 1_000_000, "eval_every": 500_000, "shaping": 1.0, "actor_cells": [],
-            "critic_cells": [64, 64], "keep_best": True,
+            "critic_cells": [64, 64], "keep_best": True, "normalize_advantage": None,
             "benchmarl": {"lr": 3e-4, "gamma": 0.99, "on_policy_collected_frames_per_batch": 4096,
                           "on_policy_n_minibatch_iters": 5, "on_policy_minibatch_size": 1024},
             "algorithm_params": {}}
@@ -79,8 +81,13 @@ def check_config(cfg: dict) -> dict:
         raise OptionError("the BenchMARL route learns from scratch: set residual to null")
     cfg["shaping"] = real_number(cfg["shaping"], "shaping", minimum=0.0, error=OptionError)
     cfg["actor_cells"], cfg["critic_cells"] = (_cells(cfg[k], k) for k in ("actor_cells", "critic_cells"))
-    if not isinstance(cfg["keep_best"], bool):
-        raise OptionError(f"keep_best must be true or false, got {cfg['keep_best']!r}")
+    if cfg["normalize_advantage"] is None:
+        cfg["normalize_advantage"] = cfg["algorithm"] != "masac"
+    for key in ("keep_best", "normalize_advantage"):
+        if not isinstance(cfg[key], bool):
+            raise OptionError(f"{key} must be true or false, got {cfg[key]!r}")
+    if cfg["normalize_advantage"] and cfg["algorithm"] == "masac":
+        raise OptionError("normalize_advantage is PPO's (mappo, ippo): set it false for masac")
     for section in SECTIONS:
         if not isinstance(cfg[section], dict):
             raise OptionError(f"config key {section!r} must be a mapping, got {cfg[section]!r}")
@@ -167,8 +174,13 @@ def build_experiment(cfg: dict, settings: dict, n_agents: int, folder: Path, cal
     model = MlpConfig(num_cells=cfg["actor_cells"], layer_class=torch.nn.Linear, activation_class=torch.nn.Tanh)
     critic = MlpConfig(num_cells=cfg["critic_cells"], layer_class=torch.nn.Linear, activation_class=torch.nn.Tanh)
     torch.manual_seed(cfg["seed"])
-    return Experiment(task=_task(cfg, settings), algorithm_config=algorithm_config, model_config=model,
-                      critic_model_config=critic, seed=cfg["seed"], config=experiment_config, callbacks=list(callbacks))
+    experiment = Experiment(task=_task(cfg, settings), algorithm_config=algorithm_config, model_config=model,
+                            critic_model_config=critic, seed=cfg["seed"], config=experiment_config,
+                            callbacks=list(callbacks))
+    if cfg["normalize_advantage"]:
+        for loss in experiment.losses.values():
+            loss.normalize_advantage = True  # TorchRL's ClipPPOLoss reads it at each minibatch
+    return experiment
 
 
 def train(cfg: dict, out: str | Path, force: bool = False):

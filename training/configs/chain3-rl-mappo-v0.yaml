@@ -1,7 +1,8 @@
 # BenchMARL's MAPPO from scratch on chain3-rl-v0 (a decision every 0.1 s): the settings of the PPO run that keeps the
 # bound (chain3-rl-ppo-linear-v0.yaml: a linear actor on relative features with offset messages, initial scale
 # 0.135, shaping 1.0, no reward normalization, the best held-out evaluation kept), with BenchMARL's centralized critic
-# on every follower's features (docs/LEARNING.md, "A multi-agent library").
+# on every follower's features and the advantages normalized per minibatch as SB3 does (docs/LEARNING.md, "A
+# multi-agent library").
 #   ftmas train benchmarl --config training/configs/chain3-rl-mappo-v0.yaml --out runs/chain3-rl-mappo
 scenario: chain3-rl-v0
 algorithm: mappo
@@ -29,3 +30,4 @@ algorithm_params:
   use_tanh_normal: false
   lmbda: 0.95
   entropy_coef: 0.0
+normalize_advantage: true
