@@ -147,7 +147,7 @@ SUITES["suite-v2"] = Suite(
        Variant("chain3-rl-v0", (("init_scale", 2.0),), "chain3-rl-v0+init-x2", "initial box x2"),
        Variant("chain3-rl-v0", (("init_scale", 4.0),), "chain3-rl-v0+init-x4", "initial box x4")),
     seeds=SUITES["suite-v1"].seeds,
-    quick_scenarios=("paper-rl-v0", "chain3-v0", "chain3-v0+gust", "chain3-rl-v0"),
+    quick_scenarios=("paper-rl-v0", "chain3-v0"),
     quick_seeds=(20_100, 20_101),
     policies=BASELINE_ENTRIES + SHIPPED_MODELS + SUITE_V2_MODELS,
     time_limit_s=1800.0,

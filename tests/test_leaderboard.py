@@ -205,6 +205,25 @@ def test_suite_seeds_are_test_data_only(suite_id):
                                                for _, runs in suite.training_runs for run in runs)
 
 
+@pytest.mark.parametrize("label", ["chain3-v0+gust", "chain3-v0+pulse", "chain3-v0+mismatch", "chain3-directed-v0",
+                                   "chain3-rl-v0"])
+def test_a_cell_that_suite_v2_adds_reproduces_its_checked_in_episodes(label):
+    """The observer + SMC's first two episodes of each kind of scenario suite-v2 adds (the quick subset has suite-v1's
+    two), against leaderboard/results.json, to the tolerance of the quick run's test."""
+    variant = get_suite("suite-v2").variant(label)
+    cell = _cell("observer-smc", scenario=variant.scenario, seeds=(20100, 20101), overrides=dict(variant.overrides))
+    cell["name"] = label
+    checked = _episodes(json.loads(CHECKED_IN["suite-v2"].read_text())["episodes"])
+    for row in runner.run_cell(cell):
+        ref = checked[("observer-smc", label, row["seed"])]
+        for name, value in row.items():
+            if name in VOLATILE:
+                continue
+            close = isinstance(value, float) and (value == pytest.approx(ref[name], rel=1e-6, abs=1e-12)
+                                                  or (np.isnan(value) and np.isnan(ref[name])))
+            assert close or value == ref[name], (label, name)
+
+
 def test_suite_v2_keeps_suite_v1_and_adds_each_family_as_its_registered_scenario():
     """suite-v2 keeps suite-v1's scenarios, seeds and entries; a family variant is chain3-v0 with the perturbations
     of the registered scenario of that family, the same scenario but for its id and description."""

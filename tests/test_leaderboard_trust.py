@@ -239,7 +239,7 @@ def test_bad_options_are_clear_errors(args, text, tmp_path):
 def test_the_tables_say_how_to_regenerate_them(tmp_path):
     lb.run_leaderboard(policies=["zero"], out=tmp_path, quick=True, workers=1, progress=False)
     md = (tmp_path / "LEADERBOARD.md").read_text()
-    assert f"`ftmas leaderboard --suite suite-v1 --quick --policy zero --out {tmp_path}`" in md
+    assert f"`ftmas leaderboard --suite suite-v2 --quick --policy zero --out {tmp_path}`" in md
     assert "seeds that ran: [20100, 20101]" in md
     assert json.loads((tmp_path / "results.json").read_text())["seeds"] == [20100, 20101]
 
