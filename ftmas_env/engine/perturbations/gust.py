@@ -37,7 +37,7 @@ from scipy.linalg import expm
 from ftmas_env.engine.compiled import inline
 from ftmas_env.engine.draws import register_draw
 from ftmas_env.engine.perturbations.base import Perturbation, plain, register_perturbation
-from ftmas_env.engine.streams import entry_offsets, normal_at
+from ftmas_env.engine.streams import entry_offsets, normals_at
 from ftmas_env.errors import ScenarioError
 from ftmas_env.linalg import rowwise_matmul
 from ftmas_env.validation import integer, real_matrix, real_number
@@ -188,8 +188,8 @@ class Gust(Perturbation):
             return
         self.g = np.zeros((ctx.batch, N, r))  # each follower's gust (B, N, r)
         offsets = entry_offsets(self.stream, N * (n + r))  # the stream's entries of a step
-        self.draw = (offsets, self.S.T, self.Gamma.T, self.a.T, self.g, np.empty(n + r), np.empty(n + r),
-                     np.empty(n), np.empty(r))
+        self.draw = (offsets, self.S.T, self.Gamma.T, self.a.T, self.g, np.empty(N * (n + r)),
+                     np.empty(N * (n + r), dtype=np.uint64), np.empty(n + r), np.empty(n), np.empty(r))
         register_draw(self.draw, _ou_step)
 
     def reset(self, ctx) -> None:
@@ -220,13 +220,12 @@ def _times(x, M, out):
 def _ou_step(draw, b, step, step_hash, x):
     """The OU draw of env b: x_i += Gamma g_i + (the x part of S z); g_i = a g_i + (its g part), z (n + r,) standard
     normal, entries i (n + r) .. (i + 1) (n + r) of the step (``_times`` for each product)."""
-    offsets, S_T, Gamma_T, a_T, g, z, noise, drift, decay = draw
+    offsets, S_T, Gamma_T, a_T, g, z, hashes, noise, drift, decay = draw
     N, n = x.shape
-    width = z.shape[0]
+    width = noise.shape[0]
+    normals_at(step_hash, offsets, hashes, z)  # every entry of the env's step, in vectorizing passes
     for i in range(N):
-        for e in range(width):
-            z[e] = normal_at(step_hash, offsets[i * width + e])
-        _times(z, S_T, noise)
+        _times(z[i * width:(i + 1) * width], S_T, noise)
         _times(g[b, i], Gamma_T, drift)
         for c in range(n):
             x[i, c] += drift[c] + noise[c]
