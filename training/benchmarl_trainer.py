@@ -119,6 +119,8 @@ def export_actor(policy, normalizer, action_dim: int, squashed: bool, path: Path
     feature statistics folded in: f~ = clip((f - mean) / sqrt(var + eps), +-clip)."""
     import torch
 
+    from training.exported import save_actor
+
     model = policy.module[0].module[0].module[0]  # ProbabilisticActor > (network, extractor) > network
     mlp = getattr(model, "mlp", None)
     if mlp is None:
@@ -138,10 +140,7 @@ def export_actor(policy, normalizer, action_dim: int, squashed: bool, path: Path
             mean = self.net(f)[..., :action_dim]
             return torch.tanh(mean) if squashed else torch.clamp(mean, -1.0, 1.0)
 
-    actor = Actor().eval()
-    example = torch.zeros(2, stats.mean.shape[0])
-    program = torch.export.export(actor, (example,), dynamic_shapes={"features": {0: torch.export.Dim("batch")}})
-    torch.export.save(program, str(path))
+    save_actor(Actor(), stats.mean.shape[0], path)
 
 
 def _task(cfg: dict, settings: dict):
@@ -221,7 +220,7 @@ def train(cfg: dict, out: str | Path, force: bool = False):
         final = evaluate(experiment, int(experiment.total_frames) * N)
         if cfg["keep_best"] and selection_key(state["best"]) > selection_key(final):
             shutil.copyfile(best_file, exported)
-            final = evaluate_policy(ExportedPolicy(folder), cfg["eval_seeds"])
+            final = state["best"]  # its evaluation on the same seeds
         run.finish(final)
     return experiment
 

@@ -52,3 +52,14 @@ class ExportedPolicy:
         with torch.no_grad():
             net = self.actor(feats).numpy().astype(np.float64).reshape(B, N, -1)
         return self.interface.env_actions(net, obs, episode_start, state)
+
+
+def save_actor(actor, feature_dim: int, path) -> None:
+    """Save ``actor`` (a torch module: features (B, F) -> network actions (B, A), any B) as the ``torch.export``
+    program that ``ExportedPolicy`` loads."""
+    import torch
+
+    example = torch.zeros(2, feature_dim)
+    program = torch.export.export(actor.eval(), (example,),
+                                  dynamic_shapes={"features": {0: torch.export.Dim("batch")}})
+    torch.export.save(program, str(path))

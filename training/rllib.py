@@ -94,6 +94,8 @@ def export_actor(module, path: Path) -> None:
     """``torch.export`` program of features (B, F) -> clip(actor mean, -1, 1) (B, A), any B, at ``path``."""
     import torch
 
+    from training.exported import save_actor
+
     class Actor(torch.nn.Module):
         def __init__(self, actor):
             super().__init__()
@@ -102,10 +104,7 @@ def export_actor(module, path: Path) -> None:
         def forward(self, features: torch.Tensor) -> torch.Tensor:
             return torch.clamp(self.actor(features), -1.0, 1.0)
 
-    actor = Actor(module.actor).eval()
-    example = torch.zeros(2, module.actor[0].in_features)
-    program = torch.export.export(actor, (example,), dynamic_shapes={"features": {0: torch.export.Dim("batch")}})
-    torch.export.save(program, str(path))
+    save_actor(Actor(module.actor), module.actor[0].in_features, path)
 
 
 def train(cfg: dict, out: str | Path, force: bool = False):

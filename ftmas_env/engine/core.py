@@ -159,12 +159,12 @@ class BatchedFTMAS:
         #: with a compiled draw of every kind acting in the dynamics stage (``ftmas_env.engine.draws``) and at most
         #: FUSED_MAX_ROWS follower rows, the step is one kernel (``ftmas_env.engine.fused``) with the hooks of the
         #: kinds around it, bit-identical to the stage walk
-        fused = all(p.draw is not None for p in self._stages["dynamics"]) and B * N <= FUSED_MAX_ROWS
+        compiled_dynamics = all(p.draw is not None for p in self._stages["dynamics"])
+        fused = compiled_dynamics and B * N <= FUSED_MAX_ROWS
         self._fused = row_maps(self.sim, self.layout) if fused else None
         #: the compiled dynamics stage's arguments (``fused.Dynamics``) when every dynamics kind acting at a step has a
         #: draw, for the fused kernel and the stage walk alike (None: none acts at a step, or one has a Python hook)
-        self._dynamics = dynamics_of(self._stages["dynamics"], self.sim, N) if all(
-            p.draw is not None for p in self._stages["dynamics"]) else None
+        self._dynamics = dynamics_of(self._stages["dynamics"], self.sim, N) if compiled_dynamics else None
         channel_kinds = self._stages["channel"]
         #: whether the fused step runs the channel stage before its dynamics, none of its kinds reading the state:
         #: the kernel then also runs the channel state's step and the gather
