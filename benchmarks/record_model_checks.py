@@ -13,8 +13,8 @@ returned, the seeds and the scenario with its overrides. open_loop.npz is not a 
 (``training.sb3_policy.model_files``), so the leaderboard cache does not fingerprint it.
 
 Run: ``python -m benchmarks.record_model_checks [MODEL_DIR ...]`` (default: every finished model folder
-under models/, at any depth: one with model.zip and final_eval.json; a run still training has no
-final_eval.json yet).
+under models/, at any depth: one with a model (SB3's model.zip or an exported policy.pt2) and final_eval.json;
+a run still training has no final_eval.json yet).
 """
 
 from __future__ import annotations
@@ -30,6 +30,7 @@ from benchmarks.cache import PROJECT_ROOT
 from ftmas_env.engine.observations import ObservationLayout
 from ftmas_env.policy import rollout
 from ftmas_env.seeding import HELD_OUT_SEEDS
+from training.runs import EXPORTED_FILE, MODEL_FILE
 from training.sb3_policy import SB3Policy, model_config
 
 MODELS = PROJECT_ROOT / "models"
@@ -40,16 +41,26 @@ OBS_BYTES = 256 * 1024  # at most this many bytes of observations per record
 
 
 def finished_models(root: Path = MODELS) -> list[Path]:
-    """Every folder under ``root``, at any depth, holding model.zip and final_eval.json."""
-    return sorted(p.parent for p in Path(root).rglob("model.zip") if (p.parent / "final_eval.json").is_file())
+    """Every folder under ``root``, at any depth, holding a model (model.zip or policy.pt2) and final_eval.json."""
+    return sorted({p.parent for name in (MODEL_FILE, EXPORTED_FILE) for p in Path(root).rglob(name)
+                   if (p.parent / "final_eval.json").is_file()})
 
 
-def load_model(path: str | Path) -> SB3Policy:
-    """The model of ``path`` loaded afresh, on the scenario of its config (the unpickling warning muted:
-    these are the project's own files)."""
+def load_model(path: str | Path):
+    """The model of ``path`` loaded afresh, on the scenario of its config: an ``SB3Policy``, or an ``ExportedPolicy``
+    for a policy.pt2 (the unpickling warning muted: these are the project's own files)."""
+    if (Path(path) / EXPORTED_FILE).is_file():
+        from training.exported import ExportedPolicy
+
+        return ExportedPolicy(path)
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", "loading .* unpickles it", UserWarning)
         return SB3Policy(path)
+
+
+def network(policy):
+    """The torch module of a loaded model whose parameters are its weights."""
+    return policy.actor if hasattr(policy, "actor") else policy.model.policy
 
 
 def action_scale(interface) -> np.ndarray:

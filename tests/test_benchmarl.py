@@ -3,6 +3,8 @@ episode ends, seeding), a short seeded MAPPO run that improves on its untrained 
 BenchMARL's deterministic policy and through the Policy protocol after a save/load round trip, bad configs."""
 
 import json
+import zipfile
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,6 +18,7 @@ from training.benchmarl_trainer import DEFAULTS, check_config, train  # noqa: E4
 from training.exported import ExportedPolicy  # noqa: E402
 from training.torchrl_env import GROUP, FTMASTorchEnv  # noqa: E402
 
+PROJECT = str(Path(__file__).resolve().parents[1])  # the source files' folder, by absolute path
 SETTINGS = {"features": "relative", "messages": "offset", "message_scale": 2.0}
 
 
@@ -56,8 +59,8 @@ def test_an_ended_copy_returns_its_last_observation_then_its_new_episode_at_the_
 @pytest.mark.slow
 def test_a_short_mappo_run_improves_on_its_untrained_start_and_exports_the_policys_actions(tmp_path):
     """On paper-rl-v0, 60,000 agent-steps (about half a minute alone): the held-out return of the untrained policy
-    (the first evaluation, before any update) rises by more than half. The exported actor gives BenchMARL's
-    deterministic actions, and the same actions after loading the run folder again."""
+    (the first evaluation, before any update) rises by more than half, and the free scale has moved. The exported
+    actor gives BenchMARL's deterministic actions, and the same actions after loading the run folder again."""
     from tensordict import TensorDict
     from torchrl.envs.utils import ExplorationType, set_exploration_type
 
@@ -69,6 +72,7 @@ def test_a_short_mappo_run_improves_on_its_untrained_start_and_exports_the_polic
     rows = (tmp_path / "run" / "eval.csv").read_text().splitlines()[1:]
     start, end = (float(r.split(",")[2]) for r in (rows[0], rows[-1]))
     assert end > start / 2 and end > start, (start, end)
+    assert experiment.policy.module[0].module[0].module[0].scale_parameter.abs().max() > 0  # the free scale trains
     policy = ExportedPolicy(tmp_path / "run")
     features = 3 * torch.randn(5, 4, policy.interface.feature_dim)
     actor = policy.actor  # the folded normalization: its buffers
@@ -98,6 +102,9 @@ def test_a_short_mappo_run_improves_on_its_untrained_start_and_exports_the_polic
     ({"residual": "static-consensus"}, "learns from scratch"),
     ({"keep_best": "yes"}, "keep_best must be true or false"),
     ({"normalize_advantage": "yes"}, "normalize_advantage must be true or false"),
+    ({"free_scale": 1}, "free_scale must be true or false"),
+    ({"actor_output_gain": -0.01}, "actor_output_gain"),
+    ({"actor_output_gain": "small"}, "actor_output_gain"),
     ({"algorithm": "masac", "normalize_advantage": True}, "normalize_advantage is PPO's"),
 ])
 def test_a_bad_config_is_refused_before_anything_is_written(tmp_path, change, match):
@@ -109,22 +116,26 @@ def test_a_bad_config_is_refused_before_anything_is_written(tmp_path, change, ma
     assert not (tmp_path / "run").exists()
 
 
-@pytest.mark.parametrize("algorithm", ["ippo", "masac"])
-def test_the_export_gives_the_deterministic_action_of_each_algorithm(tmp_path, algorithm):
-    """IPPO's unsquashed Gaussian (its mean, clipped) and MASAC's TanhNormal (tanh of its mean), untrained, with
-    a normalizer that has seen data: the exported actor's actions are BenchMARL's deterministic ones."""
+@pytest.mark.parametrize("algorithm, actor", [("ippo", {}), ("masac", {}),
+                                              ("mappo", {"free_scale": True, "actor_output_gain": 0.5})])
+def test_the_export_gives_the_deterministic_action_of_each_algorithm(tmp_path, algorithm, actor):
+    """IPPO's unsquashed Gaussian (its mean, clipped), MASAC's TanhNormal (tanh of its mean) and the actor with a
+    free scale, untrained, with a normalizer that has seen data: the exported actor's actions are BenchMARL's
+    deterministic ones, and the file names no path of this machine."""
     from tensordict import TensorDict
     from torchrl.envs.utils import ExplorationType, set_exploration_type
 
     from training.benchmarl_trainer import build_experiment, export_actor
 
     cfg = check_config(dict(json.loads(json.dumps(DEFAULTS)), scenario="chain3-rl-v0", algorithm=algorithm,
-                            num_envs=2, actor_cells=[8]))
+                            num_envs=2, actor_cells=[8], **actor))
     experiment = build_experiment(cfg, SETTINGS, 6, tmp_path)
     env = experiment.collector.env.base_env
     env.rollout(20, break_when_any_done=False)  # the statistics move off their start
     path = tmp_path / "policy.pt2"
     export_actor(experiment.policy, env.normalizer, env.action_dim, cfg["algorithm_params"]["use_tanh_normal"], path)
+    with zipfile.ZipFile(path) as program:  # torch records each node's stack trace: the export drops them
+        assert not any(PROJECT.encode() in program.read(name) for name in program.namelist())
     actor = torch.export.load(str(path)).module()
     features = 2 * torch.randn(3, 6, env.feature_dim)
     with torch.no_grad():
@@ -135,3 +146,53 @@ def test_the_export_gives_the_deterministic_action_of_each_algorithm(tmp_path, a
                                               batch_size=(3,)))
     want = td[GROUP, "action"] if cfg["algorithm_params"]["use_tanh_normal"] else td[GROUP, "action"].clamp(-1, 1)
     assert torch.allclose(exported, want, atol=1e-5)
+
+
+def _actor_outputs(folder, cfg_change):
+    """The untrained MAPPO actor of chain3-rl-v0 (6 followers): its network, its loc and scale on random features
+    (3, 6, F), and the env."""
+    from tensordict import TensorDict
+
+    from training.benchmarl_trainer import build_experiment
+
+    cfg = check_config(dict(json.loads(json.dumps(DEFAULTS)), scenario="chain3-rl-v0", num_envs=2, **cfg_change))
+    experiment = build_experiment(cfg, SETTINGS, 6, folder)
+    env = experiment.collector.env.base_env
+    features = 3 * torch.randn(3, 6, env.feature_dim)
+    with torch.no_grad():
+        td = experiment.policy(TensorDict({GROUP: TensorDict({"observation": features}, batch_size=(3, 6))},
+                                          batch_size=(3,)))
+    network = experiment.policy.module[0].module[0].module[0]
+    return network, td[GROUP, "loc"], td[GROUP, "scale"], env
+
+
+def test_a_free_scale_is_one_parameter_per_action_and_starts_at_the_mappings_value(tmp_path):
+    """With ``free_scale`` the scale is the same for every feature vector and follower (0.135 from
+    biased_softplus_0.135 at the parameter's 0), the network has A outputs, and the loss trains the parameter;
+    without it the scale varies with the features."""
+    network, loc, scale, env = _actor_outputs(tmp_path, {"free_scale": True})
+    assert network.mlp.params["0", "weight"].shape == (env.action_dim, env.feature_dim)
+    assert torch.allclose(scale, torch.full_like(scale, 0.135), atol=1e-6)
+    assert loc.std() > 0
+    assert any(p is network.scale_parameter for p in network.parameters())
+    _, _, scale, _ = _actor_outputs(tmp_path, {"free_scale": False})
+    assert scale.std() > 1e-3
+
+
+@pytest.mark.parametrize("cells", [[], [8]])
+def test_the_output_gain_initializes_the_mean_layer_orthogonally_with_a_zero_bias(tmp_path, cells):
+    """``actor_output_gain`` g: the loc rows W of the output layer satisfy W W^T = g^2 I (A <= F) and their bias is 0;
+    the rows of a network scale keep torch's default; the same seed gives the same weights."""
+    gain = 0.01
+    for free_scale in (True, False):
+        change = {"actor_cells": cells, "actor_output_gain": gain, "free_scale": free_scale}
+        network, loc, _, env = _actor_outputs(tmp_path, change)
+        layers = network.mlp.params
+        last = layers[str(2 * len(cells))]
+        W, b = last["weight"][: env.action_dim], last["bias"][: env.action_dim]
+        assert torch.allclose(W @ W.T, gain**2 * torch.eye(env.action_dim), atol=1e-9)
+        assert torch.equal(b, torch.zeros_like(b))
+        if not free_scale:
+            assert last["weight"][env.action_dim:].abs().max() > 10 * gain  # torch's default init
+        again, _, _, _ = _actor_outputs(tmp_path, change)
+        assert torch.equal(again.mlp.params[str(2 * len(cells)), "weight"], last["weight"])

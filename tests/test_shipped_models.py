@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 import torch
 
-from benchmarks.record_model_checks import MODELS, RECORD, action_error, load_model
+from benchmarks.record_model_checks import MODELS, RECORD, action_error, finished_models, load_model, network
 from training.sb3_policy import model_config, model_files
 
 # Tolerance on |action - recorded| in units of the network's action in [-1, 1] (the actions are bounded
@@ -55,7 +55,7 @@ def _changed(folder, change):
     """The model of ``folder`` loaded afresh, every weight of its torch policy w replaced by change(w)."""
     policy = load_model(folder)
     with torch.no_grad():
-        for p in policy.model.policy.parameters():
+        for p in network(policy).parameters():
             p.copy_(torch.from_numpy(change(p.detach().numpy())))
     return policy
 
@@ -73,7 +73,7 @@ def _same_scenario_pairs() -> list[tuple]:
 
 
 def test_every_shipped_model_has_a_record():
-    shipped = sorted(p.parent for p in MODELS.glob("*/model.zip"))
+    shipped = finished_models()
     assert shipped
     missing = [_name(f) for f in shipped if not (f / RECORD).is_file()]
     assert not missing, f"no {RECORD} in {missing}: run python -m benchmarks.record_model_checks"

@@ -7,19 +7,23 @@ BenchMARL (built on TorchRL) trains one actor shared by the followers on their l
 ``PolicyInterface`` features normalized by running statistics, the reward with potential-based shaping).
 ``mappo``'s critic reads every follower's features (centralized training, decentralized execution), ``ippo``'s
 only the follower's own, ``masac`` is the off-policy soft actor-critic with a centralized critic. The actor is
-an MLP of ``actor_cells`` hidden units (``[]``: linear), its Gaussian's scale an output of the same network
-through BenchMARL's ``scale_mapping`` (``biased_softplus_S``: scale S where the output is 0); the critic has
-``critic_cells``. ``timesteps`` and ``eval_every`` count agent-steps (BenchMARL's frames times N).
-``benchmarl`` holds arguments of BenchMARL's ``ExperimentConfig`` (``lr``, ``gamma``,
+an MLP of ``actor_cells`` hidden units (``[]``: linear) for the Gaussian's mean (``training.benchmarl_actor``).
+By default the actor is stable-baselines3's: the scale one free parameter per action (``free_scale``) through
+BenchMARL's ``scale_mapping`` (``biased_softplus_S``: scale S where the parameter is 0), the mean's output layer
+initialized orthogonally with gain ``actor_output_gain`` (0.01; the untrained actor acts near 0).
+``free_scale: false`` and ``actor_output_gain: null`` give BenchMARL's own actor: the scale an output of the same
+network, torch's default initialization (docs/LEARNING.md, "A multi-agent library", compares them). The critic
+has ``critic_cells``. ``timesteps`` and ``eval_every`` count agent-steps (BenchMARL's frames times N).
+``benchmarl`` holds arguments of BenchMARL's ``ExperimentConfig`` (``lr``, ``gamma``, ``clip_grad_val``,
 ``on_policy_collected_frames_per_batch``, ...), ``algorithm_params`` those of the algorithm's config (``lmbda``,
 ``entropy_coef``, ...; over ``ALGORITHM_PARAMS``); a name either does not take is an error. ``normalize_advantage``
 (MAPPO and IPPO; default: true for them) normalizes the advantages of each minibatch, as stable-baselines3's PPO
 does (BenchMARL builds TorchRL's PPO loss without it).
 
 The deterministic actor (the Gaussian's mean clipped to [-1, 1], or its tanh with ``use_tanh_normal``, with the
-feature normalization folded in) is
-exported with ``torch.export`` (``OUT/policy.pt2``) beside ``OUT/config.json``; ``ExportedPolicy`` runs it through
-the Policy protocol, so ``ftmas evaluate`` and the leaderboard take the folder like any model. ``OUT/eval.csv``
+feature normalization folded in) is exported with ``torch.export`` (``OUT/policy.pt2``) beside ``OUT/config.json``;
+``ExportedPolicy`` runs it through the Policy protocol, so ``ftmas evaluate`` and the leaderboard take the folder
+like any model. ``OUT/eval.csv``
 holds the held-out metrics every ``eval_every`` agent-steps; with ``keep_best`` the run's model is its best
 evaluation (``selection_key``; kept in OUT/checkpoints/best.pt2), else the last. A run cannot be resumed.
 """
@@ -46,7 +50,8 @@ from training.runs import (
 ALGORITHMS = ("mappo", "ippo", "masac")
 DEFAULTS = {**COMMON, "features": "relative", "messages": "offset", "message_scale": 2.0, "algorithm": "mappo",
             "timesteps": 1_000_000, "eval_every": 500_000, "shaping": 1.0, "actor_cells": [],
-            "critic_cells": [64, 64], "keep_best": True, "normalize_advantage": None,
+            "critic_cells": [64, 64], "free_scale": True, "actor_output_gain": 0.01, "keep_best": True,
+            "normalize_advantage": None,
             "benchmarl": {"lr": 3e-4, "gamma": 0.99, "on_policy_collected_frames_per_batch": 4096,
                           "on_policy_n_minibatch_iters": 5, "on_policy_minibatch_size": 1024},
             "algorithm_params": {}}
@@ -80,10 +85,13 @@ def check_config(cfg: dict) -> dict:
     if cfg["residual"] is not None:
         raise OptionError("the BenchMARL route learns from scratch: set residual to null")
     cfg["shaping"] = real_number(cfg["shaping"], "shaping", minimum=0.0, error=OptionError)
+    if cfg["actor_output_gain"] is not None:
+        cfg["actor_output_gain"] = real_number(cfg["actor_output_gain"], "actor_output_gain", minimum=0.0,
+                                               error=OptionError)
     cfg["actor_cells"], cfg["critic_cells"] = (_cells(cfg[k], k) for k in ("actor_cells", "critic_cells"))
     if cfg["normalize_advantage"] is None:
         cfg["normalize_advantage"] = cfg["algorithm"] != "masac"
-    for key in ("keep_best", "normalize_advantage"):
+    for key in ("free_scale", "keep_best", "normalize_advantage"):
         if not isinstance(cfg[key], bool):
             raise OptionError(f"{key} must be true or false, got {cfg[key]!r}")
     if cfg["normalize_advantage"] and cfg["algorithm"] == "masac":
@@ -170,7 +178,10 @@ def build_experiment(cfg: dict, settings: dict, n_agents: int, folder: Path, cal
     algorithm_config = _algorithm_config(cfg["algorithm"]).get_from_yaml()
     for key, value in cfg["algorithm_params"].items():
         setattr(algorithm_config, key, value)
-    model = MlpConfig(num_cells=cfg["actor_cells"], layer_class=torch.nn.Linear, activation_class=torch.nn.Tanh)
+    from training.benchmarl_actor import ActorMlpConfig
+
+    model = ActorMlpConfig(num_cells=cfg["actor_cells"], layer_class=torch.nn.Linear, activation_class=torch.nn.Tanh,
+                           free_scale=cfg["free_scale"], output_gain=cfg["actor_output_gain"])
     critic = MlpConfig(num_cells=cfg["critic_cells"], layer_class=torch.nn.Linear, activation_class=torch.nn.Tanh)
     torch.manual_seed(cfg["seed"])
     experiment = Experiment(task=_task(cfg, settings), algorithm_config=algorithm_config, model_config=model,

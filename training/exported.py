@@ -62,4 +62,14 @@ def save_actor(actor, feature_dim: int, path) -> None:
     example = torch.zeros(2, feature_dim)
     program = torch.export.export(actor.eval(), (example,),
                                   dynamic_shapes={"features": {0: torch.export.Dim("batch")}})
+    save_program(program, path)
+
+
+def save_program(program, path) -> None:
+    """Save a ``torch.export`` program without the stack traces torch records in its nodes (the source files of the
+    machine that traced it, by absolute path)."""
+    import torch
+
+    for node in program.graph_module.graph.nodes:
+        node.meta.pop("stack_trace", None)
     torch.export.save(program, str(path))

@@ -1,4 +1,4 @@
-# chain3-rl-mappo-v0.yaml with the advantages as BenchMARL's PPO loss leaves them (not normalized): the first MAPPO
+# chain3-rl-mappo-default-actor-v0.yaml with the advantages as BenchMARL's PPO loss leaves them (not normalized): the first MAPPO
 # run of docs/LEARNING.md ("A multi-agent library"), stopped at 3.6e6 agent-steps.
 #   ftmas train benchmarl --config training/configs/chain3-rl-mappo-raw-advantage-v0.yaml --out runs/chain3-rl-mappo-raw-advantage
 scenario: chain3-rl-v0
@@ -18,6 +18,7 @@ eval_seeds: [10000, 10001, 10002, 10003, 10004, 10005, 10006, 10007, 10008, 1000
   10014, 10015]
 benchmarl:
   lr: 0.0003
+  clip_grad_val: 5
   gamma: 0.99
   on_policy_collected_frames_per_batch: 4096
   on_policy_n_minibatch_iters: 5
@@ -28,3 +29,5 @@ algorithm_params:
   lmbda: 0.95
   entropy_coef: 0.0
 normalize_advantage: false
+free_scale: false
+actor_output_gain: null

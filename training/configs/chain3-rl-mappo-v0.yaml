@@ -1,12 +1,14 @@
-# BenchMARL's MAPPO from scratch on chain3-rl-v0 (a decision every 0.1 s): the settings of the PPO run that keeps the
-# bound (chain3-rl-ppo-linear-v0.yaml: a linear actor on relative features with offset messages, initial scale
-# 0.135, shaping 1.0, no reward normalization, the best held-out evaluation kept), with BenchMARL's centralized critic
-# on every follower's features and the advantages normalized per minibatch as SB3 does (docs/LEARNING.md, "A
-# multi-agent library").
+# BenchMARL's MAPPO from scratch on chain3-rl-v0 (a decision every 0.1 s), with stable-baselines3's actor: the
+# Gaussian's scale one free parameter per action (free_scale, starting at 0.135) and the mean's output layer
+# initialized orthogonally with gain 0.01 (actor_output_gain), so the untrained actor acts near 0 with a
+# controlled exploration. Otherwise chain3-rl-mappo-default-actor-v0.yaml: the PPO run's settings
+# (chain3-rl-ppo-linear-v0.yaml), BenchMARL's centralized critic and gradient clipping (5), advantages normalized
+# per minibatch, the best of the held-out evaluations kept (docs/LEARNING.md, "A multi-agent library"). Every
+# seed: --seed 0, 1, 2.
 #   ftmas train benchmarl --config training/configs/chain3-rl-mappo-v0.yaml --out runs/chain3-rl-mappo
 scenario: chain3-rl-v0
 algorithm: mappo
-timesteps: 12000000
+timesteps: 8000000
 num_envs: 16
 seed: 0
 features: relative
@@ -21,6 +23,7 @@ eval_seeds: [10000, 10001, 10002, 10003, 10004, 10005, 10006, 10007, 10008, 1000
   10014, 10015]
 benchmarl:
   lr: 0.0003
+  clip_grad_val: 5
   gamma: 0.99
   on_policy_collected_frames_per_batch: 4096
   on_policy_n_minibatch_iters: 5
@@ -31,3 +34,5 @@ algorithm_params:
   lmbda: 0.95
   entropy_coef: 0.0
 normalize_advantage: true
+free_scale: true
+actor_output_gain: 0.01
