@@ -103,6 +103,7 @@ def test_a_short_mappo_run_improves_on_its_untrained_start_and_exports_the_polic
     ({"keep_best": "yes"}, "keep_best must be true or false"),
     ({"normalize_advantage": "yes"}, "normalize_advantage must be true or false"),
     ({"free_scale": 1}, "free_scale must be true or false"),
+    ({"benchmarl": {"share_policy_params": False}}, "share_policy_params must stay true"),
     ({"actor_output_gain": -0.01}, "actor_output_gain"),
     ({"actor_output_gain": "small"}, "actor_output_gain"),
     ({"algorithm": "masac", "normalize_advantage": True}, "normalize_advantage is PPO's"),
@@ -116,12 +117,16 @@ def test_a_bad_config_is_refused_before_anything_is_written(tmp_path, change, ma
     assert not (tmp_path / "run").exists()
 
 
-@pytest.mark.parametrize("algorithm, actor", [("ippo", {}), ("masac", {}),
+BENCHMARLS_ACTOR = {"free_scale": False, "actor_output_gain": None}
+
+
+@pytest.mark.parametrize("algorithm, actor", [("ippo", BENCHMARLS_ACTOR), ("masac", BENCHMARLS_ACTOR),
                                               ("mappo", {"free_scale": True, "actor_output_gain": 0.5})])
 def test_the_export_gives_the_deterministic_action_of_each_algorithm(tmp_path, algorithm, actor):
-    """IPPO's unsquashed Gaussian (its mean, clipped), MASAC's TanhNormal (tanh of its mean) and the actor with a
-    free scale, untrained, with a normalizer that has seen data: the exported actor's actions are BenchMARL's
-    deterministic ones, and the file names no path of this machine."""
+    """IPPO's unsquashed Gaussian (its mean, clipped) and MASAC's TanhNormal (tanh of its mean) with BenchMARL's
+    actor (the network's 2 A outputs), and MAPPO's actor with a free scale, untrained, with a normalizer that has
+    seen data: the exported actor's actions are BenchMARL's deterministic ones, and the file names no path of this
+    machine."""
     from tensordict import TensorDict
     from torchrl.envs.utils import ExplorationType, set_exploration_type
 
@@ -135,7 +140,8 @@ def test_the_export_gives_the_deterministic_action_of_each_algorithm(tmp_path, a
     path = tmp_path / "policy.pt2"
     export_actor(experiment.policy, env.normalizer, env.action_dim, cfg["algorithm_params"]["use_tanh_normal"], path)
     with zipfile.ZipFile(path) as program:  # torch records each node's stack trace: the export drops them
-        assert not any(PROJECT.encode() in program.read(name) for name in program.namelist())
+        text = b"".join(program.read(name) for name in program.namelist())
+    assert not any(path in text for path in (PROJECT.encode(), b"site-packages", b"/tmp/"))
     actor = torch.export.load(str(path)).module()
     features = 2 * torch.randn(3, 6, env.feature_dim)
     with torch.no_grad():
@@ -150,7 +156,7 @@ def test_the_export_gives_the_deterministic_action_of_each_algorithm(tmp_path, a
 
 def _actor_outputs(folder, cfg_change):
     """The untrained MAPPO actor of chain3-rl-v0 (6 followers): its network, its loc and scale on random features
-    (3, 6, F), and the env."""
+    (3, 6, F), the env and the experiment."""
     from tensordict import TensorDict
 
     from training.benchmarl_trainer import build_experiment
@@ -163,19 +169,20 @@ def _actor_outputs(folder, cfg_change):
         td = experiment.policy(TensorDict({GROUP: TensorDict({"observation": features}, batch_size=(3, 6))},
                                           batch_size=(3,)))
     network = experiment.policy.module[0].module[0].module[0]
-    return network, td[GROUP, "loc"], td[GROUP, "scale"], env
+    return network, td[GROUP, "loc"], td[GROUP, "scale"], env, experiment
 
 
 def test_a_free_scale_is_one_parameter_per_action_and_starts_at_the_mappings_value(tmp_path):
     """With ``free_scale`` the scale is the same for every feature vector and follower (0.135 from
     biased_softplus_0.135 at the parameter's 0), the network has A outputs, and the loss trains the parameter;
     without it the scale varies with the features."""
-    network, loc, scale, env = _actor_outputs(tmp_path, {"free_scale": True})
+    network, loc, scale, env, experiment = _actor_outputs(tmp_path, {"free_scale": True})
     assert network.mlp.params["0", "weight"].shape == (env.action_dim, env.feature_dim)
     assert torch.allclose(scale, torch.full_like(scale, 0.135), atol=1e-6)
     assert loc.std() > 0
-    assert any(p is network.scale_parameter for p in network.parameters())
-    _, _, scale, _ = _actor_outputs(tmp_path, {"free_scale": False})
+    optimized = [p for group in experiment.optimizers[GROUP]["loss_objective"].param_groups for p in group["params"]]
+    assert any(p is network.scale_parameter for p in optimized)  # the actor's optimizer trains it
+    scale = _actor_outputs(tmp_path, {"free_scale": False})[2]
     assert scale.std() > 1e-3
 
 
@@ -186,7 +193,7 @@ def test_the_output_gain_initializes_the_mean_layer_orthogonally_with_a_zero_bia
     gain = 0.01
     for free_scale in (True, False):
         change = {"actor_cells": cells, "actor_output_gain": gain, "free_scale": free_scale}
-        network, loc, _, env = _actor_outputs(tmp_path, change)
+        network, loc, _, env, _ = _actor_outputs(tmp_path, change)
         layers = network.mlp.params
         last = layers[str(2 * len(cells))]
         W, b = last["weight"][: env.action_dim], last["bias"][: env.action_dim]
@@ -194,5 +201,5 @@ def test_the_output_gain_initializes_the_mean_layer_orthogonally_with_a_zero_bia
         assert torch.equal(b, torch.zeros_like(b))
         if not free_scale:
             assert last["weight"][env.action_dim:].abs().max() > 10 * gain  # torch's default init
-        again, _, _, _ = _actor_outputs(tmp_path, change)
+        again = _actor_outputs(tmp_path, change)[0]
         assert torch.equal(again.mlp.params[str(2 * len(cells)), "weight"], last["weight"])

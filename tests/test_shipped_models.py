@@ -15,7 +15,8 @@ import numpy as np
 import pytest
 import torch
 
-from benchmarks.record_model_checks import MODELS, RECORD, action_error, finished_models, load_model, network
+from benchmarks.record_model_checks import MODELS, RECORD, action_error, load_model, network
+from training.runs import EXPORTED_FILE, MODEL_FILE
 from training.sb3_policy import model_config, model_files
 
 # Tolerance on |action - recorded| in units of the network's action in [-1, 1] (the actions are bounded
@@ -73,7 +74,7 @@ def _same_scenario_pairs() -> list[tuple]:
 
 
 def test_every_shipped_model_has_a_record():
-    shipped = finished_models()
+    shipped = sorted({p.parent for name in (MODEL_FILE, EXPORTED_FILE) for p in MODELS.rglob(name)})
     assert shipped
     missing = [_name(f) for f in shipped if not (f / RECORD).is_file()]
     assert not missing, f"no {RECORD} in {missing}: run python -m benchmarks.record_model_checks"

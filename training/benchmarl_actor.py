@@ -5,9 +5,10 @@ the scale is a function of the features, and the output layer has torch's defaul
 linear actor on normalized features already pushes its inputs to the bounds. ``ActorMlp`` offers, each on its own:
 
 - ``free_scale``: the network has A outputs, the loc, and one free parameter per action (per follower without
-  ``share_policy_params``) takes the place of the other A. BenchMARL's ``scale_mapping`` turns it into the scale, so
-  ``biased_softplus_S`` starts every action at scale S whatever the features, and the gradient moves the scale of an
-  action alone, as SB3's ``log_std`` (the ``exp`` mapping of such a parameter).
+  BenchMARL's ``share_policy_params``, which the trainer refuses) takes the place of the other A. BenchMARL's
+  ``scale_mapping`` turns it into the scale, so ``biased_softplus_S`` starts every action at scale S whatever the
+  features, and the gradient moves the scale of an action alone, as SB3's ``log_std`` (the ``exp`` mapping of such
+  a parameter).
 - ``output_gain``: the loc rows of the output layer initialized orthogonally with this gain and a zero bias (SB3's
   ``ortho_init`` of its action net: gain 0.01, so the untrained mean action is near 0); None keeps torch's default.
 """

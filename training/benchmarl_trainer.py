@@ -12,7 +12,8 @@ By default the actor is stable-baselines3's: the scale one free parameter per ac
 BenchMARL's ``scale_mapping`` (``biased_softplus_S``: scale S where the parameter is 0), the mean's output layer
 initialized orthogonally with gain ``actor_output_gain`` (0.01; the untrained actor acts near 0).
 ``free_scale: false`` and ``actor_output_gain: null`` give BenchMARL's own actor: the scale an output of the same
-network, torch's default initialization (docs/LEARNING.md, "A multi-agent library", compares them). The critic
+network, torch's default initialization (docs/LEARNING.md, "A multi-agent library", compares them on MAPPO and IPPO;
+MASAC takes the same defaults, untested in training). The critic
 has ``critic_cells``. ``timesteps`` and ``eval_every`` count agent-steps (BenchMARL's frames times N).
 ``benchmarl`` holds arguments of BenchMARL's ``ExperimentConfig`` (``lr``, ``gamma``, ``clip_grad_val``,
 ``on_policy_collected_frames_per_batch``, ...), ``algorithm_params`` those of the algorithm's config (``lmbda``,
@@ -56,8 +57,8 @@ DEFAULTS = {**COMMON, "features": "relative", "messages": "offset", "message_sca
                           "on_policy_n_minibatch_iters": 5, "on_policy_minibatch_size": 1024},
             "algorithm_params": {}}
 #: each algorithm's parameters unless the config's ``algorithm_params`` say otherwise: an initial scale of 0.135
-#: (where the network's output is 0); PPO's Gaussian unsquashed (its samples clipped to the box, as SB3 does), SAC's
-#: squashed by tanh
+#: (where the free parameter, or with ``free_scale: false`` the network's output, is 0); PPO's Gaussian unsquashed
+#: (its samples clipped to the box, as SB3 does), SAC's squashed by tanh
 _PPO_PARAMS = {"scale_mapping": "biased_softplus_0.135", "use_tanh_normal": False, "lmbda": 0.95}
 ALGORITHM_PARAMS = {"mappo": _PPO_PARAMS, "ippo": _PPO_PARAMS,
                     "masac": {"scale_mapping": "biased_softplus_0.135", "use_tanh_normal": True}}
@@ -108,6 +109,9 @@ def check_config(cfg: dict) -> dict:
         if unknown:
             raise OptionError(f"config section {section!r} holds {unknown}, which BenchMARL's "
                               f"{'ExperimentConfig' if section == 'benchmarl' else cfg['algorithm']} does not take")
+    if cfg["benchmarl"].get("share_policy_params", True) is not True:
+        raise OptionError("benchmarl.share_policy_params must stay true: the followers share one actor, the one the "
+                          "export runs for every follower")
     return cfg
 
 

@@ -1,5 +1,5 @@
-# chain3-rl-mappo-v0.yaml with BenchMARL's network scale (free_scale false): the output layer's gain 0.01
-# alone (docs/LEARNING.md, "A multi-agent library").
+# chain3-rl-mappo-v0.yaml for 4e6 agent-steps with BenchMARL's network scale (free_scale false): the output
+# layer's gain 0.01 alone (docs/LEARNING.md, "A multi-agent library").
 #   ftmas train benchmarl --config training/configs/chain3-rl-mappo-output-gain-v0.yaml --out runs/chain3-rl-mappo-output-gain
 scenario: chain3-rl-v0
 algorithm: mappo
