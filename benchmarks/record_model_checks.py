@@ -40,10 +40,14 @@ MAX_STEPS = 200
 OBS_BYTES = 256 * 1024  # at most this many bytes of observations per record
 
 
+def model_folders(root: Path = MODELS) -> list[Path]:
+    """Every folder under ``root``, at any depth, holding a model (model.zip or policy.pt2)."""
+    return sorted({p.parent for name in (MODEL_FILE, EXPORTED_FILE) for p in Path(root).rglob(name)})
+
+
 def finished_models(root: Path = MODELS) -> list[Path]:
-    """Every folder under ``root``, at any depth, holding a model (model.zip or policy.pt2) and final_eval.json."""
-    return sorted({p.parent for name in (MODEL_FILE, EXPORTED_FILE) for p in Path(root).rglob(name)
-                   if (p.parent / "final_eval.json").is_file()})
+    """Every model folder under ``root`` (``model_folders``) that holds final_eval.json."""
+    return [folder for folder in model_folders(root) if (folder / "final_eval.json").is_file()]
 
 
 def load_model(path: str | Path):

@@ -26,6 +26,18 @@ def _episodes(rows):
     return {(r["policy"], r["scenario"], r["seed"]): {k: v for k, v in r.items() if k not in VOLATILE} for r in rows}
 
 
+def _assert_reproduces(row: dict, ref: dict, key) -> None:
+    """A float64 episode row (without VOLATILE fields) against its checked-in one: floats to 1e-6 relative, NaN equal
+    to NaN (the tolerance of test_quick_run_reproduces_the_checked_in_leaderboard), the rest exactly."""
+    for name, value in row.items():
+        expected = ref[name]
+        if isinstance(value, float):
+            assert value == pytest.approx(expected, rel=1e-6, abs=1e-12) or (np.isnan(value) and np.isnan(expected)), \
+                (key, name)
+        else:
+            assert value == expected, (key, name)
+
+
 def _same(a: dict, b: dict) -> bool:
     """Equal episode tables, NaN equal to NaN (their JSON texts compare)."""
     return json.dumps(sorted(a.items(), key=str), sort_keys=True) == json.dumps(sorted(b.items(), key=str),
@@ -52,13 +64,7 @@ def test_quick_run_reproduces_the_checked_in_leaderboard(tmp_path, suite_id):
         if row["arithmetic"] == "float32":
             assert row["status"] == checked[key]["status"], key
             continue
-        for name, value in row.items():
-            ref = checked[key][name]
-            if isinstance(value, float):
-                assert value == pytest.approx(ref, rel=1e-6, abs=1e-12) or (np.isnan(value) and np.isnan(ref)), \
-                    (key, name)
-            else:
-                assert value == ref, (key, name)
+        _assert_reproduces(row, checked[key], key)
     md = (tmp_path / "LEADERBOARD.md").read_text()
     assert "## paper-rl-v0" in md and "Python" in md and (tmp_path / "episodes.csv").exists()
     assert list((tmp_path / "plots").glob("*_tail_rms.png")) and list((tmp_path / "plots").glob("*_tracking_error.png"))
@@ -214,14 +220,8 @@ def test_a_cell_that_suite_v2_adds_reproduces_its_checked_in_episodes(label):
     cell = _cell("observer-smc", scenario=variant.scenario, seeds=(20100, 20101), overrides=dict(variant.overrides))
     cell["name"] = label
     checked = _episodes(json.loads(CHECKED_IN["suite-v2"].read_text())["episodes"])
-    for row in runner.run_cell(cell):
-        ref = checked[("observer-smc", label, row["seed"])]
-        for name, value in row.items():
-            if name in VOLATILE:
-                continue
-            close = isinstance(value, float) and (value == pytest.approx(ref[name], rel=1e-6, abs=1e-12)
-                                                  or (np.isnan(value) and np.isnan(ref[name])))
-            assert close or value == ref[name], (label, name)
+    for row in _episodes(runner.run_cell(cell)).values():
+        _assert_reproduces(row, checked[("observer-smc", label, row["seed"])], label)
 
 
 def test_suite_v2_keeps_suite_v1_and_adds_each_family_as_its_registered_scenario():

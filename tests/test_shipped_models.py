@@ -15,8 +15,7 @@ import numpy as np
 import pytest
 import torch
 
-from benchmarks.record_model_checks import MODELS, RECORD, action_error, load_model, network
-from training.runs import EXPORTED_FILE, MODEL_FILE
+from benchmarks.record_model_checks import MODELS, RECORD, action_error, load_model, model_folders, network
 from training.sb3_policy import model_config, model_files
 
 # Tolerance on |action - recorded| in units of the network's action in [-1, 1] (the actions are bounded
@@ -74,7 +73,7 @@ def _same_scenario_pairs() -> list[tuple]:
 
 
 def test_every_shipped_model_has_a_record():
-    shipped = sorted({p.parent for name in (MODEL_FILE, EXPORTED_FILE) for p in MODELS.rglob(name)})
+    shipped = model_folders()
     assert shipped
     missing = [_name(f) for f in shipped if not (f / RECORD).is_file()]
     assert not missing, f"no {RECORD} in {missing}: run python -m benchmarks.record_model_checks"

@@ -56,20 +56,12 @@ class ExportedPolicy:
 
 def save_actor(actor, feature_dim: int, path) -> None:
     """Save ``actor`` (a torch module: features (B, F) -> network actions (B, A), any B) as the ``torch.export``
-    program that ``ExportedPolicy`` loads."""
+    program that ``ExportedPolicy`` loads, without the stack traces torch records in its nodes."""
     import torch
 
     example = torch.zeros(2, feature_dim)
     program = torch.export.export(actor.eval(), (example,),
                                   dynamic_shapes={"features": {0: torch.export.Dim("batch")}})
-    save_program(program, path)
-
-
-def save_program(program, path) -> None:
-    """Save a ``torch.export`` program without the stack traces torch records in its nodes (the source files of the
-    machine that traced it, by absolute path)."""
-    import torch
-
-    for node in program.graph_module.graph.nodes:
+    for node in program.graph_module.graph.nodes:  # torch's stack traces name this machine's files by absolute path
         node.meta.pop("stack_trace", None)
     torch.export.save(program, str(path))
