@@ -25,11 +25,15 @@ COMMON = {"scenario": SCENARIO, "seed": 0, "eval_seeds": [10_000], "progress_bar
           "messages": "offset", "message_scale": 2.0}
 
 
-def _timed(train, cfg: dict) -> tuple[float, Path]:
-    out = Path(tempfile.mkdtemp(prefix="ftmas-speed-"))
-    t = time.perf_counter()
-    train(cfg, out / "run")
-    return time.perf_counter() - t, out / "run"
+def _timed(train, cfg: dict) -> tuple[float, int]:
+    """Seconds of wall time of one run in a scratch folder (removed after it), and the agent-steps of its last
+    evaluation row (``EVAL_FILE``)."""
+    with tempfile.TemporaryDirectory(prefix="ftmas-speed-") as scratch:
+        out = Path(scratch) / "run"
+        t = time.perf_counter()
+        train(cfg, out)
+        seconds = time.perf_counter() - t
+        return seconds, int((out / EVAL_FILE).read_text().splitlines()[-1].split(",")[0])
 
 
 def sb3_rate(algorithm: str, timesteps: int, num_envs: int, **changes) -> dict:
@@ -47,8 +51,7 @@ def ars_rate(iterations: int, directions: int) -> dict:
 
     cfg = json.loads(json.dumps(DEFAULTS))
     cfg.update(COMMON, iterations=iterations, directions=directions, top=directions // 2, eval_every=10**12)
-    seconds, out = _timed(train, cfg)
-    steps = int((out / EVAL_FILE).read_text().splitlines()[-1].split(",")[0])  # experience: episodes end early
+    seconds, steps = _timed(train, cfg)  # the experience: episodes end early
     return {"agent_steps": steps, "seconds": seconds, "agent_steps_per_s": steps / seconds}
 
 
@@ -74,9 +77,7 @@ def rllib_rate(iterations: int, runners: int) -> dict:
     try:
         cfg = json.loads(json.dumps(DEFAULTS))
         cfg.update(COMMON, iterations=iterations, num_env_runners=runners, eval_every=iterations)
-        seconds, out = _timed(train, cfg)
-        rows = (out / EVAL_FILE).read_text().splitlines()
-        steps = int(rows[-1].split(",")[0])
+        seconds, steps = _timed(train, cfg)
     finally:
         ray.shutdown()
     return {"agent_steps": steps, "seconds": seconds, "agent_steps_per_s": steps / seconds,
@@ -107,7 +108,7 @@ def main(argv=None) -> None:
         "ppo (16 copies)": sb3_rate("ppo", 200_000, 16),
         "ppo linear actor on chain3-rl-v0, a decision every 10 engine steps (16 copies)": sb3_rate(
             "ppo", 200_000, 16, scenario="chain3-rl-v0", normalize_reward=False, shaping=1.0,
-            ppo=config_for("ppo", "chain3-rl-ppo-linear-v0")["ppo"]),
+            ppo=config_for("ppo", "chain3-rl-ppo-v0")["ppo"]),
         "ppo residual on static-consensus (16 copies)": sb3_rate("ppo", 100_000, 16, residual="static-consensus",
                                                                 messages="free", message_scale=1.0),
         "sac (4 copies)": sb3_rate("sac", 20_000, 4, sac=sac),

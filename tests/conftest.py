@@ -4,6 +4,15 @@ import pytest
 import ftmas_env
 
 
+@pytest.fixture(autouse=True, scope="session")
+def _sb3_log_folder(tmp_path_factory):
+    """stable-baselines3's ``learn`` without a log folder makes an empty SB3-<date> folder in the system's temporary
+    folder (its ``configure``); the tests' models log into the session's temporary folder instead."""
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("SB3_LOGDIR", str(tmp_path_factory.mktemp("sb3")))
+        yield
+
+
 @pytest.fixture
 def paper():
     return ftmas_env.get_scenario("paper-v0")

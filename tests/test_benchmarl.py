@@ -103,6 +103,7 @@ def test_a_short_mappo_run_improves_on_its_untrained_start_and_exports_the_polic
     ({"keep_best": "yes"}, "keep_best must be true or false"),
     ({"normalize_advantage": "yes"}, "normalize_advantage must be true or false"),
     ({"free_scale": 1}, "free_scale must be true or false"),
+    ({"critic_orthogonal": "no"}, "critic_orthogonal must be true or false"),
     ({"benchmarl": {"share_policy_params": False}}, "share_policy_params must stay true"),
     ({"actor_output_gain": -0.01}, "actor_output_gain"),
     ({"actor_output_gain": "small"}, "actor_output_gain"),
@@ -203,3 +204,28 @@ def test_the_output_gain_initializes_the_mean_layer_orthogonally_with_a_zero_bia
             assert last["weight"][env.action_dim:].abs().max() > 10 * gain  # torch's default init
         again = _actor_outputs(tmp_path, change)[0]
         assert torch.equal(again.mlp.params[str(2 * len(cells)), "weight"], last["weight"])
+
+
+@pytest.mark.parametrize("algorithm", ["mappo", "ippo"])
+def test_critic_orthogonal_initializes_every_critic_layer_as_stable_baselines3(tmp_path, algorithm):
+    """``critic_orthogonal``: each layer W (out, in) of the critic the loss trains (MAPPO's reads the 6 followers'
+    features, IPPO's one follower's) is orthogonal with gain sqrt(2) (hidden) or 1 (output) on its smaller side,
+    with a zero bias; without it the layers keep torch's default."""
+    from training.benchmarl_trainer import build_experiment
+
+    def critic_layers(orthogonal):
+        cfg = check_config(dict(json.loads(json.dumps(DEFAULTS)), scenario="chain3-rl-v0", algorithm=algorithm,
+                                num_envs=2, critic_orthogonal=orthogonal))
+        params = build_experiment(cfg, SETTINGS, 6, tmp_path).losses[GROUP].critic_network_params
+        layers = {key[:-1] for key in params.keys(True, True)}
+        return [params[key] for key in sorted(layers, key=lambda key: int(key[-1]))]
+
+    layers = critic_layers(True)
+    assert len(layers) == 3
+    for i, layer in enumerate(layers):
+        W, gain = layer["weight"].detach(), 1.0 if i == len(layers) - 1 else 2.0 ** 0.5
+        gram = W @ W.T if W.shape[0] <= W.shape[1] else W.T @ W
+        assert torch.allclose(gram, gain**2 * torch.eye(gram.shape[0]), atol=1e-5)
+        assert torch.equal(layer["bias"], torch.zeros_like(layer["bias"]))
+    default = critic_layers(False)[0]["weight"].detach()
+    assert not torch.allclose(default @ default.T, 2.0 * torch.eye(64), atol=0.1)

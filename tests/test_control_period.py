@@ -156,7 +156,7 @@ def test_ppo_with_the_shipped_control_period_config_improves_clearly_in_a_short_
     from training.rl import config_for, train
     from training.sb3_policy import SB3Policy
 
-    cfg = config_for("ppo", "chain3-rl-ppo-linear-v0")
+    cfg = config_for("ppo", "chain3-rl-ppo-v0")
     cfg.update(timesteps=500_000, eval_every=250_000, eval_seeds=[10_000, 10_001, 10_002, 10_003],
                progress_bar=False, keep_best=False)
     train(cfg, tmp_path)

@@ -125,3 +125,30 @@ def test_a_shipped_run_records_the_trainer_that_made_it(folder):
     assert config["trainer"] == trainer_of(config_path(base))
     if config["trainer"] in ("ars", "dagger"):
         assert config["model_format"] == "ppo" and "algorithm" not in config
+
+
+def _differences(config: dict, recorded: dict, path: str = "") -> list[str]:
+    """Where a run's recorded config (config.json) does not hold a training config's value, key by key inside the
+    sections (the run records every default it used as well)."""
+    found = []
+    for key, value in config.items():
+        where = f"{path}{key}"
+        if isinstance(value, dict) and isinstance(recorded.get(key), dict):
+            found += _differences(value, recorded[key], f"{where}.")
+        elif recorded.get(key, "<absent>") != value:
+            found.append(f"{where}: config {value!r}, run {recorded.get(key, '<absent>')!r}")
+    return found
+
+
+@pytest.mark.parametrize("folder", sorted(p.parent for p in MODELS.rglob("config.json")), ids=_name)
+def test_a_shipped_run_was_trained_with_the_config_of_its_name(folder):
+    """models/NAME and models/seeds/NAME/seed-S hold every value of training/configs/NAME.yaml (the seed aside):
+    the config a user retrains the model with is the one that made it."""
+    import yaml
+
+    from training.runs import config_path
+
+    parts = folder.relative_to(MODELS).parts
+    config = yaml.safe_load(config_path(parts[1] if parts[0] == "seeds" else parts[0]).read_text())
+    config.pop("seed")
+    assert _differences(config, json.loads((folder / "config.json").read_text())) == []

@@ -1,4 +1,4 @@
-"""The BenchMARL actor of ``training.benchmarl_trainer``: BenchMARL's ``Mlp`` with two of stable-baselines3's choices.
+"""The BenchMARL networks of ``training.benchmarl_trainer``: BenchMARL's ``Mlp`` with stable-baselines3's choices.
 
 BenchMARL's continuous actors read the loc and the scale of each action from one network's outputs (..., N, 2 A):
 the scale is a function of the features, and the output layer has torch's default initialization, so an untrained
@@ -11,6 +11,8 @@ linear actor on normalized features already pushes its inputs to the bounds. ``A
   a parameter).
 - ``output_gain``: the loc rows of the output layer initialized orthogonally with this gain and a zero bias (SB3's
   ``ortho_init`` of its action net: gain 0.01, so the untrained mean action is near 0); None keeps torch's default.
+
+``CriticMlp`` is the critic initialized as SB3's value network (the trainer's ``critic_orthogonal``).
 """
 
 from __future__ import annotations
@@ -21,6 +23,18 @@ import torch
 from benchmarl.models.mlp import Mlp, MlpConfig
 from tensordict import TensorDictBase
 from torchrl.data import Unbounded
+
+from ftmas_env.errors import OptionError
+
+
+def orthogonal(layer, gain: float, rows: int | None = None) -> None:
+    """Orthogonal weights with ``gain`` and zero biases for the first ``rows`` outputs (all if None) of one linear
+    layer of a MultiAgentMLP's parameters (``layer["weight"]`` (..., out, in), one matrix per parameter set)."""
+    rows = layer["weight"].shape[-2] if rows is None else rows
+    with torch.no_grad():
+        for weight in layer["weight"].reshape(-1, *layer["weight"].shape[-2:]):
+            weight[:rows].copy_(torch.nn.init.orthogonal_(torch.empty_like(weight[:rows]), gain=gain))
+        layer["bias"][..., :rows] = 0.0
 
 
 class ActorMlp(Mlp):
@@ -46,12 +60,7 @@ class ActorMlp(Mlp):
 
     def _initialize_loc(self, gain: float) -> None:
         layers = self.mlp.params  # the actor's input has the agent dimension: a MultiAgentMLP
-        last = layers[max(layers.keys(), key=int)]  # the output layer (its index in torch.nn.Sequential)
-        A = self.action_dim
-        with torch.no_grad():
-            for weight in last["weight"].reshape(-1, *last["weight"].shape[-2:]):  # one per parameter set
-                weight[:A].copy_(torch.nn.init.orthogonal_(torch.empty_like(weight[:A]), gain=gain))
-            last["bias"][..., :A] = 0.0
+        orthogonal(layers[max(layers.keys(), key=int)], gain, rows=self.action_dim)  # the output layer
 
     def _forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         if not self.free_scale:
@@ -71,3 +80,26 @@ class ActorMlpConfig(MlpConfig):
     @staticmethod
     def associated_class():
         return ActorMlp
+
+
+class CriticMlp(Mlp):
+    """``Mlp`` initialized as stable-baselines3's value network (``ortho_init``): every layer orthogonal with zero
+    biases, gain sqrt(2) for the hidden layers and 1 for the output."""
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        if not self.input_has_agent_dim:
+            raise OptionError("critic_orthogonal needs the critic to read the followers' features (a MultiAgentMLP)")
+        layers = self.mlp.params
+        keys = sorted(layers.keys(), key=int)
+        for key in keys:
+            orthogonal(layers[key], 1.0 if key == keys[-1] else 2.0 ** 0.5)
+
+
+@dataclass
+class CriticMlpConfig(MlpConfig):
+    """Dataclass config of a ``CriticMlp``: BenchMARL's ``MlpConfig`` fields."""
+
+    @staticmethod
+    def associated_class():
+        return CriticMlp

@@ -13,8 +13,9 @@ BenchMARL's ``scale_mapping`` (``biased_softplus_S``: scale S where the paramete
 initialized orthogonally with gain ``actor_output_gain`` (0.01; the untrained actor acts near 0).
 ``free_scale: false`` and ``actor_output_gain: null`` give BenchMARL's own actor: the scale an output of the same
 network, torch's default initialization (docs/LEARNING.md, "A multi-agent library", compares them on MAPPO and IPPO;
-MASAC takes the same defaults, untested in training). The critic
-has ``critic_cells``. ``timesteps`` and ``eval_every`` count agent-steps (BenchMARL's frames times N).
+MASAC takes the same defaults, untested in training). The critic has ``critic_cells``, torch's default
+initialization or, with ``critic_orthogonal``, stable-baselines3's (orthogonal, gains sqrt(2) and 1).
+``timesteps`` and ``eval_every`` count agent-steps (BenchMARL's frames times N).
 ``benchmarl`` holds arguments of BenchMARL's ``ExperimentConfig`` (``lr``, ``gamma``, ``clip_grad_val``,
 ``on_policy_collected_frames_per_batch``, ...), ``algorithm_params`` those of the algorithm's config (``lmbda``,
 ``entropy_coef``, ...; over ``ALGORITHM_PARAMS``); a name either does not take is an error. ``normalize_advantage``
@@ -51,8 +52,8 @@ from training.runs import (
 ALGORITHMS = ("mappo", "ippo", "masac")
 DEFAULTS = {**COMMON, "features": "relative", "messages": "offset", "message_scale": 2.0, "algorithm": "mappo",
             "timesteps": 1_000_000, "eval_every": 500_000, "shaping": 1.0, "actor_cells": [],
-            "critic_cells": [64, 64], "free_scale": True, "actor_output_gain": 0.01, "keep_best": True,
-            "normalize_advantage": None,
+            "critic_cells": [64, 64], "critic_orthogonal": False, "free_scale": True, "actor_output_gain": 0.01,
+            "keep_best": True, "normalize_advantage": None,
             "benchmarl": {"lr": 3e-4, "gamma": 0.99, "on_policy_collected_frames_per_batch": 4096,
                           "on_policy_n_minibatch_iters": 5, "on_policy_minibatch_size": 1024},
             "algorithm_params": {}}
@@ -92,7 +93,7 @@ def check_config(cfg: dict) -> dict:
     cfg["actor_cells"], cfg["critic_cells"] = (_cells(cfg[k], k) for k in ("actor_cells", "critic_cells"))
     if cfg["normalize_advantage"] is None:
         cfg["normalize_advantage"] = cfg["algorithm"] != "masac"
-    for key in ("free_scale", "keep_best", "normalize_advantage"):
+    for key in ("free_scale", "critic_orthogonal", "keep_best", "normalize_advantage"):
         if not isinstance(cfg[key], bool):
             raise OptionError(f"{key} must be true or false, got {cfg[key]!r}")
     if cfg["normalize_advantage"] and cfg["algorithm"] == "masac":
@@ -182,11 +183,12 @@ def build_experiment(cfg: dict, settings: dict, n_agents: int, folder: Path, cal
     algorithm_config = _algorithm_config(cfg["algorithm"]).get_from_yaml()
     for key, value in cfg["algorithm_params"].items():
         setattr(algorithm_config, key, value)
-    from training.benchmarl_actor import ActorMlpConfig
+    from training.benchmarl_actor import ActorMlpConfig, CriticMlpConfig
 
     model = ActorMlpConfig(num_cells=cfg["actor_cells"], layer_class=torch.nn.Linear, activation_class=torch.nn.Tanh,
                            free_scale=cfg["free_scale"], output_gain=cfg["actor_output_gain"])
-    critic = MlpConfig(num_cells=cfg["critic_cells"], layer_class=torch.nn.Linear, activation_class=torch.nn.Tanh)
+    critic = (CriticMlpConfig if cfg["critic_orthogonal"] else MlpConfig)(
+        num_cells=cfg["critic_cells"], layer_class=torch.nn.Linear, activation_class=torch.nn.Tanh)
     torch.manual_seed(cfg["seed"])
     experiment = Experiment(task=_task(cfg, settings), algorithm_config=algorithm_config, model_config=model,
                             critic_model_config=critic, seed=cfg["seed"], config=experiment_config,

@@ -1,6 +1,6 @@
 # BenchMARL's MAPPO from scratch on chain3-rl-v0 with BenchMARL's own actor (the Gaussian's scale an output of the
 # network, torch's default initialization): the settings of the PPO run that keeps the bound otherwise
-# (chain3-rl-ppo-linear-v0.yaml: a linear actor on relative features with offset messages, initial scale 0.135,
+# (chain3-rl-ppo-v0.yaml: a linear actor on relative features with offset messages, initial scale 0.135,
 # shaping 1.0, no reward normalization, the best held-out evaluation kept), BenchMARL's centralized critic on every
 # follower's features and the advantages normalized per minibatch as SB3 does (docs/LEARNING.md, "A multi-agent
 # library": 0/16 held-out at every evaluation).

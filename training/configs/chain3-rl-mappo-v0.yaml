@@ -2,7 +2,7 @@
 # Gaussian's scale one free parameter per action (free_scale, starting at 0.135) and the mean's output layer
 # initialized orthogonally with gain 0.01 (actor_output_gain), so the untrained actor acts near 0 with a
 # controlled exploration. Otherwise chain3-rl-mappo-default-actor-v0.yaml: the PPO run's settings
-# (chain3-rl-ppo-linear-v0.yaml), BenchMARL's centralized critic and gradient clipping (5), advantages normalized
+# (chain3-rl-ppo-v0.yaml), BenchMARL's centralized critic and gradient clipping (5), advantages normalized
 # per minibatch, the best of the held-out evaluations kept (docs/LEARNING.md, "A multi-agent library"). Every
 # seed: --seed 0, 1, 2.
 #   ftmas train benchmarl --config training/configs/chain3-rl-mappo-v0.yaml --out runs/chain3-rl-mappo

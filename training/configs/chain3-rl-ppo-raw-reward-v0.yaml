@@ -1,4 +1,4 @@
-# PPO from scratch on chain3-rl-v0: chain3-rl-ppo-v0.yaml with one factor changed, no reward normalization
+# PPO from scratch on chain3-rl-v0: chain3-rl-ppo-mlp-v0.yaml with one factor changed, no reward normalization
 # (VecNormalize keeps normalizing the observations; docs/LEARNING.md, the control period).
 #   ftmas train ppo --config training/configs/chain3-rl-ppo-raw-reward-v0.yaml --out runs/chain3-rl-ppo-raw-reward
 scenario: chain3-rl-v0

@@ -1,16 +1,22 @@
-# PPO from scratch on chain3-rl-v0: chain3-ppo-v0.yaml with one factor changed, a decision every 10 engine
-# steps (control_period = 10, 0.1 s): the control-period experiment of docs/LEARNING.md.
+# PPO from scratch on chain3-rl-v0: chain3-rl-ppo-raw-reward-v0.yaml with a linear policy (no hidden layer in the
+# actor: the mean action is a linear map of the normalized features, as in ARS; the critic keeps its two layers of
+# 64), an initial action std of 0.135 (log_std_init -2), and the best of the evaluations on 16 held-out seeds kept
+# (docs/LEARNING.md, the control period). Every seed: --seed 0, 1, 2.
 #   ftmas train ppo --config training/configs/chain3-rl-ppo-v0.yaml --out runs/chain3-rl-ppo
 scenario: chain3-rl-v0
-timesteps: 24000000
+timesteps: 12000000
 num_envs: 16
 seed: 0
 features: relative
 messages: offset
 message_scale: 2.0
 shaping: 1.0
-eval_every: 1000000
-eval_seeds: [10000, 10001, 10002, 10003, 10004, 10005, 10006, 10007]
+normalize_reward: false
+keep_best: true
+lr_schedule: constant
+eval_every: 500000
+eval_seeds: [10000, 10001, 10002, 10003, 10004, 10005, 10006, 10007, 10008, 10009, 10010, 10011, 10012, 10013,
+  10014, 10015]
 checkpoint_every: 4000000
 ppo:
   n_steps: 256
@@ -18,4 +24,4 @@ ppo:
   learning_rate: 0.0003
   gamma: 0.99
   n_epochs: 5
-  policy_kwargs: {net_arch: [64, 64], log_std_init: -3.0}
+  policy_kwargs: {net_arch: {pi: [], vf: [64, 64]}, log_std_init: -2.0}
