@@ -112,17 +112,25 @@ def test_another_model_fails(folder, other):
     assert action_error(load_model(other), _record(folder)) > ATOL
 
 
-@pytest.mark.parametrize("folder", sorted(p.parent for p in MODELS.rglob("config.json")), ids=_name)
+RUN_FOLDERS = sorted(p.parent for p in MODELS.rglob("config.json"))
+
+
+def _training_config(folder):
+    """training/configs/NAME.yaml of models/NAME or models/seeds/NAME/seed-S."""
+    from training.runs import config_path
+
+    parts = folder.relative_to(MODELS).parts
+    return config_path(parts[1] if parts[0] == "seeds" else parts[0])
+
+
+@pytest.mark.parametrize("folder", RUN_FOLDERS, ids=_name)
 def test_a_shipped_run_records_the_trainer_that_made_it(folder):
     """ARS and DAgger save their linear policy as a PPO model: their config says so (model_format) without
     claiming the PPO trainer made them; the trainer is the one the model's training config names."""
     from benchmarks.speed_train_runs import trainer_of
-    from training.runs import config_path
 
     config = model_config(folder)
-    parts = folder.relative_to(MODELS).parts
-    base = parts[1] if parts[0] == "seeds" else parts[0]
-    assert config["trainer"] == trainer_of(config_path(base))
+    assert config["trainer"] == trainer_of(_training_config(folder))
     if config["trainer"] in ("ars", "dagger"):
         assert config["model_format"] == "ppo" and "algorithm" not in config
 
@@ -140,15 +148,12 @@ def _differences(config: dict, recorded: dict, path: str = "") -> list[str]:
     return found
 
 
-@pytest.mark.parametrize("folder", sorted(p.parent for p in MODELS.rglob("config.json")), ids=_name)
+@pytest.mark.parametrize("folder", RUN_FOLDERS, ids=_name)
 def test_a_shipped_run_was_trained_with_the_config_of_its_name(folder):
     """models/NAME and models/seeds/NAME/seed-S hold every value of training/configs/NAME.yaml (the seed aside):
     the config a user retrains the model with is the one that made it."""
     import yaml
 
-    from training.runs import config_path
-
-    parts = folder.relative_to(MODELS).parts
-    config = yaml.safe_load(config_path(parts[1] if parts[0] == "seeds" else parts[0]).read_text())
+    config = yaml.safe_load(_training_config(folder).read_text())
     config.pop("seed")
-    assert _differences(config, json.loads((folder / "config.json").read_text())) == []
+    assert _differences(config, model_config(folder)) == []
