@@ -108,6 +108,10 @@ def test_a_short_mappo_run_improves_on_its_untrained_start_and_exports_the_polic
     ({"actor_output_gain": -0.01}, "actor_output_gain"),
     ({"actor_output_gain": "small"}, "actor_output_gain"),
     ({"algorithm": "masac", "normalize_advantage": True}, "normalize_advantage is PPO's"),
+    ({"probes": 0}, "probes"),
+    ({"probes": 2.5}, "probes"),
+    ({"probe_timesteps": 0}, "probe_timesteps"),
+    ({"probes": 2, "seed": 1000}, "seed must be below 1000 with probes > 1"),
 ])
 def test_a_bad_config_is_refused_before_anything_is_written(tmp_path, change, match):
     cfg = dict(json.loads(json.dumps(DEFAULTS)), scenario="chain3-rl-v0", **change)
@@ -229,3 +233,67 @@ def test_critic_orthogonal_initializes_every_critic_layer_as_stable_baselines3(t
         assert torch.equal(layer["bias"], torch.zeros_like(layer["bias"]))
     default = critic_layers(False)[0]["weight"].detach()
     assert not torch.allclose(default @ default.T, 2.0 * torch.eye(64), atol=0.1)
+
+
+def _tiny(**change) -> dict:
+    """A config of a few seconds' training on paper-rl-v0."""
+    cfg = json.loads(json.dumps(DEFAULTS))
+    cfg.update(scenario="paper-rl-v0", timesteps=8192, num_envs=4, eval_every=4096, eval_seeds=[10000],
+               progress_bar=False, **change)
+    cfg["benchmarl"].update(on_policy_collected_frames_per_batch=1024, on_policy_minibatch_size=256)
+    return cfg
+
+
+@pytest.mark.slow
+def test_probes_train_the_seed_whose_held_out_evaluation_ranks_first_as_that_seed_alone(tmp_path):
+    """``probes`` 3 from seed 2: probes.csv holds the evaluations of seeds 2, 1002 and 2002 (at least the first
+    and the last of each probe); probes.json's trained seed is the one whose best row ranks first (FTB rate, then
+    return) by an independent reading of the csv; the run's eval.csv is that of a plain run of that seed, row for
+    row; --force replaces the probed run (its files are a run's)."""
+    import csv
+
+    from training.runs import foreign_reason
+
+    train(_tiny(seed=2, probes=3, probe_timesteps=4096), tmp_path / "probed")
+    with (tmp_path / "probed" / "probes.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    seeds = [int(r["seed"]) for r in rows]
+    assert sorted(set(seeds)) == [2, 1002, 2002] and all(seeds.count(s) >= 2 for s in set(seeds))  # start and end
+    best = {}
+    for r in rows:
+        key = (float(r["ftb_success_rate"]), float(r["return"]))
+        best[int(r["seed"])] = max(best.get(int(r["seed"]), key), key)
+    summary = json.loads((tmp_path / "probed" / "probes.json").read_text())
+    assert summary["trained_seed"] == max(best, key=best.get)
+    assert [p["seed"] for p in summary["probes"]] == [2, 1002, 2002]
+    train(_tiny(seed=summary["trained_seed"]), tmp_path / "plain")
+    probed, plain = ((tmp_path / name / "eval.csv").read_text() for name in ("probed", "plain"))
+    assert probed == plain
+    assert json.loads((tmp_path / "probed" / "config.json").read_text())["seed"] == 2
+    assert foreign_reason(tmp_path / "probed") is None
+    train(_tiny(seed=2), tmp_path / "probed", force=True)
+    assert not (tmp_path / "probed" / "probes.csv").exists()
+
+
+def test_the_probe_rule_ranks_the_ftb_rate_before_the_return_and_keeps_the_first_of_equals(tmp_path, monkeypatch):
+    """The probes' evaluations stubbed: seed 1000 keeps the bound on more held-out seeds than seed 0 with a lower
+    return, so it is trained; of equal best evaluations (seeds 1000 and 3000) the lower seed wins."""
+    from training import benchmarl_trainer
+
+    table = {0: [(0.0, -50.0), (0.5, -1.0)], 1000: [(0.0, -90.0), (0.75, -20.0), (0.1, -5.0)],
+             2000: [(0.0, -30.0)], 3000: [(0.75, -20.0)]}
+
+    def stub(cfg, settings, n_agents, folder, files, record):
+        for i, (rate, ret) in enumerate(table[cfg["seed"]]):
+            record(i, {"ftb_success_rate": rate, "return": ret})
+        return None, None
+
+    monkeypatch.setattr(benchmarl_trainer, "_evaluated_run", stub)
+    cfg = check_config(dict(json.loads(json.dumps(DEFAULTS)), scenario="chain3-rl-v0", probes=4))
+    assert benchmarl_trainer._probe(cfg, SETTINGS, 6, tmp_path) == 1000
+    summary = json.loads((tmp_path / "probes.json").read_text())
+    assert summary["trained_seed"] == 1000
+    assert [p["best"]["ftb_success_rate"] for p in summary["probes"]] == [0.5, 0.75, 0.0, 0.75]
+    assert len((tmp_path / "probes.csv").read_text().splitlines()) == 1 + 7
+    assert benchmarl_trainer._probe(dict(cfg, probes=1, seed=7), SETTINGS, 6, tmp_path / "none") == 7
+    assert not (tmp_path / "none").exists()

@@ -4,6 +4,7 @@ import csv
 import json
 import re
 import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,7 +17,7 @@ from stable_baselines3.common.vec_env import VecEnvWrapper  # noqa: E402
 
 import ftmas_env  # noqa: E402
 from ftmas_env.centralized import CentralizedFTMASEnv  # noqa: E402
-from ftmas_env.errors import OptionError  # noqa: E402
+from ftmas_env.errors import FTMASError, OptionError  # noqa: E402
 from ftmas_env.policy import rollout  # noqa: E402
 from ftmas_env.seeding import training_rng  # noqa: E402
 from training import SB3Policy  # noqa: E402
@@ -279,3 +280,50 @@ def test_a_resume_forgets_a_best_model_kept_after_its_checkpoint_and_cannot_star
     (tmp_path / ".ftmas-run").write_text(json.dumps({"trainer": "ppo", "status": "complete"}))
     with pytest.raises(OptionError, match="not a checkpoint to go on from"):
         train(_quick_cfg(), tmp_path, resume=folder / BEST_MODEL)
+
+
+def test_evaluate_override_changes_the_scenario_as_get_scenario_does(capsys):
+    """``--override init_scale=2`` (JSON value): the episodes of static consensus on chain3-rl-v0 with the box twice
+    as wide, as a rollout of ``get_scenario(..., init_scale=2)`` gives them, unlike the nominal ones; the last line
+    of the table counts the kept episodes."""
+    from ftmas_env import get_scenario
+    from training.evaluate import load_policy
+
+    seeds = ["10000", "10001"]
+    args = ["--policy", "static-consensus", "--scenario", "chain3-rl-v0", "--seeds", *seeds, "--json"]
+    assert evaluate_main([*args, "--override", "init_scale=2"]) == 0
+    wide = json.loads(capsys.readouterr().out)
+    res = rollout(get_scenario("chain3-rl-v0", init_scale=2), load_policy("static-consensus", get_scenario(
+        "chain3-rl-v0", init_scale=2)), seeds=[10000, 10001])
+    assert [r["return"] for r in wide] == [m["return"] for m in res.metrics]
+    assert evaluate_main(args) == 0
+    assert [r["return"] for r in json.loads(capsys.readouterr().out)] != [r["return"] for r in wide]
+    assert evaluate_main(args[:-1] + ["--override", "init_scale=2"]) == 0
+    out = capsys.readouterr().out
+    assert 'with {"init_scale": 2}' in out
+    kept = sum(r["ftb_satisfied"] for r in wide)
+    assert out.strip().splitlines()[-1] == f"FTB kept in {kept} of 2 episodes"
+
+
+@pytest.mark.parametrize("pairs, match", [
+    (["init_scale"], "--override takes KEY=VALUE"),
+    (["=2"], "--override takes KEY=VALUE"),
+    (["init_scale=2", " init_scale=3"], "init_scale is given twice"),
+    (["init_scale=abc"], "init_scale must be a real number"),
+    (["init_scale=NaN"], "init_scale must be a finite number"),
+    (["no_such_field=1"], "unknown scenario override 'no_such_field'"),
+])
+def test_evaluate_refuses_a_bad_override_by_name(pairs, match):
+    args = ["--policy", "zero", "--scenario", "chain3-rl-v0", "--seeds", "10000"]
+    with pytest.raises(FTMASError, match=match):
+        evaluate_main([*args, *(x for pair in pairs for x in ("--override", pair))])
+
+
+def test_a_model_evaluated_off_its_box_gets_a_note():
+    from training.entries import Entry
+    from training.evaluate import other_scenario_note
+
+    entry = Entry.parse(str(Path(__file__).resolve().parents[1] / "models" / "chain3-rl-mappo-v0"))
+    assert other_scenario_note(entry, "chain3-rl-v0") is None
+    assert "not on chain3-rl-v0 with overrides {\"init_scale\": 4}" in other_scenario_note(
+        entry, "chain3-rl-v0", {"init_scale": 4})

@@ -28,10 +28,18 @@ feature normalization folded in) is exported with ``torch.export`` (``OUT/policy
 like any model. ``OUT/eval.csv``
 holds the held-out metrics every ``eval_every`` agent-steps; with ``keep_best`` the run's model is its best
 evaluation (``selection_key``; kept in OUT/checkpoints/best.pt2), else the last. A run cannot be resumed.
+
+With ``probes`` K > 1 the run first probes K training seeds, ``seed + PROBE_SEED_STRIDE * k`` for k < K (the first
+is ``seed`` itself), each a run of ``probe_timesteps`` agent-steps evaluated as above, and then trains the seed
+whose best probe evaluation ranks first (``probe_key``: the held-out FTB rate, then the return) for ``timesteps``
+from scratch: a restart rule against the runs that stall, decided on the held-out seeds alone. OUT/probes.csv holds
+every probe evaluation (its ``seed`` column the probed seed), OUT/probes.json the trained seed and each probe's
+best evaluation; the agent-steps of the probes count in the run's time (train_time.json), not in eval.csv.
 """
 
 from __future__ import annotations
 
+import json
 import shutil
 from pathlib import Path
 
@@ -40,6 +48,10 @@ from ftmas_env.validation import real_number
 from training.runs import (
     COMMON,
     EXPORTED_FILE,
+    PROBES_CSV,
+    PROBES_JSON,
+    EvaluationSchedule,
+    append_row,
     check_common,
     evaluate_policy,
     load_config,
@@ -53,7 +65,7 @@ ALGORITHMS = ("mappo", "ippo", "masac")
 DEFAULTS = {**COMMON, "features": "relative", "messages": "offset", "message_scale": 2.0, "algorithm": "mappo",
             "timesteps": 1_000_000, "eval_every": 500_000, "shaping": 1.0, "actor_cells": [],
             "critic_cells": [64, 64], "critic_orthogonal": False, "free_scale": True, "actor_output_gain": 0.01,
-            "keep_best": True, "normalize_advantage": None,
+            "keep_best": True, "normalize_advantage": None, "probes": 1, "probe_timesteps": 1_000_000,
             "benchmarl": {"lr": 3e-4, "gamma": 0.99, "on_policy_collected_frames_per_batch": 4096,
                           "on_policy_n_minibatch_iters": 5, "on_policy_minibatch_size": 1024},
             "algorithm_params": {}}
@@ -65,6 +77,7 @@ ALGORITHM_PARAMS = {"mappo": _PPO_PARAMS, "ippo": _PPO_PARAMS,
                     "masac": {"scale_mapping": "biased_softplus_0.135", "use_tanh_normal": True}}
 SECTIONS = ("benchmarl", "algorithm_params")
 BEST_FILE = "best.pt2"
+PROBE_SEED_STRIDE = 1000  # probe k of training seed s trains seed s + 1000 k: the seeds 0..999 probe disjoint sets
 
 
 def _algorithm_config(name: str):
@@ -81,7 +94,10 @@ def _cells(value, field: str) -> list[int]:
 
 
 def check_config(cfg: dict) -> dict:
-    cfg = check_common(cfg, ("timesteps", "eval_every"))
+    cfg = check_common(cfg, ("timesteps", "eval_every", "probes", "probe_timesteps"))
+    if cfg["probes"] > 1 and cfg["seed"] >= PROBE_SEED_STRIDE:
+        raise OptionError(f"seed must be below {PROBE_SEED_STRIDE} with probes > 1 (probe k trains seed "
+                          f"seed + {PROBE_SEED_STRIDE} k), got {cfg['seed']}")
     if cfg["algorithm"] not in ALGORITHMS:
         raise OptionError(f"algorithm must be one of {ALGORITHMS}, got {cfg['algorithm']!r}")
     if cfg["residual"] is not None:
@@ -199,42 +215,84 @@ def build_experiment(cfg: dict, settings: dict, n_agents: int, folder: Path, cal
     return experiment
 
 
-def train(cfg: dict, out: str | Path, force: bool = False):
-    """Train as configured; returns the BenchMARL experiment."""
-    cfg = check_config(cfg)  # before the heavy imports: a bad config is refused on any install
+def probe_key(metrics: dict) -> tuple[float, float]:
+    """How probes rank (``probes``): the held-out FTB success rate, then the mean return (which, unlike the tail RMS
+    of ``selection_key``, ranks the probes that keep the bound on no held-out seed yet)."""
+    return metrics["ftb_success_rate"], metrics["return"]
+
+
+def _evaluated_run(cfg: dict, settings: dict, n_agents: int, folder: Path, files: Path, record) -> tuple:
+    """Run one BenchMARL experiment of ``cfg`` (its own files in ``files``/checkpoints), its actor exported to the run
+    ``folder``'s policy.pt2 and evaluated on the held-out seeds when due (``EvaluationSchedule`` every ``eval_every``
+    agent-steps) and at the end, each evaluation passed to ``record(agent_steps, metrics)``; returns (the
+    experiment, its last evaluation)."""
     from training.benchmarl_task import EveryBatch
     from training.exported import ExportedPolicy
 
+    schedule, state = EvaluationSchedule(cfg["eval_every"]), {"normalizer": None}
+
+    def evaluate(experiment) -> dict:
+        normalizer, steps = state["normalizer"], int(experiment.total_frames) * n_agents
+        export_actor(experiment.policy, normalizer, normalizer.venv.interface.action_dim,
+                     cfg["algorithm_params"]["use_tanh_normal"], folder / EXPORTED_FILE)
+        metrics = evaluate_policy(ExportedPolicy(folder), cfg["eval_seeds"])
+        record(steps, metrics)
+        if cfg["progress_bar"]:
+            print(f"seed {cfg['seed']}, {steps} agent-steps: FTB {metrics['ftb_success_rate']:.2f}, "
+                  f"return {metrics['return']:.4g}", flush=True)
+        return metrics
+
+    def periodic_evaluation(experiment) -> None:
+        state["normalizer"] = experiment.collector.env.base_env.normalizer  # the features' running statistics
+        if schedule.due(int(experiment.total_frames) * n_agents):
+            evaluate(experiment)
+
+    experiment = build_experiment(cfg, settings, n_agents, files, [EveryBatch(periodic_evaluation)])
+    experiment.run()
+    return experiment, evaluate(experiment)
+
+
+def _probe(cfg: dict, settings: dict, n_agents: int, folder: Path) -> int:
+    """The seed to train (``probes``): each probed seed's run of ``probe_timesteps``, its evaluations appended to
+    ``folder``/probes.csv; ``folder``/probes.json the summary. Returns ``cfg["seed"]`` if ``probes`` is 1."""
+    if cfg["probes"] == 1:
+        return cfg["seed"]
+    best = {}
+    for k in range(cfg["probes"]):
+        seed = cfg["seed"] + PROBE_SEED_STRIDE * k
+        probe = dict(cfg, seed=seed, timesteps=cfg["probe_timesteps"])
+
+        def record(steps: int, metrics: dict, seed=seed) -> None:
+            append_row(folder / PROBES_CSV, {"seed": seed, "timesteps": steps, **metrics})
+            if seed not in best or probe_key(metrics) > probe_key(best[seed]):
+                best[seed] = metrics
+
+        _evaluated_run(probe, settings, n_agents, folder, folder / "checkpoints" / f"probe-{seed}", record)
+    chosen = max(best, key=lambda s: probe_key(best[s]))  # the first of equals: the lowest probe
+    (folder / PROBES_JSON).write_text(json.dumps({
+        "trained_seed": chosen, "probe_timesteps": cfg["probe_timesteps"],
+        "probes": [{"seed": s, "best": m} for s, m in best.items()]}, indent=2))
+    return chosen
+
+
+def train(cfg: dict, out: str | Path, force: bool = False):
+    """Train as configured (with ``probes`` > 1, the best-probed seed); returns the BenchMARL experiment."""
+    cfg = check_config(cfg)  # before the heavy imports: a bad config is refused on any install
     run, scenario, settings = start_run(cfg, out, "benchmarl", force=force)
     N = scenario.n_agents
     with run.writing(dict(cfg, normalize=False)) as folder:
-        state = {"best": None, "normalizer": None}  # the training env's feature statistics, kept at each batch
+        trained = dict(cfg, seed=_probe(cfg, settings, N, folder))
+        state = {"best": None}
         exported, best_file = folder / EXPORTED_FILE, folder / "checkpoints" / BEST_FILE
 
-        def evaluate(experiment, steps: int) -> dict:
-            normalizer = state["normalizer"]
-            export_actor(experiment.policy, normalizer, normalizer.venv.interface.action_dim,
-                         cfg["algorithm_params"]["use_tanh_normal"], exported)
-            metrics = evaluate_policy(ExportedPolicy(folder), cfg["eval_seeds"])
+        def record(steps: int, metrics: dict) -> None:
             run.record(steps, metrics)
             if cfg["keep_best"] and (state["best"] is None or selection_key(metrics) > selection_key(state["best"])):
                 best_file.parent.mkdir(parents=True, exist_ok=True)
                 shutil.copyfile(exported, best_file)
                 state["best"] = metrics
-            if cfg["progress_bar"]:
-                print(f"{steps} agent-steps: FTB {metrics['ftb_success_rate']:.2f}, return {metrics['return']:.4g}",
-                      flush=True)
-            return metrics
 
-        def periodic_evaluation(experiment) -> None:
-            state["normalizer"] = experiment.collector.env.base_env.normalizer
-            steps = int(experiment.total_frames) * N
-            if run.evaluation_due(steps):
-                evaluate(experiment, steps)
-
-        experiment = build_experiment(cfg, settings, N, folder, [EveryBatch(periodic_evaluation)])
-        experiment.run()
-        final = evaluate(experiment, int(experiment.total_frames) * N)
+        experiment, final = _evaluated_run(trained, settings, N, folder, folder, record)
         if cfg["keep_best"] and selection_key(state["best"]) > selection_key(final):
             shutil.copyfile(best_file, exported)
             final = state["best"]  # its evaluation on the same seeds

@@ -35,8 +35,9 @@ STATS_FILE = "vecnormalize.pkl"  # the observation statistics of a model with no
 CONFIG_FILE = "config.json"
 EVAL_FILE, FINAL_FILE, CURVE_FILE = "eval.csv", "final_eval.json", "learning_curve.png"
 TIMES_FILE, CHECKPOINTS = "train_time.json", "checkpoints"
+PROBES_CSV, PROBES_JSON = "probes.csv", "probes.json"  # the seed probes of a BenchMARL run (its ``probes``)
 RUN_FILES = (MARKER, MODEL_FILE, EXPORTED_FILE, CONFIG_FILE, EVAL_FILE, STATS_FILE, CHECKPOINTS, "tb", FINAL_FILE,
-             CURVE_FILE, TIMES_FILE, "open_loop.npz")
+             CURVE_FILE, TIMES_FILE, "open_loop.npz", PROBES_CSV, PROBES_JSON)
 LEGACY_KEYS = ("scenario", "overrides", "num_envs", "seed", "eval_every", "eval_seeds")  # in every trainer's config
 TRAINER_OUTPUTS = (MODEL_FILE, EXPORTED_FILE, EVAL_FILE, FINAL_FILE)
 RESUMABLE = ("ppo", "sac", "td3")  # the trainers with --resume
@@ -271,13 +272,7 @@ class RunFolder:
 
     def record(self, progress: int, metrics: dict) -> None:
         """One row of eval.csv: the progress (agent-steps) and the held-out metrics."""
-        path = self.path / EVAL_FILE
-        new = not path.exists()
-        with path.open("a", newline="") as f:
-            writer = csv.DictWriter(f, fieldnames=["timesteps", *metrics])
-            if new:
-                writer.writeheader()
-            writer.writerow({"timesteps": progress, **metrics})
+        append_row(self.path / EVAL_FILE, {"timesteps": progress, **metrics})
 
     def finish(self, final: dict, model=None, normalizer=None, progress: int | None = None) -> dict:
         """Save an SB3 ``model`` (model.zip) and its ``normalizer`` (vecnormalize.pkl), write the ``final``
@@ -323,6 +318,16 @@ class RunFolder:
             return f"interrupted: {where}; continue it with --resume {checkpoint} --out {self.path}"
         why = "no checkpoint was saved yet" if self.trainer in RESUMABLE else f"{self.trainer} runs cannot resume"
         return f"interrupted: {where}; {why}, so train it again with --force --out {self.out}"
+
+
+def append_row(path: Path, row: dict) -> None:
+    """Append ``row`` to the CSV file ``path``, its header (the row's keys) first if the file is new."""
+    new = not path.exists()
+    with path.open("a", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(row))
+        if new:
+            writer.writeheader()
+        writer.writerow(row)
 
 
 def foreign_reason(folder: Path) -> str | None:
