@@ -157,3 +157,30 @@ def test_a_shipped_run_was_trained_with_the_config_of_its_name(folder):
     config = yaml.safe_load(_training_config(folder).read_text())
     config.pop("seed")
     assert _differences(config, model_config(folder)) == []
+
+
+PROBED = sorted(p.parent for p in MODELS.rglob("probes.json"))
+
+
+@pytest.mark.parametrize("folder", PROBED, ids=_name)
+def test_a_probed_run_trained_its_best_probe_and_its_evaluations_begin_as_that_probes(folder):
+    """A run with ``probes`` (training.benchmarl_trainer): probes.json names the seed whose best row of probes.csv
+    ranks first (FTB rate, then return; the lowest of equals) among the config's probed seeds, and the run's
+    eval.csv begins with that probe's periodic evaluations, value for value: the model is that seed's run."""
+    import csv
+
+    from training.benchmarl_trainer import PROBE_SEED_STRIDE
+
+    config = model_config(folder)
+    with (folder / "probes.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    seeds = [config["seed"] + PROBE_SEED_STRIDE * k for k in range(config["probes"])]
+    assert sorted({int(r["seed"]) for r in rows}) == seeds
+    best = {s: max((float(r["ftb_success_rate"]), float(r["return"])) for r in rows if int(r["seed"]) == s)
+            for s in seeds}
+    trained = json.loads((folder / "probes.json").read_text())["trained_seed"]
+    assert trained == max(seeds, key=lambda s: (best[s], -s))
+    probe = [{k: v for k, v in r.items() if k != "seed"} for r in rows if int(r["seed"]) == trained][:-1]
+    with (folder / "eval.csv").open() as f:
+        evaluations = list(csv.DictReader(f))
+    assert len(probe) >= 2 and evaluations[:len(probe)] == probe

@@ -24,8 +24,6 @@ from benchmarl.models.mlp import Mlp, MlpConfig
 from tensordict import TensorDictBase
 from torchrl.data import Unbounded
 
-from ftmas_env.errors import OptionError
-
 
 def orthogonal(layer, gain: float, rows: int | None = None) -> None:
     """Orthogonal weights with ``gain`` and zero biases for the first ``rows`` outputs (all if None) of one linear
@@ -88,9 +86,7 @@ class CriticMlp(Mlp):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        if not self.input_has_agent_dim:
-            raise OptionError("critic_orthogonal needs the critic to read the followers' features (a MultiAgentMLP)")
-        layers = self.mlp.params
+        layers = self.mlp.params  # a MultiAgentMLP: with no global state, a critic reads the followers' features
         keys = sorted(layers.keys(), key=int)
         for key in keys:
             orthogonal(layers[key], 1.0 if key == keys[-1] else 2.0 ** 0.5)
