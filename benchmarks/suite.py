@@ -81,10 +81,12 @@ class Suite:
 SHIPPED_MODELS = ("models/paper-rl-v0", "models/chain3-ars-v0", "models/chain4-ars-v0", "models/chain3-residual-v0",
                   "models/chain4-residual-v0", "models/chain3-dagger-v0", "models/chain4-dagger-v0",
                   "models/chain3-large-ars-v0")
-#: the models of suite-v2 beside suite-v1's: PPO and BenchMARL MAPPO on chain3-rl-v0, ARS on chain3-v0 with the
-#: initial box drawn from 1-4 times the nominal, BenchMARL MAPPO on chain4-rl-v0
+#: the models of suite-v2 beside suite-v1's: PPO and BenchMARL MAPPO (also with probed seeds) on chain3-rl-v0, ARS
+#: on chain3-v0 with the initial box drawn from 1-4 times the nominal, BenchMARL MAPPO (also with a wider initial
+#: scale) and PPO on chain4-rl-v0
 SUITE_V2_MODELS = ("models/chain3-rl-ppo-v0", "models/chain3-robust-ars-v0", "models/chain3-rl-mappo-v0",
-                   "models/chain4-rl-mappo-v0", "models/chain3-rl-mappo-probes-v0")
+                   "models/chain4-rl-mappo-v0", "models/chain3-rl-mappo-probes-v0", "models/chain4-rl-ppo-v0",
+                   "models/chain4-rl-mappo-scale037-v0")
 BASELINE_ENTRIES = ("oracle", "observer-smc", "static-consensus", "zero", "random")
 TRAINING_SEEDS = (1, 2)  # beside seed 0, the shipped model: models/seeds/<name>/seed-S
 
