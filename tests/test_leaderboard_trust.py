@@ -217,8 +217,9 @@ def test_default_entries_resolve_only_to_the_project_and_loading_a_model_warns(m
     assert Entry.parse("models/paper-rl-v0").path == "models/paper-rl-v0"  # a path the user names
     with pytest.raises(OptionError, match="no shipped model of that name"):
         Entry.parse("models/nothing-here")
-    from training import SB3Policy
+    from training import SB3Policy, sb3_policy
 
+    monkeypatch.setattr(sb3_policy, "_WARNED", set())  # the warning comes once a file: forget earlier loads
     with pytest.warns(UserWarning, match="unpickles"):
         SB3Policy(ROOT / "models" / "paper-rl-v0")
 
