@@ -112,6 +112,8 @@ def test_a_short_mappo_run_improves_on_its_untrained_start_and_exports_the_polic
     ({"probes": 2.5}, "probes"),
     ({"probe_timesteps": 0}, "probe_timesteps"),
     ({"probes": 2, "seed": 1000}, "seed must be below 1000 with probes > 1"),
+    ({"normalize_observation": "no"}, "normalize_observation must be true or false"),
+    ({"normalize_reward": 1}, "normalize_reward must be true or false"),
 ])
 def test_a_bad_config_is_refused_before_anything_is_written(tmp_path, change, match):
     cfg = dict(json.loads(json.dumps(DEFAULTS)), scenario="chain3-rl-v0", **change)
@@ -157,6 +159,70 @@ def test_the_export_gives_the_deterministic_action_of_each_algorithm(tmp_path, a
                                               batch_size=(3,)))
     want = td[GROUP, "action"] if cfg["algorithm_params"]["use_tanh_normal"] else td[GROUP, "action"].clamp(-1, 1)
     assert torch.allclose(exported, want, atol=1e-5)
+
+
+def test_the_normalizations_switch_off_the_feature_statistics_and_on_the_return_scale():
+    """``normalize_observation`` false: the observations are the raw features of a ``LearningVecEnv`` of the same
+    seed stepped with the same actions. ``normalize_reward`` true: each follower's reward is divided by the running
+    std of its discounted return, computed here from every return seen so far (pooled, with VecNormalize's prior of
+    weight 1e-4 at mean 0 and variance 1; the return restarts where an episode ends), clipped at 10."""
+    from training.learning_env import LearningVecEnv
+
+    B, gamma = 3, 0.99
+    env = FTMASTorchEnv("chain3-rl-v0", B, settings=SETTINGS, shaping=1.0, gamma=gamma, normalize_observation=False,
+                        normalize_reward=True, seed=4)
+    vec = LearningVecEnv("chain3-rl-v0", B, settings=SETTINGS, shaping=1.0, gamma=gamma)
+    vec.seed(4)
+    td, raw = env.reset(), vec.reset()
+    assert np.array_equal(td[GROUP, "observation"].numpy(), raw.reshape(B, 6, -1))
+    rng, returns, seen, ended = np.random.default_rng(0), np.zeros(B * 6), [], 0
+    for _ in range(40):
+        action = rng.uniform(-1.5, 1.5, (B, 6, env.action_dim)).astype(np.float32)
+        td["agents", "action"] = torch.as_tensor(action)
+        out = env.step(td)["next"]
+        raw, reward, done, _ = vec.step(np.clip(action, -1, 1).reshape(B * 6, -1))
+        returns = returns * gamma + reward
+        seen.append(returns.copy())
+        pooled = np.concatenate(seen)
+        n = pooled.size + 1e-4
+        mean = pooled.sum() / n
+        var = (1e-4 * 1.0 + ((pooled - mean) ** 2).sum() + 1e-4 * mean**2) / n
+        want = np.clip(reward / np.sqrt(var + 1e-8), -10, 10).reshape(B, 6, 1)
+        np.testing.assert_allclose(out[GROUP, "reward"].numpy(), want, rtol=1e-5)
+        kept = out[GROUP, "observation"].numpy()
+        live = ~done.reshape(B, 6)[:, 0]
+        assert np.array_equal(kept[live], raw.reshape(B, 6, -1)[live])
+        returns[done] = 0.0
+        ended += int(done.sum())
+        td = env.reset(out.set("_reset", out["done"].clone())) if out["done"].any() else out
+    assert ended > 0  # the random actions end some episodes: the return restarts there
+    assert not np.allclose(out[GROUP, "reward"].numpy(), reward.reshape(B, 6, 1))  # the rewards are rescaled
+
+
+def test_raw_features_export_the_actor_without_statistics_or_clip(tmp_path):
+    """With ``normalize_observation`` false the exported actor reads the raw features: features of size 30 (beyond
+    the normalizer's clip of 10) give BenchMARL's deterministic actions on the same features."""
+    from tensordict import TensorDict
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    from training.benchmarl_trainer import build_experiment, export_actor
+
+    cfg = check_config(dict(json.loads(json.dumps(DEFAULTS)), scenario="chain3-rl-v0", num_envs=2, actor_cells=[8],
+                            actor_output_gain=0.5, normalize_observation=False))
+    experiment = build_experiment(cfg, SETTINGS, 6, tmp_path)
+    env = experiment.collector.env.base_env
+    env.rollout(10, break_when_any_done=False)
+    path = tmp_path / "policy.pt2"
+    export_actor(experiment.policy, env.normalizer, env.action_dim, False, path)
+    actor = torch.export.load(str(path)).module()
+    features = 30 * torch.randn(3, 6, env.feature_dim)
+    with torch.no_grad():
+        exported = actor(features.reshape(18, -1)).reshape(3, 6, -1)
+        with set_exploration_type(ExplorationType.DETERMINISTIC):
+            td = experiment.policy(TensorDict({GROUP: TensorDict({"observation": features}, batch_size=(3, 6))},
+                                              batch_size=(3,)))
+    assert torch.allclose(exported, td[GROUP, "action"].clamp(-1, 1), atol=1e-5)
+    assert not torch.allclose(exported, torch.zeros_like(exported), atol=0.05)  # the actions depend on the features
 
 
 def _actor_outputs(folder, cfg_change):

@@ -1,7 +1,7 @@
 """The BenchMARL task of a scenario (``training.benchmarl_trainer``): a ``TaskClass`` whose env is
 ``training.torchrl_env.FTMASTorchEnv``. Its ``config`` holds the scenario (id or file, and overrides), the
-``PolicyInterface`` settings, the reward shaping and the discount; BenchMARL pickles the task with its run. And the
-trainer's callback (``EveryBatch``)."""
+``PolicyInterface`` settings, the reward shaping, the discount and the two normalizations; BenchMARL pickles the task
+with its run. And the trainer's callback (``EveryBatch``)."""
 
 from __future__ import annotations
 
@@ -25,7 +25,8 @@ class EveryBatch(Callback):
 
 
 class FTMASTask(TaskClass):
-    """config: {"scenario", "overrides", "settings", "shaping", "gamma"}."""
+    """config: {"scenario", "overrides", "settings", "shaping", "gamma", "normalize_observation",
+    "normalize_reward"}."""
 
     def get_env_fun(self, num_envs, continuous_actions, seed, device):
         from ftmas_env import get_scenario
@@ -34,7 +35,8 @@ class FTMASTask(TaskClass):
         c = self.config
         scenario = get_scenario(c["scenario"], **c["overrides"])
         return lambda: FTMASTorchEnv(scenario, num_envs, settings=c["settings"], shaping=c["shaping"], gamma=c["gamma"],
-                                     seed=seed)
+                                     normalize_observation=c["normalize_observation"],
+                                     normalize_reward=c["normalize_reward"], seed=seed)
 
     def supports_continuous_actions(self):
         return True

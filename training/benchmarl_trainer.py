@@ -4,7 +4,9 @@
 
 BenchMARL (built on TorchRL) trains one actor shared by the followers on their local features
 (``training.torchrl_env.FTMASTorchEnv``: ``num_envs`` copies of the scenario as one batched TorchRL env, the
-``PolicyInterface`` features normalized by running statistics, the reward with potential-based shaping).
+``PolicyInterface`` features normalized by running statistics (``normalize_observation``, default true), the reward
+with potential-based shaping, divided by the running std of the discounted return with ``normalize_reward`` (default
+false; as the stable-baselines3 route's key)).
 ``mappo``'s critic reads every follower's features (centralized training, decentralized execution), ``ippo``'s
 only the follower's own, ``masac`` is the off-policy soft actor-critic with a centralized critic. The actor is
 an MLP of ``actor_cells`` hidden units (``[]``: linear) for the Gaussian's mean (``training.benchmarl_actor``).
@@ -65,7 +67,8 @@ ALGORITHMS = ("mappo", "ippo", "masac")
 DEFAULTS = {**COMMON, "features": "relative", "messages": "offset", "message_scale": 2.0, "algorithm": "mappo",
             "timesteps": 1_000_000, "eval_every": 500_000, "shaping": 1.0, "actor_cells": [],
             "critic_cells": [64, 64], "critic_orthogonal": False, "free_scale": True, "actor_output_gain": 0.01,
-            "keep_best": True, "normalize_advantage": None, "probes": 1, "probe_timesteps": 1_000_000,
+            "keep_best": True, "normalize_advantage": None, "normalize_observation": True, "normalize_reward": False,
+            "probes": 1, "probe_timesteps": 1_000_000,
             "benchmarl": {"lr": 3e-4, "gamma": 0.99, "on_policy_collected_frames_per_batch": 4096,
                           "on_policy_n_minibatch_iters": 5, "on_policy_minibatch_size": 1024},
             "algorithm_params": {}}
@@ -109,7 +112,8 @@ def check_config(cfg: dict) -> dict:
     cfg["actor_cells"], cfg["critic_cells"] = (_cells(cfg[k], k) for k in ("actor_cells", "critic_cells"))
     if cfg["normalize_advantage"] is None:
         cfg["normalize_advantage"] = cfg["algorithm"] != "masac"
-    for key in ("free_scale", "critic_orthogonal", "keep_best", "normalize_advantage"):
+    for key in ("free_scale", "critic_orthogonal", "keep_best", "normalize_advantage", "normalize_observation",
+                "normalize_reward"):
         if not isinstance(cfg[key], bool):
             raise OptionError(f"{key} must be true or false, got {cfg[key]!r}")
     if cfg["normalize_advantage"] and cfg["algorithm"] == "masac":
@@ -145,7 +149,9 @@ def _linear_stack(mlp):
 def export_actor(policy, normalizer, action_dim: int, squashed: bool, path: Path) -> None:
     """``torch.export`` program of the interface's features (B, F) -> the deterministic action (B, A) of the BenchMARL
     ``policy``: clip(mean, -1, 1), or tanh(mean) if ``squashed`` (a TanhNormal on [-1, 1]), with VecNormalize's
-    feature statistics folded in: f~ = clip((f - mean) / sqrt(var + eps), +-clip)."""
+    feature statistics folded in: f~ = clip((f - mean) / sqrt(var + eps), +-clip) (f~ = f where the normalizer does
+    not normalize observations: mean 0, scale 1, no clip)."""
+    import numpy as np
     import torch
 
     from training.exported import save_actor
@@ -154,22 +160,27 @@ def export_actor(policy, normalizer, action_dim: int, squashed: bool, path: Path
     mlp = getattr(model, "mlp", None)
     if mlp is None:
         raise OptionError(f"the BenchMARL actor is a {type(model).__name__}: the export knows only MLP actors")
-    stats = normalizer.obs_rms
+    if normalizer.norm_obs:
+        stats = normalizer.obs_rms
+        mean, scale, clip = stats.mean, (stats.var + normalizer.epsilon) ** 0.5, float(normalizer.clip_obs)
+    else:
+        F = normalizer.observation_space.shape[0]
+        mean, scale, clip = np.zeros(F), np.ones(F), float("inf")
 
     class Actor(torch.nn.Module):
         def __init__(self):
             super().__init__()
             self.net = _linear_stack(mlp)
-            self.register_buffer("mean", torch.as_tensor(stats.mean, dtype=torch.float32))
-            self.register_buffer("scale", torch.as_tensor((stats.var + normalizer.epsilon) ** 0.5, dtype=torch.float32))
-            self.clip = float(normalizer.clip_obs)
+            self.register_buffer("mean", torch.as_tensor(mean, dtype=torch.float32))
+            self.register_buffer("scale", torch.as_tensor(scale, dtype=torch.float32))
+            self.clip = clip
 
         def forward(self, features: torch.Tensor) -> torch.Tensor:
             f = torch.clamp((features - self.mean) / self.scale, -self.clip, self.clip)
             mean = self.net(f)[..., :action_dim]
             return torch.tanh(mean) if squashed else torch.clamp(mean, -1.0, 1.0)
 
-    save_actor(Actor(), stats.mean.shape[0], path)
+    save_actor(Actor(), mean.shape[0], path)
 
 
 def _task(cfg: dict, settings: dict):
@@ -178,7 +189,8 @@ def _task(cfg: dict, settings: dict):
 
     return FTMASTask(name=str(cfg["scenario"]), config={
         "scenario": cfg["scenario"], "overrides": cfg["overrides"], "settings": settings, "shaping": cfg["shaping"],
-        "gamma": cfg["benchmarl"].get("gamma", 0.99)})
+        "gamma": cfg["benchmarl"].get("gamma", 0.99), "normalize_observation": cfg["normalize_observation"],
+        "normalize_reward": cfg["normalize_reward"]})
 
 
 def build_experiment(cfg: dict, settings: dict, n_agents: int, folder: Path, callbacks=()):

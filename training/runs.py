@@ -66,15 +66,13 @@ def config_path(name: str | Path) -> Path:
 RECORDED_KEYS = ("trainer", "model_format", "normalize", "algorithm")
 
 
-def load_config(path: str | Path | None, defaults: dict, sections: tuple[str, ...] = ()) -> dict:
-    """``defaults`` updated by a YAML or JSON file; the mapping-valued ``sections`` merge key by key. The keys of
-    RECORDED_KEYS that ``defaults`` lacks are left out, so that a run's config.json is a config too."""
-    cfg = json.loads(json.dumps(defaults))
-    if path is None:
-        return cfg
+BASE_KEY = "base"  # a config key: the config this one changes (docs/LEARNING.md's one-factor experiments)
+
+
+def _read_config(path: Path) -> dict:
+    """The mapping a YAML or JSON config file holds."""
     import yaml
 
-    path = config_path(path)
     try:
         text = path.read_text()
     except OSError as exc:
@@ -87,14 +85,53 @@ def load_config(path: str | Path | None, defaults: dict, sections: tuple[str, ..
         raise OptionError(f"config file {path} does not parse: {' '.join(str(exc).split())}") from None
     if not isinstance(data, dict):
         raise OptionError(f"config file {path} must hold a mapping of settings, got {type(data).__name__}")
-    data = {k: v for k, v in data.items() if k in defaults or k not in RECORDED_KEYS}
-    check_keys(data, defaults, f"config file {path}", error=OptionError)
-    for name in sections:
-        if name in data:
-            if not isinstance(data[name], dict):
-                raise OptionError(f"config key {name!r} must be a mapping of arguments, got {data[name]!r}")
-            cfg[name].update(data.pop(name))
-    cfg.update(data)
+    return data
+
+
+def _config_chain(path: Path) -> list[tuple[Path, dict]]:
+    """(file, its settings) of ``path`` and of the configs it is based on (``base``), the first base first. A base
+    is a file beside the config that names it, or else a shipped config by its name."""
+    chain, seen = [], []
+    while True:
+        key = path.resolve()
+        if key in seen:
+            raise OptionError(f"config file {path}: its {BASE_KEY!r} chain comes back to it "
+                              f"({' -> '.join(p.name for p in seen + [key])}); a config cannot be its own base")
+        seen.append(key)
+        data = _read_config(path)
+        chain.insert(0, (path, data))
+        base = data.pop(BASE_KEY, None)
+        if base is None:
+            return chain
+        if not isinstance(base, str) or not base.strip():
+            raise OptionError(f"config file {path}: {BASE_KEY!r} must name a config file (a path beside it or a "
+                              f"shipped config's name), got {base!r}")
+        beside = path.parent / base
+        named = beside if beside.is_file() or len(Path(base).parts) != 1 else config_path(base)
+        if not named.is_file():
+            raise OptionError(f"config file {path}: its {BASE_KEY} {base!r} is neither a file beside it "
+                              f"({beside}) nor a shipped config's name; give the base config's file")
+        path = named
+
+
+def load_config(path: str | Path | None, defaults: dict, sections: tuple[str, ...] = ()) -> dict:
+    """``defaults`` updated by a YAML or JSON file; the mapping-valued ``sections`` merge key by key. A file that
+    names a ``base`` config updates that config's settings (which update its own base's, and so on), by the same
+    rules. The keys of RECORDED_KEYS that ``defaults`` lacks are left out, so that a run's config.json is a config
+    too."""
+    cfg = json.loads(json.dumps(defaults))
+    if path is None:
+        return cfg
+    for file, data in _config_chain(config_path(path)):
+        data = {k: v for k, v in data.items() if k in defaults or k not in RECORDED_KEYS}
+        check_keys(data, defaults, f"config file {file}", error=OptionError)
+        for name in sections:
+            if name in data:
+                if not isinstance(data[name], dict):
+                    raise OptionError(f"config file {file}: key {name!r} must be a mapping of arguments, "
+                                      f"got {data[name]!r}")
+                cfg[name].update(data.pop(name))
+        cfg.update(data)
     return cfg
 
 

@@ -1,13 +1,15 @@
 """The batched engine as a TorchRL environment of one agent group, for multi-agent libraries built on TorchRL
 (BenchMARL: ``training.benchmarl_trainer``).
 
-``FTMASTorchEnv(scenario, num_envs, settings, shaping, gamma)``: ``num_envs`` copies of the scenario as a TorchRL
-``EnvBase`` of batch size (num_envs,), with the group "agents" of the N followers: observation (num_envs, N, F)
-float32, the ``PolicyInterface`` features normalized by running statistics (SB3's ``VecNormalize``, observations
-only; ``normalizer`` holds them, frozen with ``training = False``); action (num_envs, N, A) in [-1, 1] (a sample
-beyond the box is clipped, as stable-baselines3 clips PPO's); reward (num_envs, N, 1), the env's reward with the
-potential-based shaping of ``LearningVecEnv``; done, terminated and truncated (num_envs, 1) per copy (an FTB
-violation terminates, the horizon truncates).
+``FTMASTorchEnv(scenario, num_envs, settings, shaping, gamma, normalize_observation, normalize_reward)``: ``num_envs``
+copies of the scenario as a TorchRL ``EnvBase`` of batch size (num_envs,), with the group "agents" of the N
+followers: observation (num_envs, N, F) float32, the ``PolicyInterface`` features, normalized by running statistics
+unless ``normalize_observation`` is false (SB3's ``VecNormalize``, ``normalizer``: its ``obs_rms``, clipped at
+``clip_obs``); action (num_envs, N, A) in [-1, 1] (a sample beyond the box is clipped, as stable-baselines3 clips
+PPO's); reward (num_envs, N, 1), the env's reward with the potential-based shaping of ``LearningVecEnv``, with
+``normalize_reward`` divided by the running std of each follower's discounted return (``VecNormalize``'s
+``ret_rms``, as the stable-baselines3 route's ``normalize_reward``); done, terminated and truncated (num_envs, 1) per
+copy (an FTB violation terminates, the horizon truncates).
 
 It is ``LearningVecEnv`` underneath, so the training streams (``ftmas_env.seeding.training_rng``, seeded by
 ``set_seed``), the features and the reward are those of the stable-baselines3 route. That VecEnv resets a copy as
@@ -33,10 +35,12 @@ class FTMASTorchEnv(EnvBase):
     """``num_envs`` copies of ``scenario`` as one batched TorchRL env (the module docstring)."""
 
     def __init__(self, scenario, num_envs: int, settings: dict | None = None, shaping: float = 0.0,
-                 gamma: float = 0.99, seed: int | None = None):
+                 gamma: float = 0.99, normalize_observation: bool = True, normalize_reward: bool = False,
+                 seed: int | None = None):
         super().__init__(batch_size=torch.Size([num_envs]), device="cpu")
         self.vec = LearningVecEnv(scenario, num_envs, settings=settings, shaping=shaping, gamma=gamma)
-        self.normalizer = VecNormalize(self.vec, norm_obs=True, norm_reward=False, gamma=gamma)
+        self.normalizer = VecNormalize(self.vec, norm_obs=normalize_observation, norm_reward=normalize_reward,
+                                       gamma=gamma)
         self.scenario, self.n_copies = self.vec.scenario, num_envs
         N, F, A = self.vec.n_agents, self.vec.interface.feature_dim, self.vec.interface.action_dim
         self.n_agents, self.feature_dim, self.action_dim = N, F, A

@@ -1,33 +1,4 @@
 # chain3-rl-mappo-v0.yaml trained for 2e7 agent-steps instead of 8e6: does a seed that stalls within 8e6 reach the
 # bound later (docs/LEARNING.md, "A multi-agent library")? Run: --seed 2.
 #   ftmas train benchmarl --config training/configs/chain3-rl-mappo-long-v0.yaml --seed 2 --out runs/chain3-rl-mappo-long
-scenario: chain3-rl-v0
-algorithm: mappo
-timesteps: 20000000
-num_envs: 16
-seed: 0
-features: relative
-messages: offset
-message_scale: 2.0
-shaping: 1.0
-keep_best: true
-actor_cells: []
-critic_cells: [64, 64]
-eval_every: 500000
-eval_seeds: [10000, 10001, 10002, 10003, 10004, 10005, 10006, 10007, 10008, 10009, 10010, 10011, 10012, 10013,
-  10014, 10015]
-benchmarl:
-  lr: 0.0003
-  clip_grad_val: 5
-  gamma: 0.99
-  on_policy_collected_frames_per_batch: 4096
-  on_policy_n_minibatch_iters: 5
-  on_policy_minibatch_size: 1024
-algorithm_params:
-  scale_mapping: biased_softplus_0.135
-  use_tanh_normal: false
-  lmbda: 0.95
-  entropy_coef: 0.0
-normalize_advantage: true
-free_scale: true
-actor_output_gain: 0.01
+{base: chain3-rl-mappo-v0.yaml, timesteps: 20000000}

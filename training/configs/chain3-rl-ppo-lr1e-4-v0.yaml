@@ -1,21 +1,5 @@
 # PPO from scratch on chain3-rl-v0: chain3-rl-ppo-mlp-v0.yaml with one factor changed, the learning rate 1e-4 instead
 # of 3e-4 (the runs of that config reach the bound and lose it again: docs/LEARNING.md, the control period).
 #   ftmas train ppo --config training/configs/chain3-rl-ppo-lr1e-4-v0.yaml --out runs/chain3-rl-ppo-lr1e-4
-scenario: chain3-rl-v0
-timesteps: 24000000
-num_envs: 16
-seed: 0
-features: relative
-messages: offset
-message_scale: 2.0
-shaping: 1.0
-eval_every: 1000000
-eval_seeds: [10000, 10001, 10002, 10003, 10004, 10005, 10006, 10007]
-checkpoint_every: 4000000
-ppo:
-  n_steps: 256
-  batch_size: 4096
-  learning_rate: 0.0001
-  gamma: 0.99
-  n_epochs: 5
-  policy_kwargs: {net_arch: [64, 64], log_std_init: -3.0}
+base: chain3-rl-ppo-mlp-v0.yaml
+ppo: {learning_rate: 0.0001}

@@ -1,22 +1,4 @@
 # PPO from scratch on chain3-rl-v0: chain3-rl-ppo-mlp-v0.yaml with one factor changed, no reward normalization
 # (VecNormalize keeps normalizing the observations; docs/LEARNING.md, the control period).
 #   ftmas train ppo --config training/configs/chain3-rl-ppo-raw-reward-v0.yaml --out runs/chain3-rl-ppo-raw-reward
-scenario: chain3-rl-v0
-timesteps: 24000000
-num_envs: 16
-seed: 0
-features: relative
-messages: offset
-message_scale: 2.0
-shaping: 1.0
-normalize_reward: false
-eval_every: 1000000
-eval_seeds: [10000, 10001, 10002, 10003, 10004, 10005, 10006, 10007]
-checkpoint_every: 4000000
-ppo:
-  n_steps: 256
-  batch_size: 4096
-  learning_rate: 0.0003
-  gamma: 0.99
-  n_epochs: 5
-  policy_kwargs: {net_arch: [64, 64], log_std_init: -3.0}
+{base: chain3-rl-ppo-mlp-v0.yaml, normalize_reward: false}

@@ -2,25 +2,5 @@
 # horizon of 20 s at a decision every 0.1 s, the whole episode) instead of 0.99; the shaping's discount follows it
 # (docs/LEARNING.md, "PPO on chain4-rl-v0").
 #   ftmas train ppo --config training/configs/chain4-rl-ppo-gamma-0.995-v0.yaml --out runs/chain4-rl-ppo-gamma-0.995
-scenario: chain4-rl-v0
-timesteps: 12000000
-num_envs: 16
-seed: 0
-features: relative
-messages: offset
-message_scale: 2.0
-shaping: 1.0
-normalize_reward: false
-keep_best: true
-lr_schedule: constant
-eval_every: 500000
-eval_seeds: [10000, 10001, 10002, 10003, 10004, 10005, 10006, 10007, 10008, 10009, 10010, 10011, 10012, 10013,
-  10014, 10015]
-checkpoint_every: 4000000
-ppo:
-  n_steps: 256
-  batch_size: 4096
-  learning_rate: 0.0003
-  gamma: 0.995
-  n_epochs: 5
-  policy_kwargs: {net_arch: {pi: [], vf: [64, 64]}, log_std_init: -2.0}
+base: chain4-rl-ppo-linear-v0.yaml
+ppo: {gamma: 0.995}
