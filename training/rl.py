@@ -68,8 +68,8 @@ def config_for(algorithm: str, path: str | Path | None = None) -> dict:
     named += [other for other in ALGORITHMS if other != algorithm and cfg[other] != DEFAULTS[other]]
     if path is not None and any(name != algorithm for name in named):
         wrong = next(name for name in named if name != algorithm)
-        raise OptionError(f"config file {path} is for {wrong} (it sets 'algorithm' or a {wrong!r} section); run "
-                          f"it with ftmas train {wrong}, or make it a {algorithm} config")
+        raise OptionError(f"config file {path} is for {wrong} (it, or a config it is based on, sets 'algorithm' or "
+                          f"a {wrong!r} section); run it with ftmas train {wrong}, or make it a {algorithm} config")
     cfg["algorithm"] = algorithm
     for other in ALGORITHMS:
         if other != algorithm:

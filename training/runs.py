@@ -23,7 +23,7 @@ import json
 import shutil
 from pathlib import Path
 
-from ftmas_env.errors import OptionError
+from ftmas_env.errors import OptionError, suggest
 from ftmas_env.seeding import HELD_OUT_SEEDS, SUITE_SEED_START, check_seeds
 from ftmas_env.validation import check_keys, integer, real_number
 from training.interface import FEATURES, MESSAGES, RESIDUAL_BASES, SETTINGS
@@ -62,74 +62,91 @@ def config_path(name: str | Path) -> Path:
 
 
 #: keys a run's config.json holds beside the trainer's settings (RunFolder and the trainers write them): a run's
-#: own config.json may be given as --config, and these keys are then left out
+#: own config.json (it names its ``trainer``) may be given as --config, and these keys are then left out
 RECORDED_KEYS = ("trainer", "model_format", "normalize", "algorithm")
-
-
 BASE_KEY = "base"  # a config key: the config this one changes (docs/LEARNING.md's one-factor experiments)
+CONFIG_SUFFIXES = ("", ".yaml", ".yml", ".json")
 
 
-def _read_config(path: Path) -> dict:
-    """The mapping a YAML or JSON config file holds."""
+def _read_config(path: Path, where: str) -> dict:
+    """The mapping the YAML or JSON config file ``path`` holds; ``where`` names it in errors."""
     import yaml
 
     try:
-        text = path.read_text()
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise OptionError(f"{where} is not UTF-8 text; save it as UTF-8") from None
     except OSError as exc:
         shipped = f" (nor a shipped config: {', '.join(sorted(f.stem for f in CONFIGS.glob('*.yaml')))})" \
             if len(path.parts) == 1 else ""
-        raise OptionError(f"config file {path} cannot be read: {exc.strerror}{shipped}") from None
+        raise OptionError(f"{where} cannot be read: {exc.strerror}{shipped}") from None
     try:
         data = (yaml.safe_load(text) or {}) if path.suffix in (".yaml", ".yml") else json.loads(text)
     except (yaml.YAMLError, json.JSONDecodeError) as exc:
-        raise OptionError(f"config file {path} does not parse: {' '.join(str(exc).split())}") from None
+        raise OptionError(f"{where} does not parse: {' '.join(str(exc).split())}") from None
     if not isinstance(data, dict):
-        raise OptionError(f"config file {path} must hold a mapping of settings, got {type(data).__name__}")
+        raise OptionError(f"{where} must hold a mapping of settings, got {type(data).__name__}")
     return data
 
 
-def _config_chain(path: Path) -> list[tuple[Path, dict]]:
-    """(file, its settings) of ``path`` and of the configs it is based on (``base``), the first base first. A base
-    is a file beside the config that names it, or else a shipped config by its name."""
-    chain, seen = [], []
+def _base_path(base, path: Path, where: str) -> Path:
+    """The file that ``base`` (the value of ``path``'s ``base`` key) names: a file beside ``path`` (the name as
+    given, or with a config suffix), or else, for a bare name, the shipped config of that name."""
+    if not isinstance(base, str) or not base.strip():
+        raise OptionError(f"{where}: {BASE_KEY!r} must name a config file (a path beside it or a shipped config's "
+                          f"name), got {base!r}")
+    shipped = len(Path(base).parts) == 1
+    for folder in (path.parent, CONFIGS) if shipped else (path.parent,):
+        for suffix in CONFIG_SUFFIXES:
+            candidate = folder / f"{base}{suffix}"
+            if candidate.is_file():
+                return candidate
+            if folder == path.parent and (candidate.exists() or candidate.is_symlink()):
+                raise OptionError(f"{where}: its {BASE_KEY} {base!r} names {candidate}, which is not a readable "
+                                  f"file (a folder or a broken link); name the base config's file")
+    names = sorted(f.stem for f in CONFIGS.glob("*.yaml"))
+    raise OptionError(f"{where}: its {BASE_KEY} {base!r} is neither a file beside it (in {path.parent})"
+                      + (f" nor a shipped config{suggest(Path(base).stem, names)}" if shipped else "")
+                      + "; name the base config's file by its path from this config's folder")
+
+
+def _config_chain(path: Path) -> list[tuple[str, dict]]:
+    """(how errors name the file, its settings) of the config file ``path`` and of the configs it is based on
+    (``base``, ``_base_path``), the first base first."""
+    chain, seen, where = [], [], f"config file {path}"
     while True:
+        data = _read_config(path, where)
         key = path.resolve()
         if key in seen:
-            raise OptionError(f"config file {path}: its {BASE_KEY!r} chain comes back to it "
-                              f"({' -> '.join(p.name for p in seen + [key])}); a config cannot be its own base")
+            raise OptionError(f"{where}: the {BASE_KEY!r} chain comes back to it "
+                              f"({' -> '.join(str(p) for p in seen + [key])}); a config cannot be its own base")
         seen.append(key)
-        data = _read_config(path)
-        chain.insert(0, (path, data))
+        chain.insert(0, (where, data))
         base = data.pop(BASE_KEY, None)
         if base is None:
             return chain
-        if not isinstance(base, str) or not base.strip():
-            raise OptionError(f"config file {path}: {BASE_KEY!r} must name a config file (a path beside it or a "
-                              f"shipped config's name), got {base!r}")
-        beside = path.parent / base
-        named = beside if beside.is_file() or len(Path(base).parts) != 1 else config_path(base)
-        if not named.is_file():
-            raise OptionError(f"config file {path}: its {BASE_KEY} {base!r} is neither a file beside it "
-                              f"({beside}) nor a shipped config's name; give the base config's file")
-        path = named
+        path = _base_path(base, path, where)
+        where = f"config file {path} (the base of {seen[-1]})"
 
 
 def load_config(path: str | Path | None, defaults: dict, sections: tuple[str, ...] = ()) -> dict:
-    """``defaults`` updated by a YAML or JSON file; the mapping-valued ``sections`` merge key by key. A file that
-    names a ``base`` config updates that config's settings (which update its own base's, and so on), by the same
-    rules. The keys of RECORDED_KEYS that ``defaults`` lacks are left out, so that a run's config.json is a config
-    too."""
+    """``defaults`` updated by a YAML or JSON file: the mapping-valued ``sections`` and ``overrides`` merge key by
+    key (one level deep: a mapping inside them is replaced whole), the other keys are replaced. A file that names a
+    ``base`` config updates that config's settings (which update its own base's, and so on) by the same rules. In a
+    run's config.json (it names its ``trainer``) the keys of RECORDED_KEYS that ``defaults`` lacks are left out, so
+    that it is a config too."""
     cfg = json.loads(json.dumps(defaults))
     if path is None:
         return cfg
-    for file, data in _config_chain(config_path(path)):
-        data = {k: v for k, v in data.items() if k in defaults or k not in RECORDED_KEYS}
-        check_keys(data, defaults, f"config file {file}", error=OptionError)
-        for name in sections:
+    merged = tuple(sections) + (("overrides",) if isinstance(defaults.get("overrides"), dict) else ())
+    for where, data in _config_chain(config_path(path)):
+        if "trainer" in data:
+            data = {k: v for k, v in data.items() if k in defaults or k not in RECORDED_KEYS}
+        check_keys(data, defaults, where, error=OptionError)
+        for name in merged:
             if name in data:
                 if not isinstance(data[name], dict):
-                    raise OptionError(f"config file {file}: key {name!r} must be a mapping of arguments, "
-                                      f"got {data[name]!r}")
+                    raise OptionError(f"{where}: key {name!r} must be a mapping, got {data[name]!r}")
                 cfg[name].update(data.pop(name))
         cfg.update(data)
     return cfg
