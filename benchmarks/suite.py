@@ -83,11 +83,11 @@ SHIPPED_MODELS = ("models/paper-rl-v0", "models/chain3-ars-v0", "models/chain4-a
                   "models/chain3-large-ars-v0")
 #: the models of suite-v2 beside suite-v1's: PPO and BenchMARL MAPPO (also with probed seeds) on chain3-rl-v0, ARS
 #: on chain3-v0 with the initial box drawn from 1-4 times the nominal, BenchMARL MAPPO (also with a wider initial
-#: scale) and PPO on chain4-rl-v0, MAPPO with the wider scale on chain3-rl-v0, PPO with a wider std on chain4-rl-v0
+#: scale) and PPO on chain4-rl-v0, MAPPO with the wider scale on chain3-rl-v0, PPO with a wider std on both chains
 SUITE_V2_MODELS = ("models/chain3-rl-ppo-v0", "models/chain3-robust-ars-v0", "models/chain3-rl-mappo-v0",
                    "models/chain4-rl-mappo-v0", "models/chain3-rl-mappo-probes-v0", "models/chain4-rl-ppo-v0",
                    "models/chain4-rl-mappo-scale037-v0", "models/chain3-rl-mappo-scale037-v0",
-                   "models/chain4-rl-ppo-std061-v0")
+                   "models/chain4-rl-ppo-std061-v0", "models/chain3-rl-ppo-std061-v0")
 BASELINE_ENTRIES = ("oracle", "observer-smc", "static-consensus", "zero", "random")
 TRAINING_SEEDS = (1, 2)  # beside seed 0, the shipped model: models/seeds/<name>/seed-S
 
