@@ -4,7 +4,6 @@ shipped ones (never in the working folder), and a bad chain (a loop, a missing o
 base, a file that is not UTF-8) is refused with the file, the config that named it, and the fix."""
 
 import json
-from pathlib import Path
 
 import pytest
 
@@ -111,15 +110,12 @@ def test_a_file_that_is_not_utf8_or_a_link_loop_is_refused_with_its_name(tmp_pat
         load_config(tmp_path / "l1.yaml", DEFAULTS)
 
 
-def test_recorded_keys_are_left_out_only_of_a_runs_record():
+def test_recorded_keys_are_left_out_only_of_a_runs_record(tmp_path):
     """``normalize`` in a hand-written BenchMARL config is an unknown key (the route's switch is
     ``normalize_observation``), not silently dropped; in a run's config.json (it names its trainer) it is left
     out."""
-    import tempfile
-
-    with tempfile.TemporaryDirectory() as folder:
-        path = _write(Path(folder) / "x.yaml", "base: chain3-rl-mappo-v0\nnormalize: false\n")
-        with pytest.raises(OptionError, match="unknown key 'normalize'.*normalize_observation"):
-            load_config(path, BENCHMARL, sections=SECTIONS)
-        record = _write(Path(folder) / "config.json", json.dumps({"trainer": "benchmarl", "normalize": False}))
-        assert load_config(record, BENCHMARL, sections=SECTIONS) == load_config(None, BENCHMARL)
+    path = _write(tmp_path / "x.yaml", "base: chain3-rl-mappo-v0\nnormalize: false\n")
+    with pytest.raises(OptionError, match="unknown key 'normalize'.*normalize_observation"):
+        load_config(path, BENCHMARL, sections=SECTIONS)
+    record = _write(tmp_path / "config.json", json.dumps({"trainer": "benchmarl", "normalize": False}))
+    assert load_config(record, BENCHMARL, sections=SECTIONS) == load_config(None, BENCHMARL)

@@ -48,24 +48,35 @@ COMMON = {"scenario": "paper-rl-v0", "overrides": {}, "num_envs": 16, "seed": 0,
 CONFIGS = Path(__file__).resolve().parent / "configs"  # the shipped training configs, installed with the package
 
 
+CONFIG_SUFFIXES = ("", ".yaml", ".yml", ".json")  # how a config's name may be given: with or without its suffix
+
+
+def _named(folder: Path, name: str) -> list[Path]:
+    """The files ``name`` may mean in ``folder``: the name as given, then with each config suffix."""
+    return [folder / f"{name}{suffix}" for suffix in CONFIG_SUFFIXES]
+
+
+def _shipped(name: str) -> Path | None:
+    """The shipped config of that name (``chain3-ars-v0`` for ``training/configs/chain3-ars-v0.yaml``), or None."""
+    return next((path for path in _named(CONFIGS, name) if path.is_file()), None)
+
+
+def _shipped_names() -> list[str]:
+    return sorted(f.stem for f in CONFIGS.glob("*.yaml"))
+
+
 def config_path(name: str | Path) -> Path:
-    """A config file: the path given, or else a shipped config by its name (``chain3-ars-v0`` for
-    ``training/configs/chain3-ars-v0.yaml``)."""
+    """A config file: the path given, or else a shipped config by its name (``_shipped``)."""
     path = Path(name)
     if path.exists() or len(path.parts) != 1:
         return path
-    for suffix in ("", ".yaml", ".yml", ".json"):
-        shipped = CONFIGS / f"{path.name}{suffix}"
-        if shipped.is_file():
-            return shipped
-    return path
+    return _shipped(path.name) or path
 
 
 #: keys a run's config.json holds beside the trainer's settings (RunFolder and the trainers write them): a run's
 #: own config.json (it names its ``trainer``) may be given as --config, and these keys are then left out
 RECORDED_KEYS = ("trainer", "model_format", "normalize", "algorithm")
 BASE_KEY = "base"  # a config key: the config this one changes (docs/LEARNING.md's one-factor experiments)
-CONFIG_SUFFIXES = ("", ".yaml", ".yml", ".json")
 
 
 def _read_config(path: Path, where: str) -> dict:
@@ -77,8 +88,7 @@ def _read_config(path: Path, where: str) -> dict:
     except UnicodeDecodeError:
         raise OptionError(f"{where} is not UTF-8 text; save it as UTF-8") from None
     except OSError as exc:
-        shipped = f" (nor a shipped config: {', '.join(sorted(f.stem for f in CONFIGS.glob('*.yaml')))})" \
-            if len(path.parts) == 1 else ""
+        shipped = f" (nor a shipped config: {', '.join(_shipped_names())})" if len(path.parts) == 1 else ""
         raise OptionError(f"{where} cannot be read: {exc.strerror}{shipped}") from None
     try:
         data = (yaml.safe_load(text) or {}) if path.suffix in (".yaml", ".yml") else json.loads(text)
@@ -95,18 +105,18 @@ def _base_path(base, path: Path, where: str) -> Path:
     if not isinstance(base, str) or not base.strip():
         raise OptionError(f"{where}: {BASE_KEY!r} must name a config file (a path beside it or a shipped config's "
                           f"name), got {base!r}")
-    shipped = len(Path(base).parts) == 1
-    for folder in (path.parent, CONFIGS) if shipped else (path.parent,):
-        for suffix in CONFIG_SUFFIXES:
-            candidate = folder / f"{base}{suffix}"
-            if candidate.is_file():
-                return candidate
-            if folder == path.parent and (candidate.exists() or candidate.is_symlink()):
-                raise OptionError(f"{where}: its {BASE_KEY} {base!r} names {candidate}, which is not a readable "
-                                  f"file (a folder or a broken link); name the base config's file")
-    names = sorted(f.stem for f in CONFIGS.glob("*.yaml"))
+    for candidate in _named(path.parent, base):
+        if candidate.is_file():
+            return candidate
+        if candidate.exists() or candidate.is_symlink():
+            raise OptionError(f"{where}: its {BASE_KEY} {base!r} names {candidate}, which is not a readable "
+                              f"file (a folder or a broken link); name the base config's file")
+    bare = len(Path(base).parts) == 1
+    shipped = _shipped(base) if bare else None
+    if shipped is not None:
+        return shipped
     raise OptionError(f"{where}: its {BASE_KEY} {base!r} is neither a file beside it (in {path.parent})"
-                      + (f" nor a shipped config{suggest(Path(base).stem, names)}" if shipped else "")
+                      + (f" nor a shipped config{suggest(Path(base).stem, _shipped_names())}" if bare else "")
                       + "; name the base config's file by its path from this config's folder")
 
 
